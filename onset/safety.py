@@ -1,0 +1,123 @@
+"""The safety factor of a problem: one entry point for every method.
+
+    safety_factor(problem, method="p1")                    continuous P1 upper bound
+    safety_factor(problem, method="p1-discontinuous")      discontinuous P1 upper bound
+    safety_factor(problem, method="sheet")                 exact 1D interval formula (intervals only)
+
+Each returns a ``SafetyFactor`` with the factor, flows (factor < 1), the solver
+status, the mesh sizes, the bounds and the onset mechanism. An unconverged
+solve raises ``SolverError``; it is never reported as a result.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .constitutive import ShallowLaw
+from .discretization import LayerIntegrals, layer_integrals
+from .kinematic import (KinematicResult, OnsetMechanism, SolverError, SolverStatus,
+                        p1_discontinuous_operators, p1_operators, solve_kinematic)
+from .mesh import Mesh, build_mesh
+from .problem import Problem, ProblemError
+from .thickness import ThicknessFunction, thickness_from_spec
+
+KINEMATIC_METHODS = ("p1", "p1-discontinuous")
+METHODS = KINEMATIC_METHODS + ("sheet",)
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """A problem on its mesh: what every solver (onset, dvds, dynamics) shares."""
+
+    problem: Problem
+    mesh: Mesh
+    thickness: object  # ThicknessFunction or MeshThickness
+    law: ShallowLaw
+    layer: LayerIntegrals
+
+
+def discretise(problem: Problem, mesh: Mesh | None = None, thickness=None) -> Discretisation:
+    """Mesh the problem (unless a mesh is given) and integrate the layer on it."""
+    if mesh is None:
+        mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
+    if thickness is None:
+        thickness = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+    law = ShallowLaw.from_problem(problem)
+    layer = layer_integrals(mesh, thickness, law)
+    return Discretisation(problem=problem, mesh=mesh, thickness=thickness, law=law, layer=layer)
+
+
+@dataclass(frozen=True)
+class SafetyFactor:
+    """Result of a safety-factor computation (the factor is dimensionless)."""
+
+    safety_factor: float          # inf when there is no load
+    method: str
+    status: SolverStatus | None
+    n_cells: int
+    n_dofs: int
+    solve_seconds: float
+    upper: float | None
+    lower: float | None
+    no_load: bool = False
+    mechanism: OnsetMechanism | None = None
+    discretisation: Discretisation | None = None
+    details: dict = field(default_factory=dict)
+
+    @property
+    def flows(self) -> bool:
+        return bool(self.safety_factor < 1.0)
+
+    @property
+    def converged(self) -> bool:
+        return self.status is None or self.status.converged
+
+
+def safety_factor(problem: Problem, method: str = "p1", mesh: Mesh | None = None,
+                  thickness=None, solver_options: dict | None = None,
+                  discretisation: Discretisation | None = None) -> SafetyFactor:
+    """Safety factor lambda_c of the layer at rest (MODEL.md section 3)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} (expected one of {METHODS})")
+    t0 = time.perf_counter()
+    if method == "sheet":
+        return _sheet(problem, thickness, t0)
+    disc = discretisation or discretise(problem, mesh, thickness)
+    if method == "p1":
+        ops = p1_operators(disc.mesh, disc.layer, problem.walls)
+    else:
+        ops = p1_discontinuous_operators(disc.mesh, disc.layer, problem.walls)
+    res: KinematicResult = solve_kinematic(ops, solver_options)
+    if res.status is not None and not res.status.converged:
+        raise SolverError(f"{res.status.solver} did not converge on the {method} problem "
+                          f"(status {res.status.status}, {res.status.iterations} iterations)")
+    elapsed = time.perf_counter() - t0
+    return SafetyFactor(safety_factor=res.factor, method=method, status=res.status,
+                        n_cells=int(disc.mesh.t.shape[1]), n_dofs=res.n_dofs, solve_seconds=elapsed,
+                        upper=None if res.no_load else res.factor, lower=None, no_load=res.no_load,
+                        mechanism=res.mechanism, discretisation=disc)
+
+
+def _sheet(problem: Problem, thickness, t0) -> SafetyFactor:
+    from .sheet import interval_factor
+    dom = problem.domain
+    if dom.shape != "interval":
+        raise ProblemError("method 'sheet': needs domain.shape = 'interval'")
+    th = thickness or thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
+    if not isinstance(th, ThicknessFunction):
+        vals = np.asarray(th.values, dtype=float)
+        xs = np.linspace(dom.origin[0], dom.origin[0] + dom.length, len(vals))
+        th = ThicknessFunction(lambda x, y, xs=xs, v=vals: np.interp(x, xs, v), "file values")
+    law = ShallowLaw.from_problem(problem)
+    res = interval_factor(law, lambda x: th(np.asarray(x)[..., None]), dom.length, dom.origin[0],
+                          walls=tuple(w.start[0] for w in problem.walls))
+    elapsed = time.perf_counter() - t0
+    f = res.factor
+    return SafetyFactor(safety_factor=f, method="sheet", status=None, n_cells=0, n_dofs=2,
+                        solve_seconds=elapsed, upper=None if res.no_load else f,
+                        lower=None if res.no_load else f, no_load=res.no_load,
+                        details={"interval": [res.a, res.b], "sign": res.sign,
+                                 "mechanism": res.mechanism, "n_samples": res.n_samples})
