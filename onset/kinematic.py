@@ -20,7 +20,7 @@ upper bound whatever the solver's accuracy.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
 import numpy as np
@@ -30,6 +30,9 @@ from .constitutive import shallow_norm_map
 from .discretization import LayerIntegrals
 from .mesh import Mesh, barycentric_gradients, wall_facets, wall_nodes
 from .problem import Wall
+
+
+GAP_TOLERANCE = 1e-5  # largest accepted relative gap between the recomputed factor and the dual objective
 
 
 class SolverError(RuntimeError):
@@ -49,6 +52,7 @@ class SolverStatus:
     compile_seconds: float
     solve_seconds: float
     total_seconds: float
+    relative_gap: float | None = None  # |j(v)/L(v) - dual objective| / j(v)/L(v)
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -189,30 +193,31 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
     sel = sp.csr_matrix((np.ones(len(fric)), (np.arange(len(fric)), fric)), shape=(len(fric), nloc))
     friction = [sp.hstack([sel if j == k else sp.csr_matrix(sel.shape) for j in range(ncomp)]).tocsr()
                 for k in range(ncomp)]
-    # jumps on interior and wall facets
+    # jumps w = v(plus) - v(minus), normal from minus to plus; a wall side has v = 0:
+    #   interior facet off walls: (minus, plus) = (cells0, cells1)
+    #   interior facet on a wall: two rows, (cells0, wall) and (wall, cells1)
+    #   boundary facet on a wall: (cells0, wall); free boundary facets carry nothing
     fac = layer.facets
     on_wall = wall_facets(mesh, walls) if walls else np.zeros(len(fac.nodes), dtype=bool)
-    active = fac.interior | (fac.boundary & on_wall)
-    fidx = np.flatnonzero(active)
+    f_in = np.flatnonzero(fac.interior & ~on_wall)
+    f_w0 = np.flatnonzero(on_wall)                    # c0 side against the wall
+    f_w1 = np.flatnonzero(fac.interior & on_wall)     # wall against the c1 side
+    fidx = np.concatenate([f_in, f_w0, f_w1])
+    minus = np.concatenate([fac.cells[f_in, 0], fac.cells[f_w0, 0], -np.ones(len(f_w1), dtype=int)])
+    plus = np.concatenate([fac.cells[f_in, 1], -np.ones(len(f_w0), dtype=int), fac.cells[f_w1, 1]])
     nodes = fac.nodes[fidx]          # (na, ne) ne = 2 (2D) or 1 (1D)
-    c0 = fac.cells[fidx, 0]
-    c1 = fac.cells[fidx, 1]
-    inter = c1 >= 0
     ne = nodes.shape[1]
     jr, jc, jv = [], [], []
     nrow = len(fidx) * ne
     for a in range(ne):  # facet end points (1 or 2), not a loop over cells
         node = nodes[:, a]
-        l0 = np.argmax(mesh.t[:, c0].T == node[:, None], axis=1)
         r = np.arange(len(fidx)) * ne + a
-        jr.append(r)
-        jc.append(c0 * nv + l0)
-        jv.append(-np.ones(len(fidx)))
-        ii = np.flatnonzero(inter)
-        l1 = np.argmax(mesh.t[:, c1[ii]].T == node[ii, None], axis=1)
-        jr.append(r[ii])
-        jc.append(c1[ii] * nv + l1)
-        jv.append(np.ones(len(ii)))
+        for cells, sign in ((minus, -1.0), (plus, 1.0)):
+            ii = np.flatnonzero(cells >= 0)
+            loc = np.argmax(mesh.t[:, cells[ii]].T == node[ii, None], axis=1)
+            jr.append(r[ii])
+            jc.append(cells[ii] * nv + loc)
+            jv.append(np.full(len(ii), sign))
     Jw = sp.csr_matrix((np.concatenate(jv), (np.concatenate(jr), np.concatenate(jc))), shape=(nrow, nloc))
     nrm = np.repeat(fac.normal[fidx], ne, axis=0)  # (nrow, dim)
     jw = layer.Ke[fidx][:, :ne].ravel()
@@ -272,9 +277,10 @@ def solve_kinematic(ops: _Operators, solver_options: dict | None = None) -> Kine
     eq = lo @ x == 1.0
     cons.append(eq)
     prob = cp.Problem(cp.Minimize(sum(obj) if obj else 0.0), cons)
-    opts = {"direct_solve_method": "qdldl"}
-    opts.update(solver_options or {})
+    opts = dict(solver_options or {})
     solver = opts.pop("solver", cp.CLARABEL)
+    if solver == cp.CLARABEL:
+        opts.setdefault("direct_solve_method", "qdldl")
     try:
         prob.solve(solver=solver, **opts)
     except cp.error.SolverError as exc:
@@ -298,6 +304,12 @@ def solve_kinematic(ops: _Operators, solver_options: dict | None = None) -> Kine
     if not L > 0:
         raise SolverError(f"{solver} returned a velocity with non-positive load power {L:g}")
     factor = dis_total / L
+    # the cones are homogeneous, so the dual objective is the multiplier of L(v) = 1: a certificate
+    # that the recomputed upper bound is (close to) the discrete optimum
+    if status.dual_objective is not None and factor > 0:
+        gap = abs(factor - status.dual_objective) / factor
+        status = replace(status, relative_gap=gap,
+                         converged=status.converged and gap <= GAP_TOLERANCE)
     full = (ops.expand @ xv / L).reshape(ops.full_shape)
     vel = np.moveaxis(full, 0, -1)  # (..., dim)
     mech = OnsetMechanism(velocity=vel, discontinuous=len(ops.full_shape) == 3,

@@ -93,7 +93,8 @@ def safety_factor(problem: Problem, method: str = "p1", mesh: Mesh | None = None
     res: KinematicResult = solve_kinematic(ops, solver_options)
     if res.status is not None and not res.status.converged:
         raise SolverError(f"{res.status.solver} did not converge on the {method} problem "
-                          f"(status {res.status.status}, {res.status.iterations} iterations)")
+                          f"(status {res.status.status}, {res.status.iterations} iterations, "
+                          f"relative primal-dual gap {res.status.relative_gap})")
     elapsed = time.perf_counter() - t0
     return SafetyFactor(safety_factor=res.factor, method=method, status=res.status,
                         n_cells=int(disc.mesh.t.shape[1]), n_dofs=res.n_dofs, solve_seconds=elapsed,
