@@ -182,15 +182,15 @@ def plot_mechanism(result: SafetyFactor, problem: Problem, path) -> None:
         axs[0].plot(x, layer.h_nodes, color="saddlebrown")
         axs[0].set_ylabel("thickness h (m)")
         if mech is not None:
-            if mech.discontinuous:
-                xs = x[mesh.t].T
-                for k in range(mesh.t.shape[1]):
-                    pass
-                axs[1].plot(xs.ravel(), mech.velocity[:, :, 0].ravel(), ".", ms=2)
+            vmax = float(np.max(np.abs(mech.velocity))) or 1.0
+            if mech.discontinuous:  # one segment per cell, NaN between them
+                xs = np.c_[x[mesh.t].T, np.full(mesh.t.shape[1], np.nan)].ravel()
+                vs = np.c_[mech.velocity[:, :, 0], np.full(mesh.t.shape[1], np.nan)].ravel()
+                axs[1].plot(xs, vs / vmax, color="tab:blue")
             else:
-                axs[1].plot(x, mech.velocity[:, 0], color="tab:blue")
+                axs[1].plot(x, mech.velocity[:, 0] / vmax, color="tab:blue")
             axs[2].bar(xc, mech.dissipation / layer.area, width=layer.area, color="tab:red")
-        axs[1].set_ylabel("mechanism v (normalised)")
+        axs[1].set_ylabel("mechanism v / max|v|")
         axs[2].set_ylabel("dissipation density (W/m)")
         axs[2].set_xlabel("x1, downslope (m)  →")
         axs[0].set_title(title)
@@ -207,8 +207,10 @@ def plot_mechanism(result: SafetyFactor, problem: Problem, path) -> None:
     if mech is not None:
         v = mech.nodal_velocity(mesh)
         speed = np.linalg.norm(v, axis=1)
+        vmax = float(speed.max()) or 1.0
+        v, speed = v / vmax, speed / vmax
         c1 = axs[1].tripcolor(tri, speed, shading="gouraud", cmap="viridis")
-        fig.colorbar(c1, ax=axs[1], label="|v| (normalised, L(v) = 1)")
+        fig.colorbar(c1, ax=axs[1], label="mechanism speed |v| / max|v|")
         step = max(1, mesh.p.shape[1] // 600)
         idx = np.arange(0, mesh.p.shape[1], step)
         idx = idx[layer.h_nodes[idx] > 0]  # the velocity of dry ground is not a result
