@@ -1,0 +1,116 @@
+"""The ALG2 velocity step: exact blocking against the P1 safety factor, the onset mechanism,
+non-convergence reported, the power-law pointwise solve against the constant viscosity."""
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+
+from onset import Base, Thickness, Wall
+from onset.problem import Alg2Settings, DynamicsSettings, ViscosityLaw
+from onset.safety import safety_factor
+from onset.thickness import MeshThickness
+
+from dynamics.alg2 import Alg2NotConverged, build_step, solve_velocity
+from dynamics.simulate import initial_state, setup_flow, simulate
+from dynamics.viscosity import power_law_magnitude
+
+from conftest import make_problem
+
+TOL = 1e-6
+
+
+def _scaled(problem, c):
+    """All resistances (kappa0, mu, mu_f) multiplied by c: the safety factor is multiplied by c."""
+    m = problem.material
+    return dc.replace(problem, material=dc.replace(m, yield_stress=m.yield_stress * c,
+                                                   friction_coefficient=m.friction_coefficient * c),
+                      base=Base(problem.base.friction * c))
+
+
+def _with_dynamics(problem, **kw):
+    alg2 = Alg2Settings(tolerance=kw.pop("tolerance", TOL), max_iterations=kw.pop("max_iterations", 20000))
+    return dc.replace(problem, dynamics=DynamicsSettings(alg2=alg2, **kw))
+
+
+CASES = {
+    # a sheet on part of an interval, held in its middle by a wall (1D)
+    "interval": dict(shape="interval", length=10.0, mesh_size=0.1, basal=0.5, yield_stress=1500.0,
+                     thickness=Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)"),
+                     walls=(Wall((5.0, 0.0), (5.0, 0.0)),)),
+    # a dome on a rectangle (2D), Bingham and Drucker-Prager; the base friction holds it against
+    # rigid sliding (mu_f / tan(theta) = 1.37): the mechanism is a plastic spreading
+    "dome": dict(shape="rectangle", length=4.0, width=2.0, mesh_size=0.2, basal=0.5, yield_stress=300.0,
+                 thickness=Thickness("dome", center=(2.0, 1.0), radius=1.0, height=0.6)),
+    "dome-dp": dict(shape="rectangle", length=4.0, width=2.0, mesh_size=0.2, basal=0.5, mu=0.3,
+                    yield_stress=100.0,
+                    thickness=Thickness("dome", center=(2.0, 1.0), radius=1.0, height=0.6)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_exact_blocking_both_sides_of_one(case):
+    base = make_problem(**CASES[case])
+    setup = setup_flow(_with_dynamics(base))
+    h = initial_state(setup).h
+    th = MeshThickness(h, "cell")
+    lam0 = safety_factor(base, "p1", mesh=setup.mesh, thickness=th)
+    # not the rigid slide of the whole layer: the mechanism strains the layer
+    assert lam0.safety_factor < 0.9 * base.base.friction / math.tan(base.slope.angle)
+    for target in (0.97, 1.03):
+        pb = _with_dynamics(_scaled(base, target / lam0.safety_factor), t_end=1.0, dt_max=0.01,
+                            stop_at_arrest=False, dry_threshold=1e-4)
+        sf = safety_factor(pb, "p1", mesh=setup.mesh, thickness=th)
+        assert sf.safety_factor == pytest.approx(target, rel=1e-5)
+        steps = []
+        run = simulate(pb, mesh=setup.mesh, final_factor=False, max_steps=1 if target < 1 else 15,
+                       on_step=lambda st, status: steps.append((st.u.copy(), status)))
+        assert all(s.converged and s.primal_residual <= TOL and s.dual_residual <= TOL for _, s in steps)
+        if target > 1:
+            # at rest to the ALG2 tolerance on every one of many steps (ALG2's own velocity) ...
+            for u, status in steps:
+                assert status.max_speed <= 10 * TOL * status.velocity_scale
+            assert len(steps) == 15
+            # ... so the run declares it arrested, h does not move and the factorisation is reused
+            assert run.state.arrest_time is not None
+            np.testing.assert_array_equal(run.state.h, h)
+            assert run.state.factorisations < 15 and not all(s.factorised for _, s in steps)
+        else:
+            u, status = steps[0]
+            assert np.abs(u).max() > 1e3 * TOL * status.velocity_scale  # it flows
+            mech = sf.mechanism.velocity
+            corr = float(np.sum(u * mech) / (np.linalg.norm(u) * np.linalg.norm(mech)))
+            assert corr > 0.99  # the first velocity has the shape of the onset mechanism
+
+
+def test_non_converged_step_raises():
+    pb = _with_dynamics(make_problem(**CASES["interval"]), t_end=0.1, tolerance=1e-10, max_iterations=3)
+    with pytest.raises(Alg2NotConverged) as err:
+        simulate(pb, final_factor=False)
+    assert not err.value.status.converged and err.value.status.iterations == 3
+
+
+def test_power_law_root_solves_the_scalar_equation():
+    rng = np.random.default_rng(1)
+    c = rng.uniform(1e-4, 10.0, 200)
+    for m in (0.3, 1.0, 2.5):
+        s = power_law_magnitude(c, 50.0, 7.0, m)
+        assert np.all((s >= 0) & (s <= c))
+        np.testing.assert_allclose(50.0 * (c - s), 4 * 7.0 * s ** (1 / m), rtol=1e-10)
+
+
+def test_power_law_with_exponent_one_is_the_constant_viscosity():
+    """Viscosity in the pointwise q-step (power law, m = 1, K = eta) against the viscosity in
+    the linear v-step (constant eta): two different iterations, the same minimiser."""
+    pb = make_problem(**{**CASES["dome"], "basal": 0.1, "viscosity": 40.0})
+    setup = setup_flow(_with_dynamics(pb))
+    st = initial_state(setup)
+    us = []
+    for vl in (ViscosityLaw(), ViscosityLaw("power-law", consistency=40.0, exponent=1.0)):
+        system = build_step(setup.ops, setup.mesh, st.h, 0.02, setup.law, vl, 1e-4)
+        res = solve_velocity(system, setup.ops, st.u, setup.law, vl, 1e-9, 20000)
+        us.append(res.velocity)
+    assert np.abs(us[0]).max() > 1e-3
+    np.testing.assert_allclose(us[1], us[0], atol=1e-6 * np.abs(us[0]).max())
