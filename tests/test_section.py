@@ -1,0 +1,250 @@
+"""The full in-plane (vertical section) model: bounds, incompressibility, asymptotics (issue 6)."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_problem
+from onset import Thickness, safety_factor, uniform_sheet_factor, ShallowLaw
+from onset.cli import main
+from onset.section import section_factor, solve_section
+from onset.section_mesh import SectionGeometry, section_mesh
+from onset.section_upper import plastic_power
+
+RHO, G = 1000.0, 9.81
+VERTICAL_CUT = (3.7752, 3.7776)   # published bounds of rho g h / kappa0 (MODEL.md section 4)
+
+
+def cut_problem(mesh_size, length=3.0):
+    """Uniform sheet h = 1 m on level ground with kappa0 = rho g h: the factor is the critical
+    rho g h / kappa0 of the vertical cut."""
+    return make_problem(angle=0.0, yield_stress=RHO * G * 1.0, basal=0.5, length=length,
+                        mesh_size=mesh_size)
+
+
+def dome_problem(aspect, mesh_per_h=8, angle=0.0, basal=0.0, bingham=0.25):
+    """Parabolic dome of height H = 1 m over the whole interval l = H / aspect; kappa0 = bingham rho g H."""
+    length = 1.0 / aspect
+    return make_problem(angle=angle, yield_stress=bingham * RHO * G, basal=basal, length=length,
+                        mesh_size=1.0 / mesh_per_h,
+                        thickness=Thickness("dome", center=(length / 2, 0.0), radius=length / 2,
+                                            height=1.0))
+
+
+# ---------------------------------------------------------------------------
+# the dissipation of the plane-strain norm
+# ---------------------------------------------------------------------------
+def test_simple_shear_dissipates_the_shear_yield_stress():
+    """v1 = gamma x3: the plastic power per unit area is kappa0 * gamma (||A|| = sqrt(A:A/2))."""
+    geom = SectionGeometry(lambda x: np.full(np.shape(x), 0.7), 2.0)
+    mesh = section_mesh(geom, 0.2, "unstructured")
+    gamma, k0 = 0.37, 1234.0
+    z = mesh.p[1, mesh.t].T                            # (m, 3)
+    v = np.stack([gamma * z, np.zeros_like(z)], axis=2)
+    power = plastic_power(mesh, v, k0)
+    area = 2.0 * 0.7
+    assert power.sum() == pytest.approx(k0 * gamma * area, rel=1e-12)
+    # pure shear v = (x1, -x3): ||D|| = 1, power 2 kappa0 per unit area
+    x = mesh.p[0, mesh.t].T
+    v = np.stack([x, -z], axis=2)
+    assert plastic_power(mesh, v, k0).sum() == pytest.approx(2 * k0 * area, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# incompressibility and locking
+# ---------------------------------------------------------------------------
+def test_mechanism_is_divergence_free_and_slip_lines_tangential():
+    res = section_factor(cut_problem(0.25), method="upper", base="no-slip", pattern="unstructured")
+    mech = res.mechanism.upper.mechanism
+    vmax = np.abs(mech.velocity).max()
+    size = 0.25
+    # after projection: round-off; as the solver returned it: its tolerance
+    assert np.abs(mech.divergence).max() * size <= 1e-10 * vmax
+    assert mech.max_normal_jump <= 1e-10 * vmax
+    assert mech.divergence_solver <= 1e-6
+    assert res.details["upper"]["max_divergence_1_per_s"] * size <= 1e-10 * vmax
+    # the mechanism really deforms (it is not a rigid motion hidden in the jumps)
+    assert res.details["upper"]["dissipation_parts"]["plastic"] > 0.2 * res.upper
+
+
+def test_no_locking_under_refinement():
+    """An incompressible continuous P1 field locks (factor -> inf); these elements do not:
+    the upper bound stays bounded by the one-wedge value 4 (+ a coarse-mesh margin) and improves."""
+    f = [section_factor(cut_problem(s), method="upper", base="no-slip", pattern="crossed",
+                        shallow=False).upper for s in (0.5, 0.25, 0.125)]
+    assert all(v < 4.1 for v in f)
+    assert f[2] < f[1] < f[0]
+
+
+# ---------------------------------------------------------------------------
+# the vertical cut
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("pattern", ["crossed", "unstructured"])
+def test_vertical_cut_bracket(pattern):
+    gaps = []
+    for size in (0.25, 0.125):
+        res = section_factor(cut_problem(size), method="bracket", base="no-slip", pattern=pattern,
+                             shallow=False)
+        assert res.converged
+        assert res.lower < VERTICAL_CUT[0] and res.upper > VERTICAL_CUT[1]
+        gaps.append(res.upper - res.lower)
+    assert gaps[1] < 0.8 * gaps[0]
+
+
+@pytest.mark.slow
+def test_vertical_cut_bracket_fine():
+    gaps = []
+    for size in (0.0625, 0.04):
+        res = section_factor(cut_problem(size), method="bracket", base="no-slip", pattern="crossed",
+                             shallow=False)
+        assert res.lower < VERTICAL_CUT[0] and res.upper > VERTICAL_CUT[1]
+        gaps.append(res.upper - res.lower)
+    assert gaps[1] < gaps[0] < 0.11
+
+
+def test_rough_base_below_the_toe_does_not_matter_for_the_lower_bound_side():
+    """Friction base with mu_f large enough behaves like the rough base (tf capped at kappa0)."""
+    a = section_factor(cut_problem(0.25), method="upper", base="no-slip", pattern="crossed", shallow=False)
+    b = section_factor(make_problem(angle=0.0, yield_stress=RHO * G, basal=5.0, length=3.0, mesh_size=0.25),
+                       method="upper", base="friction", pattern="crossed", shallow=False)
+    assert b.upper == pytest.approx(a.upper, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# whole-sheet sliding
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["uniform", "dome"])
+def test_whole_sheet_sliding_both_models(kind):
+    theta, muf = 20.0, 0.3
+    exact = muf / math.tan(math.radians(theta))
+    if kind == "uniform":
+        pr = make_problem(angle=theta, yield_stress=2e5, basal=muf, length=4.0, mesh_size=0.25)
+        pattern = "crossed"
+    else:
+        pr = dome_problem(0.25, mesh_per_h=4, angle=theta, basal=muf, bingham=20.0)
+        pattern = "crossed"
+    sec = section_factor(pr, method="bracket", base="friction", pattern=pattern)
+    assert exact * (1 - 1e-12) <= sec.upper <= exact * (1 + 1e-6)   # solver tolerance above
+    assert exact * (1 - 1e-4) <= sec.lower <= exact * (1 + 1e-9)
+    assert sec.lower <= sec.upper * (1 + 1e-9)
+    assert sec.details["shallow_sheet_factor"] == pytest.approx(exact, rel=1e-9)
+    p1 = safety_factor(pr, method="p1")
+    assert p1.safety_factor == pytest.approx(exact, rel=1e-6)
+    if kind == "uniform":
+        assert uniform_sheet_factor(ShallowLaw.from_problem(pr), 1.0).factor == pytest.approx(exact)
+
+
+# ---------------------------------------------------------------------------
+# dome: the section factor tends to the shallow one
+# ---------------------------------------------------------------------------
+def test_dome_section_factor_approaches_shallow_factor():
+    """Level ground, frictionless base: shallow factor 4 kappa0 / (rho g H) (cut at the crest) = 1.
+    The section bracket closes on it as h/l -> 0 at a rate about 2 (measured: docs/section_model.md)."""
+    out = {}
+    for aspect in (0.2, 0.1):
+        res = section_factor(dome_problem(aspect), method="bracket", base="frictionless", pattern="crossed")
+        sh = res.details["shallow_sheet_factor"]
+        assert sh == pytest.approx(1.0, rel=1e-6)
+        assert res.lower <= res.upper
+        out[aspect] = (res.lower, res.upper, sh)
+    lo2, up2, sh = out[0.2]
+    lo1, up1, _ = out[0.1]
+    # the section is weaker than the shallow model, and the bracket's distance shrinks
+    assert up2 < sh and up1 < sh
+    worst_fine = sh - lo1               # largest possible section/shallow difference at h/l = 0.1
+    best_coarse = sh - up2              # smallest possible difference at h/l = 0.2
+    rate = math.log(best_coarse / worst_fine) / math.log(2.0)
+    assert rate > 1.4
+    assert worst_fine < 0.02
+
+
+# ---------------------------------------------------------------------------
+# the command line and the report
+# ---------------------------------------------------------------------------
+TOML = """
+[slope]
+angle = 0.0
+[material]
+law = "bingham"
+density = 1000.0
+yield_stress = 9810.0
+[base]
+friction = 0.5
+[domain]
+shape = "interval"
+length = 3.0
+mesh_size = 0.5
+[thickness]
+kind = "uniform"
+value = 1.0
+"""
+
+
+def test_cli_section_report_has_the_shallow_keys(tmp_path):
+    prob = tmp_path / "cut.toml"
+    prob.write_text(TOML)
+    assert main(["report", str(prob), "--out", str(tmp_path / "shallow"), "--method", "sheet"]) == 0
+    rc = main(["report", str(prob), "--model", "section", "--method", "bracket", "--base", "no-slip",
+               "--pattern", "crossed", "--mesh-size", "0.25", "--out", str(tmp_path / "sec")])
+    assert rc == 0
+    a = json.loads((tmp_path / "shallow" / "report.json").read_text())
+    b = json.loads((tmp_path / "sec" / "report.json").read_text())
+    assert set(a) <= set(b)
+    assert b["method"] == "section-bracket"
+    assert b["bounds"]["lower"] < VERTICAL_CUT[0] < VERTICAL_CUT[1] < b["bounds"]["upper"]
+    assert b["safety_factor"] == b["bounds"]["upper"]
+    assert b["status"]["converged"] is True
+    assert b["details"]["shallow_sheet_factor"] == pytest.approx(4.0)
+    assert (tmp_path / "sec" / "section.png").stat().st_size > 1000
+    # default method with --model section is the upper bound
+    assert main(["report", str(prob), "--model", "section", "--mesh-size", "0.5",
+                 "--out", str(tmp_path / "up")]) == 0
+    c = json.loads((tmp_path / "up" / "report.json").read_text())
+    assert c["method"] == "section-upper" and c["bounds"]["lower"] is None
+
+
+def test_cli_section_bad_input(tmp_path, capsys):
+    prob = tmp_path / "cut.toml"
+    prob.write_text(TOML)
+    assert main(["report", str(prob), "--model", "section", "--method", "p1",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--model section" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert main(["report", str(prob), "--method", "upper", "--out", str(tmp_path / "y")]) == 2
+    dp = tmp_path / "dp.toml"
+    dp.write_text(TOML.replace('law = "bingham"', 'law = "drucker-prager"\nfriction_coefficient = 0.3'))
+    assert main(["report", str(dp), "--model", "section", "--out", str(tmp_path / "z")]) == 2
+    assert "not supported" in capsys.readouterr().err
+    rect = tmp_path / "rect.toml"
+    rect.write_text(TOML.replace('shape = "interval"', 'shape = "rectangle"\nwidth = 2.0'))
+    assert main(["report", str(rect), "--model", "section", "--out", str(tmp_path / "w")]) == 2
+
+
+def test_walls_hold_the_sheet():
+    """A wall at the toe of a uniform sheet on a frictionless slope: the sheet cannot slide away;
+    both bounds stay finite and ordered, and a wall only raises the factor."""
+    free = make_problem(angle=20.0, yield_stress=5000.0, basal=0.0, length=3.0, mesh_size=0.25)
+    from onset import Wall
+    held = make_problem(angle=20.0, yield_stress=5000.0, basal=0.0, length=3.0, mesh_size=0.25,
+                        walls=(Wall((3.0, 0.0), (3.0, 0.0)),))
+    a = section_factor(free, method="upper", base="frictionless", pattern="crossed", shallow=False)
+    b = section_factor(held, method="bracket", base="frictionless", pattern="crossed", shallow=False)
+    assert a.upper == pytest.approx(0.0, abs=1e-9)
+    assert 0 < b.lower <= b.upper < math.inf
+    sol = solve_section(held, method="upper", base="frictionless", pattern="crossed")
+    assert np.any(sol.boundary.wall)
+
+
+def test_interior_wall_section_is_stronger_than_the_shallow_cut_at_the_wall():
+    """The shallow model lets the sheet part from a wall at the cost 2 kbar of an interior cut; in
+    the section a neck needs a V of width 2 h, which does not fit against the wall, so the rigorous
+    section lower bound lies above the shallow factor (by the shift of the cut, O(h / block))."""
+    from onset import Wall
+    pr = make_problem(angle=20.0, yield_stress=5000.0, basal=0.2, length=6.0, mesh_size=0.25,
+                      walls=(Wall((3.0, 0.0), (3.0, 0.0)),))
+    r = section_factor(pr, method="bracket", base="friction", pattern="crossed")
+    assert int(r.mechanism.boundary.wall.sum()) == 4           # the wall's 4 edges are found
+    assert r.details["shallow_sheet_factor"] * 1.05 < r.lower <= r.upper
