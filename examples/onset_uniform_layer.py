@@ -1,0 +1,183 @@
+"""Example 1 of the paper: onset of a Bingham layer of uniform thickness (MODEL.md section 8).
+
+The safety factor of a uniform 1 m layer (10 m x 5 m, free on every side) as a map over the slope angle and
+the yield stress, for two basal frictions: the certified bracket lower <= lambda_c <= upper (equilibrium
+elements and P1 velocities on the same mesh), the line lambda = 1 of each bound, and the closed forms of a
+sheet (MODEL.md section 4: sliding mu_f / tan(theta), edge collapse 4 kappa0 / (rho g h cos(theta))).
+Where mu_f / tan(theta) <= sqrt(3) kbar / pbar the whole layer slides at exactly lambda = mu_f / tan(theta)
+(docs/onset.md), so there the lambda = 1 line is tan(theta) = mu_f. Then the onset mechanisms on either side
+of the line (edge/corner collapse, sliding, mixed), with the DVDS factor beside the finite elements.
+
+    python examples/onset_uniform_layer.py [--quick] [--out out/onset_uniform_layer]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+import onset
+from onset import Base, Domain, Material, Problem, Slope, Thickness, ShallowLaw
+
+
+def layer(angle_deg: float, yield_stress: float, basal: float, mesh_size: float) -> Problem:
+    """The uniform layer of example 1 (SI units; angle in degrees here, radians inside)."""
+    return Problem(slope=Slope(math.radians(angle_deg)),
+                   material=Material("bingham", 1000.0, yield_stress, 0.0, 10.0),
+                   base=Base(basal),
+                   domain=Domain("rectangle", mesh_size, length=10.0, width=5.0),
+                   thickness=Thickness("uniform", value=1.0))
+
+
+def onset_map(angles, yields, basal, mesh_size, progress=None):
+    """lower and upper bounds of lambda_c on the (angle, yield stress) grid."""
+    lo = np.zeros((len(yields), len(angles)))
+    up = np.zeros_like(lo)
+    for i, k0 in enumerate(yields):
+        for j, a in enumerate(angles):
+            r = onset.safety_factor(layer(a, k0, basal, mesh_size), "bracket")
+            lo[i, j], up[i, j] = r.lower, r.upper
+            if progress:
+                progress.update(1)
+    return lo, up
+
+
+def closed_forms(angle_deg, yield_stress, basal):
+    """(sliding, 1D edge collapse, sqrt(3)-lower bound of the edge) for h = 1 m."""
+    lw = ShallowLaw.from_problem(layer(angle_deg, yield_stress, basal, 1.0))
+    k, p = lw.shallow_yield_limit(1.0), lw.depth_integrated_pressure(1.0)
+    return lw.sliding_factor(), lw.edge_collapse_factor(1.0), math.sqrt(3) * k / p
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="coarse grid and mesh (for tests)")
+    ap.add_argument("--out", default="out/onset_uniform_layer")
+    ap.add_argument("--no-dvds", action="store_true", help="skip the DVDS comparison")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    n = 5 if args.quick else 11
+    mesh_size = 1.0 if args.quick else 0.5
+    angles = np.linspace(5.0, 40.0, n)
+    yields = np.linspace(500.0, 5000.0, n)
+    frictions = (0.3, 0.6)
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    maps = {}
+    with tqdm(total=len(frictions) * n * n, desc="onset map (bracket solves)") as bar:
+        for mu_f in frictions:
+            maps[mu_f] = onset_map(angles, yields, mu_f, mesh_size, bar)
+
+    # mechanisms on either side of lambda = 1, DVDS beside the finite elements
+    cases = {"corner/edge collapse": (30.0, 1000.0, 0.6), "sliding": (30.0, 5000.0, 0.3),
+             "mixed": (25.0, 1500.0, 0.45)}
+    mechanisms = {}
+    for name, (a, k0, mu_f) in cases.items():
+        p = layer(a, k0, mu_f, mesh_size / 2)
+        fe = onset.safety_factor(p, "bracket")
+        row = {"angle_deg": a, "yield_stress": k0, "basal_friction": mu_f, "lower": fe.lower,
+               "upper_p1": fe.upper}
+        if not args.no_dvds:
+            try:
+                dv = onset.safety_factor(p, "dvds")
+                row["dvds"] = dv.safety_factor
+            except Exception as exc:  # reported, not hidden
+                row["dvds_error"] = f"{type(exc).__name__}: {exc}"
+        mechanisms[name] = (row, fe)
+
+    _plot_maps(out / "onset_map.png", angles, yields, maps)
+    _plot_mechanisms(out / "mechanisms.png", mechanisms)
+    summary = {
+        "grid": {"angles_deg": angles.tolist(), "yield_stress_Pa": yields.tolist(), "mesh_size_m": mesh_size},
+        "maps": {str(k): {"lower": v[0].tolist(), "upper": v[1].tolist()} for k, v in maps.items()},
+        "mechanisms": {k: v[0] for k, v in mechanisms.items()},
+        "max_relative_gap": float(max(np.max((u - lo) / u) for lo, u in maps.values())),
+        "seconds": time.perf_counter() - t0,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    lines = ["# Example 1: onset of a uniform Bingham layer", "",
+             "Layer 10 m x 5 m x 1 m, rho = 1000 kg/m3, free on every side; bracket lower <= lambda_c <= upper",
+             f"on a {mesh_size} m mesh. Largest relative gap on the maps: {summary['max_relative_gap']:.3f}.", "",
+             "![onset map](onset_map.png)", "", "| mechanism | angle | kappa0 (Pa) | mu_f | lower | upper (P1) | DVDS |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, (row, _) in mechanisms.items():
+        dv = row.get("dvds")
+        lines.append(f"| {name} | {row['angle_deg']:g} | {row['yield_stress']:g} | {row['basal_friction']:g} | "
+                     f"{row['lower']:.4f} | {row['upper_p1']:.4f} | "
+                     f"{'-' if dv is None else f'{dv:.4f}'} |")
+    lines += ["", "![mechanisms](mechanisms.png)", ""]
+    (out / "summary.md").write_text("\n".join(lines))
+    for name, (row, _) in mechanisms.items():
+        print(f"{name:22s} lower {row['lower']:.4f}  upper {row['upper_p1']:.4f}  dvds {row.get('dvds', '-')}")
+    print(f"largest relative gap on the maps: {summary['max_relative_gap']:.3f}; figures in {out}")
+    return summary
+
+
+def _plot_maps(path, angles, yields, maps):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, len(maps), figsize=(6.5 * len(maps), 5), squeeze=False)
+    A, Y = np.meshgrid(angles, yields)
+    th = np.radians(np.linspace(angles[0], angles[-1], 200))
+    for ax, (mu_f, (lo, up)) in zip(axs[0], maps.items()):
+        c = ax.contourf(A, Y, np.minimum(up, 3.0), levels=20, cmap="RdYlGn")
+        fig.colorbar(c, ax=ax, label="safety factor (upper bound, capped at 3)")
+        ax.contour(A, Y, up, levels=[1.0], colors="black", linewidths=2)
+        ax.contour(A, Y, lo, levels=[1.0], colors="black", linewidths=1, linestyles="--")
+        ax.axvline(math.degrees(math.atan(mu_f)), color="tab:blue", lw=1.5, ls=":",
+                   label=f"sliding: tan(theta) = mu_f = {mu_f}")
+        k_edge = 1000.0 * 9.81 * np.cos(th) / 4.0  # 4 kappa0 / (rho g h cos) = 1
+        ax.plot(np.degrees(th), k_edge, color="tab:purple", lw=1.5, ls=":", label="1D edge collapse = 1")
+        ax.plot([], [], color="black", lw=2, label="lambda = 1 (upper bound)")
+        ax.plot([], [], color="black", lw=1, ls="--", label="lambda = 1 (lower bound)")
+        ax.set_ylim(yields[0], yields[-1])
+        ax.set_xlabel("slope angle theta (degrees)")
+        ax.set_ylabel("yield stress kappa0 (Pa)")
+        ax.set_title(f"safety factor of a uniform 1 m layer, mu_f = {mu_f}")
+        ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_mechanisms(path, mechanisms):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    fig, axs = plt.subplots(1, len(mechanisms), figsize=(6 * len(mechanisms), 3.8), squeeze=False)
+    for ax, (name, (row, fe)) in zip(axs[0], mechanisms.items()):
+        disc, mech = fe.discretisation, fe.mechanism
+        if mech is None:
+            continue
+        mesh = disc.mesh
+        v = mech.nodal_velocity(mesh)
+        sp = np.linalg.norm(v, axis=1)
+        v, sp = v / sp.max(), sp / sp.max()
+        tri = Triangulation(mesh.p[0], mesh.p[1], mesh.t.T)
+        c = ax.tripcolor(tri, sp, shading="gouraud", cmap="viridis")
+        fig.colorbar(c, ax=ax, label="|v| / max|v|")
+        step = max(1, mesh.p.shape[1] // 300)
+        ax.quiver(mesh.p[0, ::step], mesh.p[1, ::step], v[::step, 0], v[::step, 1], color="white", width=0.003)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x1, downslope (m)  →")
+        ax.set_ylabel("x2, across (m)")
+        ax.set_title(f"{name}: theta {row['angle_deg']:g}°, kappa0 {row['yield_stress']:g} Pa, mu_f "
+                     f"{row['basal_friction']:g}\n{row['lower']:.3f} <= lambda <= {row['upper_p1']:.3f}",
+                     fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
