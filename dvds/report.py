@@ -1,0 +1,235 @@
+"""DVDS as a safety-factor method: ``safety_factor(problem, "dvds")`` and its picture.
+
+``dvds_safety_factor`` searches the default split families (or the given ones),
+keeps the lowest factor (an upper bound of lambda_c), and returns an
+``onset.safety.SafetyFactor`` whose ``details`` hold the best split (pieces as
+coordinate rings, rigid motions a + w e3 x (x - x0) / ell of each piece), the
+evaluations made, the time, the evaluations per second, the result of every
+family and, for comparison, the P1 finite-element factor on the same mesh.
+``plot_split`` draws the best split over the thickness map with the rigid
+velocities of the pieces.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from onset.kinematic import OnsetMechanism, SolverError
+from onset.problem import ProblemError
+from onset.safety import SafetyFactor, discretise
+
+from .geometry import Family, parse_family
+from .search import available_cores, search_families
+
+DEFAULT_FAMILIES_2D = ("line", "lines-2", "star-2", "voronoi-3")
+DEFAULT_FAMILIES_1D = ("points-2",)
+
+
+def dvds_safety_factor(problem, mesh=None, thickness=None, discretisation=None, families=None,
+                       n_starts: int = 48, n_polish: int = 2, polish_iterations: int = 120,
+                       seed: int = 0, workers: int | None = None, progress: bool = True,
+                       translation_only: bool = False, compare_p1: bool = True,
+                       friction_cells: int | None = 12) -> SafetyFactor:
+    """The DVDS upper bound of lambda_c (MODEL.md section 7) as a SafetyFactor.
+
+    friction_cells: during the search the friction rows are collapsed onto a coarse
+    grid (``dvds.quadrature.FrictionGrid``, a looser rigorous bound and a smaller
+    SOCP); the best split is re-evaluated with one row per mesh vertex. None: always
+    one row per mesh vertex.
+    """
+    t0 = time.perf_counter()
+    disc = discretisation or discretise(problem, mesh, thickness)
+    dim = disc.mesh.p.shape[0]
+    fams = families or (DEFAULT_FAMILIES_1D if dim == 1 else DEFAULT_FAMILIES_2D)
+    try:
+        fams = [f if isinstance(f, Family) else parse_family(f) for f in fams]
+    except ValueError as exc:
+        raise ProblemError(f"dvds families: {exc}") from None
+    for f in fams:
+        if (f.name == "points") != (dim == 1):
+            raise ProblemError(f"dvds families: {f.label()!r} does not split a "
+                               f"{'interval' if dim == 1 else 'plan-view domain'} "
+                               f"(use {'points-N' if dim == 1 else 'line, lines-N, spline-K, star-M, voronoi-N'})")
+    workers = available_cores() if workers is None else workers
+    if dim == 1:  # evaluations cost about a millisecond: polish to round-off
+        n_polish, polish_iterations = max(n_polish, 4), max(polish_iterations, 600)
+    best, results = search_families(disc, fams, n_starts=n_starts, n_polish=n_polish,
+                                    polish_iterations=polish_iterations, seed=seed, workers=workers,
+                                    progress=progress, translation_only=translation_only,
+                                    friction_cells=friction_cells)
+    ev = best.best
+    search_seconds = sum(r.seconds for r in results)
+    n_eval = sum(r.evaluations for r in results)
+    details = {
+        "family": best.family.label(),
+        "params": ev.params.tolist(),
+        "translation_only": bool(translation_only or dim == 1),
+        "evaluations": n_eval,
+        "failed_evaluations": sum(r.failures for r in results),
+        "search_seconds": search_seconds,
+        "evaluations_per_second": n_eval / search_seconds if search_seconds > 0 else None,
+        "workers": workers,
+        "seed": seed,
+        "friction_cells": friction_cells,
+        "families": [{"family": r.family.label(), "factor": r.factor, "evaluations": r.evaluations,
+                      "seconds": r.seconds, "params": r.best.params.tolist()} for r in results],
+        "friction_dissipation": ev.result.friction_dissipation,
+        "jump_dissipation": ev.result.jump_dissipation,
+    }
+    if ev.motion is not None:
+        details["pieces"] = _pieces_json(ev, dim)
+        details["ell"] = ev.motion.ell
+    mech = _mechanism(disc, ev) if ev.motion is not None else None
+    if compare_p1 and math.isfinite(best.factor):
+        from onset.safety import safety_factor
+        try:
+            t1 = time.perf_counter()
+            p1 = safety_factor(problem, "p1", discretisation=disc)
+            details["p1_factor"] = p1.safety_factor
+            details["p1_seconds"] = time.perf_counter() - t1
+            details["dvds_over_p1"] = best.factor / p1.safety_factor if p1.safety_factor > 0 else None
+        except SolverError as exc:
+            details["p1_factor"] = None
+            details["p1_error"] = str(exc)
+    f = best.factor
+    no_load = not math.isfinite(f)
+    nz = 0 if ev.motion is None else len(ev.motion.z)
+    return SafetyFactor(safety_factor=f, method="dvds", status=ev.result.status,
+                        n_cells=int(disc.mesh.t.shape[1]), n_dofs=nz,
+                        solve_seconds=time.perf_counter() - t0, upper=None if no_load else f,
+                        lower=None, no_load=no_load, mechanism=mech, discretisation=disc,
+                        details=details)
+
+
+def _pieces_json(ev, dim):
+    out = []
+    m = ev.motion
+    for k, q in enumerate(ev.pieces):
+        zk = m.z[k * m.dofs:(k + 1) * m.dofs]
+        item = {"centroid": m.centroids[k].tolist(), "motion": zk.tolist()}
+        if dim == 1:
+            item["interval"] = list(q)
+        else:
+            import shapely
+            item["rings"] = [np.asarray(r.coords).tolist()
+                             for g in shapely.get_parts(q) for r in [g.exterior, *g.interiors]]
+            item["area"] = float(q.area)
+        out.append(item)
+    return out
+
+
+def _node_piece(disc, ev) -> np.ndarray:
+    P = disc.mesh.p.T
+    owner = np.full(len(P), -1)
+    if P.shape[1] == 1:
+        for k, (a, b) in enumerate(ev.pieces):
+            owner[(owner < 0) & (P[:, 0] >= a - 1e-12) & (P[:, 0] <= b + 1e-12)] = k
+        return owner
+    import shapely
+    for k, q in enumerate(ev.pieces):
+        hit = shapely.intersects_xy(q.buffer(1e-9 * ev.motion.ell), P[:, 0], P[:, 1])
+        owner[(owner < 0) & hit] = k
+    return owner
+
+
+def _mechanism(disc, ev) -> OnsetMechanism:
+    """Nodal velocities of the rigid pieces (for the generic mechanism picture) and the
+    basal friction dissipation per cell (vertex rule, W per unit load power)."""
+    owner = _node_piece(disc, ev)
+    P = disc.mesh.p.T
+    dim = P.shape[1]
+    v = np.zeros((len(P), dim))
+    for k in range(len(ev.pieces)):
+        sel = owner == k
+        if np.any(sel):
+            v[sel] = ev.motion.velocity(k, P[sel])
+    speed = np.linalg.norm(v, axis=1)
+    fr = np.sum(disc.layer.F * speed[disc.mesh.t.T], axis=1)
+    m = disc.mesh.t.shape[1]
+    return OnsetMechanism(velocity=v, discontinuous=False, dissipation=fr,
+                          jump_dissipation=np.zeros(0), strain_rate=np.zeros((m, 3 if dim == 2 else 1)))
+
+
+def plot_split(result: SafetyFactor, problem, path) -> None:
+    """The best split over the thickness map, with the rigid velocity field of each piece."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    disc = result.discretisation
+    det = result.details
+    mesh, layer = disc.mesh, disc.layer
+    title = (f"DVDS ({det.get('family')}): factor {result.safety_factor:.4g}"
+             if math.isfinite(result.safety_factor) else "DVDS: no load")
+    if "p1_factor" in det and det["p1_factor"] is not None:
+        title += f"   (P1 FE: {det['p1_factor']:.4g})"
+    pieces = det.get("pieces", [])
+    if mesh.p.shape[0] == 1:
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        x = mesh.p[0]
+        o = np.argsort(x)
+        ax.fill_between(x[o], 0, layer.h_nodes[o], color="tan", alpha=0.6, label="thickness h (m)")
+        ax2 = ax.twinx()
+        for k, pc in enumerate(pieces):
+            a, b = pc["interval"]
+            ax2.plot([a, b], [pc["motion"][0]] * 2, lw=3, label=f"piece {k}: v = {pc['motion'][0]:.3g}")
+        ax2.set_ylabel("rigid velocity (L = 1)")
+        ax2.legend(loc="upper right", fontsize=8)
+        ax.set_xlabel("x1, downslope (m)  →")
+        ax.set_ylabel("h (m)")
+        ax.set_title(title)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return
+    tri = Triangulation(mesh.p[0], mesh.p[1], mesh.t.T)
+    fig, ax = plt.subplots(figsize=(9, 6))
+    c0 = ax.tripcolor(tri, facecolors=layer.h_mean, cmap="YlOrBr")
+    fig.colorbar(c0, ax=ax, label="thickness h (m)")
+    ell = det.get("ell", 1.0)
+    x0, y0 = mesh.p.min(axis=1)
+    x1, y1 = mesh.p.max(axis=1)
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 24), np.linspace(y0, y1, 16))
+    G = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    import shapely
+    from shapely.geometry import Polygon
+    colors = plt.cm.tab10.colors
+    fields = []
+    for k, pc in enumerate(pieces):
+        rings = [np.asarray(r) for r in pc["rings"]]
+        inside = np.zeros(len(G), dtype=bool)
+        for r in rings:  # exterior rings and holes: even-odd rule
+            ax.plot(r[:, 0], r[:, 1], color=colors[k % 10], lw=2)
+            inside ^= shapely.contains_xy(Polygon(r), G[:, 0], G[:, 1])
+        zk = np.asarray(pc["motion"])
+        c = np.asarray(pc["centroid"])
+        w = zk[2] if len(zk) == 3 else 0.0
+        d = (G[inside] - c) / ell
+        v = np.stack([zk[0] - w * d[:, 1], zk[1] + w * d[:, 0]], axis=1)
+        fields.append((k, G[inside], v))
+    vmax = max([float(np.abs(v).max()) for _, _, v in fields if len(v)] + [0.0])
+    if vmax > 0:
+        scale = vmax / (0.08 * math.hypot(x1 - x0, y1 - y0))
+        for k, pts, v in fields:
+            moving = np.linalg.norm(v, axis=1) > 1e-6 * vmax
+            if np.any(moving):
+                ax.quiver(pts[moving, 0], pts[moving, 1], v[moving, 0], v[moving, 1], color=colors[k % 10],
+                          angles="xy", scale_units="xy", scale=scale, width=0.003, label=f"piece {k}")
+        ax.legend(loc="upper right", fontsize=8)
+    for wl in problem.walls:
+        ax.plot([wl.start[0], wl.end[0]], [wl.start[1], wl.end[1]], color="black", lw=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x1, downslope (m)  →")
+    ax.set_ylabel("x2, across (m)")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def report_figures(result: SafetyFactor, problem) -> dict:
+    """Extra figures of a DVDS report for ``onset.report.write_report``."""
+    return {"dvds_split.png": lambda path: plot_split(result, problem, path)}
