@@ -1,0 +1,109 @@
+"""Examples 3-5 (dome to arrest, barriers, reservoir): their quick versions, and the physics
+each one claims."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+sys.path.insert(0, str(EXAMPLES))
+
+import barriers  # noqa: E402
+import dome_spreading  # noqa: E402
+import reservoir  # noqa: E402
+
+from dynamics.wall_force import wall_forces  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def dome(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dome")
+    return out, dome_spreading.run(quick=True, out=out, progress=False)
+
+
+@pytest.fixture(scope="module")
+def barrier_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("barriers")
+    return out, barriers.run(quick=True, out=out, progress=False)
+
+
+@pytest.fixture(scope="module")
+def reservoir_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reservoir")
+    return out, reservoir.run(quick=True, out=out, yield_stresses=(200.0, 1000.0), progress=False)
+
+
+def _mass_ok(summary_or_row):
+    r = summary_or_row
+    assert abs(r["mass_balance_error"]) <= 1e-10 * r["mass_initial"]
+
+
+def test_dome_flows_then_arrests_with_factor_at_least_one(dome):
+    out, res = dome
+    assert res["initial_safety_factor"] < 1.0          # released with lambda < 1: it flows
+    assert res["arrest_time"] is not None and res["arrest_time"] > 0
+    assert res["final_safety_factor"] >= 1.0           # arrest => lambda >= 1 (exact blocking)
+    assert res["runout"] > res["initial_front"] + 1.0  # it spread downslope
+    run = res["run"]
+    assert np.all(np.diff(run.front) >= 0) and run.front[-1] == pytest.approx(res["runout"])
+    _mass_ok(res)
+    for f in ("snapshots.png", "front.png", "final_shape.png", "summary.md", "summary.json"):
+        assert (out / f).stat().st_size > 0
+    assert f"{res['final_safety_factor']:.4f}" in (out / "summary.md").read_text()
+
+
+def test_barrier_shortens_runout_and_holds_mass(barrier_runs):
+    _, res = barrier_runs
+    free, wall, gap = res["rows"]
+    assert wall["runout"] < gap["runout"] < free["runout"]
+    assert wall["mass_behind_wall"] > gap["mass_behind_wall"] > free["mass_behind_wall"]
+    assert wall["held_by_barrier_kg"] > 0.01 * wall["mass_initial"]
+    for r in res["rows"]:
+        assert r["initial_safety_factor"] < 1.0 and r["final_safety_factor"] >= 1.0
+        _mass_ok(r)
+
+
+def test_wall_force_is_the_momentum_balance_of_an_admissible_rest_state(barrier_runs):
+    """Nodal wall force = weight along the slope - basal friction (the momentum balance of the
+    layer at rest), from a stress field and basal shear that satisfy the yield and friction limits;
+    it pushes the wall downslope, by less than the weight along the slope of the mass behind it."""
+    _, res = barrier_runs
+    fr = res["runs"][1]
+    wf = wall_forces(fr.setup, fr.result.state)
+    F = wf.nodal.sum(axis=0)
+    # exact at v = 0; the rest solve leaves residuals of its tolerance (1e-7) on the free nodes
+    assert F[0] == pytest.approx(wf.driving[0] - wf.basal[0], abs=1e-6 * wf.driving[0])
+    assert F[1] == pytest.approx(-wf.basal[1], abs=1e-6 * wf.driving[0])
+    assert wf.yield_ratio <= 1.0 + 1e-9 and wf.friction_ratio <= 1.0 + 1e-9
+    row = res["rows"][1]
+    g_sin = fr.setup.law.gravity * math.sin(fr.setup.law.angle)
+    assert 0.0 < F[0] < g_sin * row["mass_behind_wall"]
+    assert abs(F[1]) < 0.05 * F[0]                      # the dome is symmetric across the path
+    assert wf.max_speed <= 1e-6
+
+
+def test_wall_force_nodal_and_facet_traction_agree_on_the_default_mesh():
+    """The two estimates differ by the load of the cells touching the wall at a vertex: on the
+    default mesh (0.25 m) they agree to a few per cent (measured 2 %: docs/notes/issue-7-dynamics.md;
+    on the quick 0.5 m mesh they differ by 40 %, which is why this runs the default mesh, ~7 s)."""
+    from flow_common import run_flow
+    name, walls = barriers.cases()[1]
+    fr = run_flow(barriers.build_problem(walls, quick=False), name, progress=False)
+    wf = wall_forces(fr.setup, fr.result.state)
+    assert wf.traction.sum(axis=0)[0] == pytest.approx(wf.nodal.sum(axis=0)[0], rel=0.05)
+
+
+def test_reservoir_keeps_more_fluid_as_the_yield_stress_grows(reservoir_runs):
+    _, res = reservoir_runs
+    low, high = res["rows"]
+    assert high["fraction_in_reservoir"] > low["fraction_in_reservoir"] + 0.05
+    assert high["runout"] <= low["runout"]
+    for r in res["rows"]:
+        assert r["initial_safety_factor"] < 1.0           # the open gate releases it
+        assert r["arrest_time"] is not None and r["final_safety_factor"] >= 1.0
+        assert 0.0 < r["fraction_in_reservoir"] < 1.0
+        _mass_ok(r)
