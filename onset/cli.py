@@ -15,7 +15,7 @@ from .kinematic import SolverError
 from .problem import ProblemError
 
 # Modules that add sub-commands: each has add_parser(subparsers) setting func=run(args) -> int.
-SUBCOMMANDS: tuple[str, ...] = ()
+SUBCOMMANDS: tuple[str, ...] = ("dynamics.cli", "dvds.cli")
 
 
 def _report(args) -> int:
@@ -25,8 +25,27 @@ def _report(args) -> int:
 
     problem = load_problem(args.problem)
     out = Path(args.out) if args.out else Path("out") / Path(args.problem).stem
-    result = safety_factor(problem, method=args.method)
-    write_report(result, problem, out)
+    if getattr(args, "model", "shallow") == "section":
+        from .section import section_report
+        return section_report(problem, out, args)
+    from .safety import METHODS
+    method = args.method or "p1"
+    if method not in METHODS:
+        raise ProblemError(f"--method {method!r}: not a shallow-model method {METHODS} "
+                           "(upper is a method of --model section)")
+    refine = getattr(args, "refine", None)
+    bound_kw = {} if method in ("sheet", "dvds") else dict(
+        refine=refine, target_gap=args.target_gap, max_cells=args.max_cells, upper_method=args.upper_method,
+        static_degree=args.static_degree)
+    result = safety_factor(problem, method=method, **bound_kw)
+    figures = None
+    if method == "dvds":  # the best split over the thickness map
+        from dvds.report import report_figures
+        figures = report_figures(result, problem)
+    if method in ("static", "bracket") or (refine and bound_kw):  # static field, refinement history
+        from .adaptive import report_figures as bound_figures
+        figures = bound_figures(result, problem)
+    write_report(result, problem, out, figures=figures)
     for line in summary_lines(result):
         print(line)
     print(f"report        : {out}/report.md")
@@ -41,7 +60,19 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="safety factor of a layer at rest, with a report")
     rp.add_argument("problem", help="problem file (TOML)")
     rp.add_argument("--out", help="output folder (default out/<problem name>)")
-    rp.add_argument("--method", default="p1", choices=METHODS, help="discretisation (default p1)")
+    from .section import SECTION_METHODS, add_section_arguments
+    rp.add_argument("--method", default=None, choices=tuple(METHODS) + SECTION_METHODS,
+                    help="discretisation (default p1; with --model section: upper (default), static, bracket)")
+    add_section_arguments(rp)
+    rp.add_argument("--refine", default=None, choices=("adaptive", "uniform"),
+                    help="refine until the bracket's relative gap <= --target-gap (static + upper bound)")
+    rp.add_argument("--target-gap", type=float, default=0.02, help="relative gap to reach (default 0.02)")
+    rp.add_argument("--max-cells", type=int, default=20000, help="cell budget of --refine (default 20000)")
+    rp.add_argument("--static-degree", type=int, default=None, choices=(1, 2),
+                    help="stress per cell of the static bound: 1 linear (fast), 2 quadratic (second order); "
+                         "default 2 with --refine, else 1")
+    rp.add_argument("--upper-method", default="p1", choices=("p1", "p1-discontinuous"),
+                    help="upper bound of --method bracket (default p1)")
     rp.set_defaults(func=_report)
     for name in SUBCOMMANDS:
         importlib.import_module(name).add_parser(sub)

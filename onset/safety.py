@@ -3,6 +3,10 @@
     safety_factor(problem, method="p1")                    continuous P1 upper bound
     safety_factor(problem, method="p1-discontinuous")      discontinuous P1 upper bound
     safety_factor(problem, method="sheet")                 exact 1D interval formula (intervals only)
+    safety_factor(problem, method="dvds")                  rigid pieces on a searched split (package dvds;
+                                                           solver_options = dvds_safety_factor keywords)
+    safety_factor(problem, method="static")                certified lower bound (onset.static)
+    safety_factor(problem, method="bracket", refine=...)   lower <= lambda_c <= upper (onset.adaptive)
 
 Each returns a ``SafetyFactor`` with the factor, flows (factor < 1), the solver
 status, the mesh sizes, the bounds and the onset mechanism. An unconverged
@@ -25,7 +29,9 @@ from .problem import Problem, ProblemError
 from .thickness import ThicknessFunction, thickness_from_spec
 
 KINEMATIC_METHODS = ("p1", "p1-discontinuous")
-METHODS = KINEMATIC_METHODS + ("sheet",)
+METHODS = KINEMATIC_METHODS + ("sheet", "dvds")
+BOUND_METHODS = ("static", "bracket")  # certified lower bound, and lower + upper (onset.static, onset.adaptive)
+METHODS = METHODS + BOUND_METHODS
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,7 @@ class SafetyFactor:
     mechanism: OnsetMechanism | None = None
     discretisation: Discretisation | None = None
     details: dict = field(default_factory=dict)
+    stress: object = None  # StressField of the static lower bound (onset.static), else None
 
     @property
     def flows(self) -> bool:
@@ -78,13 +85,32 @@ class SafetyFactor:
 
 def safety_factor(problem: Problem, method: str = "p1", mesh: Mesh | None = None,
                   thickness=None, solver_options: dict | None = None,
-                  discretisation: Discretisation | None = None) -> SafetyFactor:
-    """Safety factor lambda_c of the layer at rest (MODEL.md section 3)."""
+                  discretisation: Discretisation | None = None, refine: str | None = None,
+                  target_gap: float = 0.02, max_cells: int = 20000,
+                  upper_method: str = "p1", static_degree: int | None = None) -> SafetyFactor:
+    """Safety factor lambda_c of the layer at rest (MODEL.md section 3).
+
+    method "static": certified lower bound; "bracket": lower and upper (``upper_method``
+    "p1" or "p1-discontinuous") on the same mesh, factor = upper. ``refine="adaptive"``
+    (or "uniform") refines until the relative gap <= ``target_gap`` or ``max_cells``
+    (onset.adaptive); with a kinematic method it brackets with that method as the upper bound.
+    ``static_degree`` 1 (linear stress per cell) or 2 (quadratic, second order; onset.static);
+    default 2 with ``refine`` (small meshes), 1 otherwise (fast on large meshes)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r} (expected one of {METHODS})")
     t0 = time.perf_counter()
     if method == "sheet":
         return _sheet(problem, thickness, t0)
+    if method == "dvds":  # rigid pieces on a searched split (package dvds, imported only here)
+        from dvds.report import dvds_safety_factor
+        return dvds_safety_factor(problem, mesh=mesh, thickness=thickness, discretisation=discretisation,
+                                  **(solver_options or {}))
+    if method in BOUND_METHODS or refine is not None:  # certified brackets (onset.adaptive)
+        from .adaptive import bracket_safety_factor
+        return bracket_safety_factor(problem, method, mesh=mesh, thickness=thickness,
+                                     discretisation=discretisation, refine=refine, target_gap=target_gap,
+                                     max_cells=max_cells, upper_method=upper_method,
+                                     solver_options=solver_options, static_degree=static_degree)
     disc = discretisation or discretise(problem, mesh, thickness)
     if method == "p1":
         ops = p1_operators(disc.mesh, disc.layer, problem.walls)

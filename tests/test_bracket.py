@@ -1,0 +1,146 @@
+"""Brackets lower <= lambda_c <= upper: the gap split over the cells, adaptive against uniform
+refinement (a corner and a thin edge), the report."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_problem
+from onset import Thickness, Wall, safety_factor
+from onset.adaptive import (bracket_factor, doerfler_marking, gap_indicator, refine_cells,
+                            relative_gap)
+from onset.kinematic import p1_operators, solve_kinematic
+from onset.mesh import structured_interval, wall_facets, _wall_resolved
+from onset.problem import ProblemError
+from onset.safety import discretise
+from onset.static import solve_static
+from onset.thickness import MeshThickness
+
+CORNER = dict(shape="rectangle", mesh_size=1.0)  # uniform Bingham layer 10 m x 5 m, edge collapse dominant
+THIN_EDGE = dict(shape="rectangle", mesh_size=1.0, yield_stress=1000.0, basal=0.6,
+                 thickness=Thickness("dome", center=(5.0, 2.5), radius=4.0, height=1.0))
+
+
+def test_bracket_fields():
+    p = make_problem(**THIN_EDGE)
+    r = safety_factor(p, "bracket")
+    assert r.method == "bracket" and r.lower <= r.upper and r.safety_factor == r.upper
+    assert r.details["relative_gap"] == pytest.approx((r.upper - r.lower) / r.upper, rel=1e-12)
+    assert r.stress is not None and r.mechanism is not None
+    assert r.stress.membrane.shape == (r.n_cells, 3, 3)
+    assert r.stress.basal_shear.shape == (r.n_cells, 2)
+    assert np.all(r.stress.slack >= -1e-9) and np.all(r.stress.slack <= 1 + 1e-12)
+    d = safety_factor(p, "bracket", upper_method="p1-discontinuous", discretisation=r.discretisation)
+    assert d.lower == pytest.approx(r.lower, rel=1e-7) and d.lower <= d.upper
+
+
+@pytest.mark.parametrize("case, degree", [("1d", 1), ("2d", 1), ("1d", 2), ("2d", 2)])
+def test_gap_indicator_adds_up_to_the_gap(case, degree):
+    """sum_T eta_T = j(v) - lambda_s L(v) = upper - lower (the facet terms of int S : d(v) cancel by the
+    traction conditions; the identity fails if the static field or the indicator is wrong)."""
+    if case == "1d":
+        p = make_problem(mu=0.2, basal=0.6, yield_stress=1000.0, walls=[Wall((8.0, 0.0), (8.0, 0.0))],
+                         thickness=Thickness("dome", center=(5.0, 0.0), radius=5.0, height=1.0))
+        disc = discretise(p, mesh=structured_interval(10.0, 30))
+    else:
+        p = make_problem(**THIN_EDGE, walls=[Wall((7.0, 1.0), (7.0, 4.0))])
+        disc = discretise(p)
+    st = solve_static(disc.mesh, disc.thickness, disc.law, p.walls, degree=degree)
+    kin = solve_kinematic(p1_operators(disc.mesh, disc.layer, p.walls))
+    eta = gap_indicator(disc, st, kin)
+    assert kin.factor - st.factor > 1e-3
+    assert eta.sum() == pytest.approx(kin.factor - st.factor, rel=1e-5, abs=1e-7)
+
+
+def test_refinement_keeps_walls_and_works_on_intervals():
+    p = make_problem("polygon", mesh_size=1.5, vertices=((0, 0), (6, 0), (6, 4), (0, 4)),
+                     walls=[Wall((4.0, 1.0), (4.0, 3.0))])
+    mesh = discretise(p).mesh
+    fine = refine_cells(mesh, np.arange(0, mesh.t.shape[1], 3))
+    assert fine.t.shape[1] > mesh.t.shape[1]
+    assert _wall_resolved(fine, p.walls[0]) and wall_facets(fine, p.walls).sum() > wall_facets(mesh, p.walls).sum()
+    line = structured_interval(10.0, 5)
+    fl = refine_cells(line, np.array([4]))
+    assert fl.t.shape[1] == 6 and np.isclose(np.sort(fl.p[0])[-2], 9.0)
+    assert list(doerfler_marking(np.array([0.0, 5.0, 1.0, 4.0]), bulk=0.5)) == [1]
+    assert list(doerfler_marking(np.array([0.0, 5.0, 1.0, 4.0]), bulk=0.6)) == [1, 3]
+
+
+def _cells_to_reach(problem, refine, target, degree):
+    r = safety_factor(problem, "bracket", refine=refine, target_gap=target, max_cells=7000,
+                      static_degree=degree)
+    hist = r.details["history"]
+    for h in hist:
+        assert h["lower"] <= h["upper"] * (1 + 1e-9)
+    assert r.details["reached_target"], hist
+    return hist[-1]["n_cells"], hist
+
+
+@pytest.mark.parametrize("case, target, degree", [("corner", 0.14, 1), ("thin-edge", 0.30, 1),
+                                                   ("thin-edge", 0.30, 2)])
+def test_adaptive_beats_uniform(case, target, degree):
+    """Measured (see docs/notes/issue-3.md), start mesh 100 triangles: corner 0.14 -> uniform 1600
+    cells, adaptive ~170; thin edge 0.30 (linear S) -> uniform 1600, adaptive ~330; thin edge 0.30
+    (quadratic S) -> uniform 1600, adaptive ~173."""
+    p = make_problem(**(CORNER if case == "corner" else THIN_EDGE))
+    n_uni, h_uni = _cells_to_reach(p, "uniform", target, degree)
+    n_ada, h_ada = _cells_to_reach(p, "adaptive", target, degree)
+    assert n_ada * 3 < n_uni, (h_ada, h_uni)
+    # every bound of either history is a bound: the best lower stays below the best upper
+    assert max(h["lower"] for h in h_uni + h_ada) <= min(h["upper"] for h in h_uni + h_ada) * (1 + 1e-9)
+
+
+def test_adaptive_needs_a_thickness_function_and_valid_options():
+    p = make_problem(**CORNER)
+    disc = discretise(p)
+    with pytest.raises(ProblemError, match="refine"):
+        safety_factor(p, "bracket", refine="adaptive",
+                      thickness=MeshThickness(np.ones(disc.mesh.t.shape[1]), "cell"), mesh=disc.mesh)
+    with pytest.raises(ValueError, match="refine"):
+        bracket_factor(p, disc, refine="sometimes")
+    assert relative_gap(math.inf, math.inf) == 0.0
+
+
+def test_report_shows_both_bounds(tmp_path):
+    from onset.cli import main
+    toml = tmp_path / "corner.toml"
+    toml.write_text("""
+[slope]
+angle = 20.0
+[material]
+law = "bingham"
+density = 1000.0
+yield_stress = 2000.0
+viscosity = 10.0
+[base]
+friction = 0.5
+[domain]
+shape = "rectangle"
+length = 10.0
+width = 5.0
+mesh_size = 1.0
+[thickness]
+kind = "uniform"
+value = 1.0
+""")
+    out = tmp_path / "rep"
+    assert main(["report", str(toml), "--method", "bracket", "--refine", "adaptive",
+                 "--target-gap", "0.15", "--out", str(out)]) == 0
+    data = json.loads((out / "report.json").read_text())
+    lo, up = data["bounds"]["lower"], data["bounds"]["upper"]
+    assert lo is not None and up is not None and lo <= up
+    assert data["bounds"]["relative_gap"] <= 0.15
+    assert len(data["details"]["history"]) > 1
+    for name in ("mechanism.png", "stress.png", "history.png"):
+        assert (out / name).stat().st_size > 1000
+    md = (out / "report.md").read_text()
+    assert "<= lambda <=" in md and "stress.png" in md and "history.png" in md
+    out2 = tmp_path / "static"
+    assert main(["report", str(toml), "--method", "static", "--static-degree", "2", "--out", str(out2)]) == 0
+    d2 = json.loads((out2 / "report.json").read_text())
+    # uniform layer: sqrt(3) kbar / pbar for either degree (the corner argument does not use the degree)
+    assert d2["bounds"]["lower"] == pytest.approx(lo, rel=1e-6) and d2["bounds"]["upper"] is None
+    assert d2["details"]["degree"] == 2
