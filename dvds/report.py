@@ -219,11 +219,8 @@ def plot_split(result: SafetyFactor, problem, path) -> None:
                 ax.quiver(pts[moving, 0], pts[moving, 1], v[moving, 0], v[moving, 1], color=colors[k % 10],
                           angles="xy", scale_units="xy", scale=scale, width=0.003, label=f"piece {k}")
         ax.legend(loc="upper right", fontsize=8)
-    for wl in problem.walls:
-        ax.plot([wl.start[0], wl.end[0]], [wl.start[1], wl.end[1]], color="black", lw=4)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x1, downslope (m)  →")
-    ax.set_ylabel("x2, across (m)")
+    from onset.plotting import plan_view_axes
+    plan_view_axes(ax, problem.walls)
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -21,6 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from onset.jsonable import jsonable
+from onset.plotting import plan_view_axes
+
 from .simulate import FlowSetup, FlowState, SimulationResult
 
 
@@ -118,24 +121,8 @@ def last_state(out_dir: str | Path) -> FlowState:
 
 def write_summary(result: SimulationResult, out_dir: str | Path) -> Path:
     path = Path(out_dir) / "summary.json"
-    _atomic_text(path, json.dumps(_jsonable(result.summary), indent=2))
+    _atomic_text(path, json.dumps(jsonable(result.summary), indent=2))
     return path
-
-
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
 
 
 def _atomic_text(path: Path, text: str) -> None:
@@ -185,11 +172,7 @@ def plot_run(result: SimulationResult, out_dir: str | Path, n_panels: int = 4) -
             for ax, st in zip(axs.ravel(), loaded):
                 c = ax.tripcolor(tri, facecolors=st.h, cmap="YlOrBr", vmin=0, vmax=vmax)
                 ax.set_title(f"t = {st.t:.3g} s")
-                ax.set_aspect("equal")
-                ax.set_xlabel("x1, downslope (m)")
-                ax.set_ylabel("x2, across (m)")
-                for w in setup.problem.walls:
-                    ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], color="k", lw=2)
+                plan_view_axes(ax, setup.problem.walls)
             fig.colorbar(c, ax=axs.ravel().tolist(), label="thickness h (m)")
         p = out / "thickness.png"
         fig.savefig(p, dpi=110)

@@ -15,6 +15,7 @@ import numpy as np
 
 from dynamics.simulate import (FlowSetup, SimulationResult, final_safety_factor, initial_state,
                                setup_flow, simulate)
+from onset.plotting import plan_view_axes
 from onset.problem import Problem
 
 
@@ -96,20 +97,6 @@ def _plt():
     return plt
 
 
-def downslope_arrow(ax) -> None:
-    """An arrow 'downslope' (the +x1 direction) in the upper left corner of a plan view."""
-    ax.annotate("", xy=(0.20, 0.90), xytext=(0.03, 0.90), xycoords="axes fraction",
-                arrowprops=dict(arrowstyle="-|>", color="tab:blue", lw=2))
-    ax.text(0.03, 0.93, "downslope", transform=ax.transAxes, color="tab:blue", fontsize=8,
-            va="bottom")
-
-
-def draw_walls(ax, walls, **kw) -> None:
-    for w in walls:
-        ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], color=kw.get("color", "k"),
-                lw=kw.get("lw", 2.5), solid_capstyle="butt")
-
-
 def plan_view(ax, setup: FlowSetup, h: np.ndarray, vmax: float, walls=None, cmap="YlOrBr"):
     """h (m) per cell on the plan view; dry cells (h <= dry_threshold) left white."""
     from matplotlib.tri import Triangulation
@@ -119,11 +106,7 @@ def plan_view(ax, setup: FlowSetup, h: np.ndarray, vmax: float, walls=None, cmap
     c = ax.tripcolor(tri, facecolors=hv, cmap=cmap, vmin=0.0, vmax=vmax)
     ax.set_xlim(mesh.p[0].min(), mesh.p[0].max())
     ax.set_ylim(mesh.p[1].min(), mesh.p[1].max())
-    ax.set_aspect("equal")
-    ax.set_xlabel("x1, downslope (m)")
-    ax.set_ylabel("x2, across (m)")
-    draw_walls(ax, setup.problem.walls if walls is None else walls)
-    downslope_arrow(ax)
+    plan_view_axes(ax, setup.problem.walls if walls is None else walls)
     return c
 
 

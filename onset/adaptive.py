@@ -297,13 +297,9 @@ def plot_stress(result, problem, path) -> None:
     c2 = axs[2].tripcolor(tri, facecolors=tb, cmap="viridis")
     fig.colorbar(c2, ax=axs[2], label="|tau_b| (Pa)")
     axs[2].set_title("basal shear")
-    for w in problem.walls:
-        for ax in axs:
-            ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], color="black", lw=3)
+    from .plotting import plan_view_axes
     for ax in axs:
-        ax.set_aspect("equal")
-        ax.set_xlabel("x1, downslope (m)  →")
-        ax.set_ylabel("x2, across (m)")
+        plan_view_axes(ax, problem.walls)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field, asdict
 from pathlib import Path
 from typing import Any, Mapping
 
+from .jsonable import jsonable
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -324,7 +326,7 @@ class Problem:
         d = asdict(self)
         d["slope"]["angle_degrees"] = math.degrees(self.slope.angle)
         d["slope"]["angle_radians"] = d["slope"].pop("angle")
-        return _jsonable(d)
+        return jsonable(d)
 
     def resolve(self, name: str) -> Path:
         p = Path(name)
@@ -684,11 +686,3 @@ def _check_range(key, v, lo, hi, lo_open=False, hi_open=False):
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
         raise ProblemError(f"{key}: must be in {lb}{lo}, {hi}{rb}, got {v}")
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj

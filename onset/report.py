@@ -16,6 +16,8 @@ import numpy as np
 
 from .problem import Problem
 from .safety import SafetyFactor
+from .jsonable import jsonable
+from .plotting import plan_view_axes
 
 
 def report_dict(result: SafetyFactor, problem: Problem) -> dict:
@@ -38,7 +40,7 @@ def report_dict(result: SafetyFactor, problem: Problem) -> dict:
     if result.lower is not None and result.upper is not None and result.upper > 0:
         d["bounds"]["relative_gap"] = float((result.upper - result.lower) / result.upper)
     if result.details:
-        d["details"] = _jsonable(result.details)
+        d["details"] = jsonable(result.details)
     return d
 
 
@@ -46,20 +48,6 @@ def _num(v):
     if v is None or not math.isfinite(v):
         return None
     return float(v)
-
-
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (np.floating, float)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    return o
 
 
 def summary_lines(result: SafetyFactor) -> list[str]:
@@ -221,13 +209,8 @@ def plot_mechanism(result: SafetyFactor, problem: Problem, path) -> None:
         fig.colorbar(c2, ax=axs[2], label="plastic dissipation density (W/m2)")
     axs[1].set_title(title)
     axs[2].set_title("dissipation density")
-    for w in problem.walls:
-        for ax in axs:
-            ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], color="black", lw=3)
     for ax in axs:
-        ax.set_aspect("equal")
-        ax.set_xlabel("x1, downslope (m)  →")
-        ax.set_ylabel("x2, across (m)")
+        plan_view_axes(ax, problem.walls)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
