@@ -19,7 +19,6 @@ Figures: thickness at arrest for the three cases, front against time, the force 
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses as dc
 import json
 import sys
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import flow_common  # noqa: E402
 from flow_common import (cell_centroids, mass_where, plot_fronts, plot_panels, run_flow,  # noqa: E402
                          write_markdown)
 
@@ -165,11 +165,7 @@ def _plot_force(path: Path, rows) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/barriers", help="output folder")
-    ap.add_argument("--quick", action="store_true", help=f"coarse mesh ({QUICK_MESH} m) for tests")
-    ap.add_argument("--mesh-size", type=float, default=None, help="mesh size (m), overrides --quick")
-    ap.add_argument("--no-progress", action="store_true")
+    ap = flow_common.example_parser(__doc__, "out/barriers", QUICK_MESH)
     a = ap.parse_args(argv)
     run(a.quick, a.out, a.mesh_size, not a.no_progress)
     return 0

@@ -15,7 +15,6 @@ mu_f = 0.45 > tan 20 deg): the P1 safety factor of the initial dome is < 1, so i
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses as dc
 import json
 import math
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import flow_common  # noqa: E402
 from flow_common import cell_centroids, plot_fronts, plot_panels, run_flow, write_markdown  # noqa: E402
 
 from onset.problem import load_problem  # noqa: E402
@@ -115,11 +115,7 @@ def _final_shape(path: Path, fr) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/dome_spreading", help="output folder")
-    ap.add_argument("--quick", action="store_true", help=f"coarse mesh ({QUICK_MESH} m) for tests")
-    ap.add_argument("--mesh-size", type=float, default=None, help="mesh size (m), overrides --quick")
-    ap.add_argument("--no-progress", action="store_true")
+    ap = flow_common.example_parser(__doc__, "out/dome_spreading", QUICK_MESH)
     a = ap.parse_args(argv)
     run(a.quick, a.out, a.mesh_size, not a.no_progress)
     return 0

@@ -6,6 +6,7 @@ x2 across (m), thickness h (m) in a colour bar, walls drawn as thick black lines
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from dataclasses import dataclass
@@ -87,6 +88,16 @@ def cell_centroids(setup: FlowSetup) -> np.ndarray:
 def mass_where(setup: FlowSetup, h: np.ndarray, mask: np.ndarray) -> float:
     """rho sum_{T in mask} h_T |T| (kg)."""
     return float(setup.law.density * np.sum((h * setup.ops.area)[mask]))
+
+
+def example_parser(doc: str, default_out: str, quick_mesh: float) -> argparse.ArgumentParser:
+    """The options every flow example takes: --out, --quick, --mesh-size, --no-progress."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--out", default=default_out, help="output folder")
+    ap.add_argument("--quick", action="store_true", help=f"coarse mesh ({quick_mesh} m) for tests")
+    ap.add_argument("--mesh-size", type=float, default=None, help="mesh size (m), overrides --quick")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
 
 
 # --------------------------------------------------------------------------- figures

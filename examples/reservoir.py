@@ -16,7 +16,6 @@ Figures: the arrested layers, front against time, retained fraction and runout a
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses as dc
 import json
 import sys
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import flow_common  # noqa: E402
 from flow_common import (cell_centroids, mass_where, plot_fronts, plot_panels, run_flow,  # noqa: E402
                          write_markdown)
 
@@ -115,13 +115,9 @@ def _plot_retained(path: Path, rows) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/reservoir", help="output folder")
-    ap.add_argument("--quick", action="store_true", help=f"coarse mesh ({QUICK_MESH} m) for tests")
-    ap.add_argument("--mesh-size", type=float, default=None, help="mesh size (m), overrides --quick")
+    ap = flow_common.example_parser(__doc__, "out/reservoir", QUICK_MESH)
     ap.add_argument("--yield-stress", type=float, nargs="+", default=list(YIELD_STRESSES),
                     help="yield stresses kappa0 (Pa)")
-    ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     run(a.quick, a.out, a.mesh_size, tuple(a.yield_stress), not a.no_progress)
     return 0

@@ -23,3 +23,15 @@ def make_problem(shape="interval", angle=20.0, yield_stress=2000.0, mu=0.0, law=
         thickness=thickness or Thickness("uniform", value=1.0),
         walls=tuple(walls),
     )
+
+
+def shipped_example(tmp_path, name, edits=None):
+    """A copy of examples/<name>.toml in tmp_path, with the text replacements ``edits`` {old: new}."""
+    from pathlib import Path
+    text = (Path(__file__).parents[1] / "examples" / f"{name}.toml").read_text()
+    for old, new in (edits or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import make_problem
+from conftest import make_problem, shipped_example
 from onset import Thickness, Wall, safety_factor
 from onset.adaptive import (bracket_factor, doerfler_marking, gap_indicator, refine_cells,
                             relative_gap)
@@ -106,26 +106,7 @@ def test_adaptive_needs_a_thickness_function_and_valid_options():
 
 def test_report_shows_both_bounds(tmp_path):
     from onset.cli import main
-    toml = tmp_path / "corner.toml"
-    toml.write_text("""
-[slope]
-angle = 20.0
-[material]
-law = "bingham"
-density = 1000.0
-yield_stress = 2000.0
-viscosity = 10.0
-[base]
-friction = 0.5
-[domain]
-shape = "rectangle"
-length = 10.0
-width = 5.0
-mesh_size = 1.0
-[thickness]
-kind = "uniform"
-value = 1.0
-""")
+    toml = shipped_example(tmp_path, "uniform_layer", edits={"mesh_size = 0.25": "mesh_size = 1.0"})
     out = tmp_path / "rep"
     assert main(["report", str(toml), "--method", "bracket", "--refine", "adaptive",
                  "--target-gap", "0.15", "--out", str(out)]) == 0

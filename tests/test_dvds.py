@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import make_problem
+from conftest import make_problem, shipped_example
 from onset import Thickness, Wall
 from onset.safety import discretise, safety_factor
 from onset.sheet import interval_factor
@@ -207,24 +207,7 @@ def test_families_give_pieces_that_cover_the_domain():
 
 def test_cli_report_dvds(tmp_path):
     from onset.cli import main
-    toml = tmp_path / "sheet.toml"
-    toml.write_text("""
-[slope]
-angle = 20.0
-[material]
-law = "bingham"
-density = 1000.0
-yield_stress = 2000.0
-[base]
-friction = 0.5
-[domain]
-shape = "interval"
-length = 10.0
-mesh_size = 0.5
-[thickness]
-kind = "uniform"
-value = 1.0
-""")
+    toml = shipped_example(tmp_path, "uniform_sheet", edits={"mesh_size = 0.05": "mesh_size = 0.5"})
     out = tmp_path / "out"
     assert main(["report", str(toml), "--method", "dvds", "--out", str(out)]) == 0
     data = json.loads((out / "report.json").read_text())
