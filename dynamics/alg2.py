@@ -37,6 +37,14 @@ first: near rigid zones ALG2 converges sublinearly and the max-norm residual of 
 stalls long after the velocity has settled; see docs/notes/issue-4.md.) A step that does not
 converge in max_iterations raises ``Alg2NotConverged``; it is never returned as a result.
 The multipliers are warm-started from the previous step (state of the run).
+
+Prescribed velocities (inflow edges, ``dynamics.fv.inflow_velocity``): on the nodes D of an
+active inflow, v = v_D is an inhomogeneous Dirichlet condition. The v-step matrix H over the
+active dofs is split into free (F) and prescribed (D) blocks and only H_FF is factorised (once
+per step, SPD); every iteration solves H_FF v_F = rhs_F - H_FD v_D (the known part lifted to
+the right-hand side) and sets v_D. The q-step and z-step act on the whole field (v_F, v_D):
+the strain of a cell touching D contains v_D, and the z-step on D converges in two
+iterations to z_D = v_D (tau_D = the friction the prescribed nodes carry).
 """
 from __future__ import annotations
 
@@ -159,8 +167,12 @@ class StepSystem:
     r: float
     r_f: float
     matrix: sp.csc_matrix         # the v-step matrix (SPD)
-    lu: object                    # splu factorisation of the v-step matrix
+    lu: object                    # splu factorisation of the free block of the v-step matrix
     factor_seconds: float
+    prescribed: np.ndarray | None = None   # (n,) bool: nodes with a prescribed velocity (active)
+    free_dofs: np.ndarray | None = None    # indices into dofs of the unknowns (None: all)
+    fixed_dofs: np.ndarray | None = None   # indices into dofs of the prescribed values
+    coupling: sp.csr_matrix | None = None  # H_FD (n_free, n_fixed)
 
 
 def layer_weights(ops: MeshOperators, mesh: Mesh, h: np.ndarray, law: ShallowLaw):
@@ -173,8 +185,13 @@ def layer_weights(ops: MeshOperators, mesh: Mesh, h: np.ndarray, law: ShallowLaw
 
 
 def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: ShallowLaw,
-               viscosity: ViscosityLaw, dry_threshold: float, penalty: float | None = None) -> StepSystem:
-    """Assemble and factorise the v-step matrix for thickness h (cells) and step dt."""
+               viscosity: ViscosityLaw, dry_threshold: float, penalty: float | None = None,
+               prescribed: np.ndarray | None = None) -> StepSystem:
+    """Assemble and factorise the v-step matrix for thickness h (cells) and step dt.
+
+    prescribed (n,) bool: nodes whose velocity is given (inflow; walls take precedence). They are
+    active (in the strain of their wet cells) even on dry ground, but not unknowns: the
+    factorised matrix is the free block H_FF (see the module docstring)."""
     t0 = time.perf_counter()
     h = np.asarray(h, dtype=float)
     wet = h > dry_threshold
@@ -182,7 +199,8 @@ def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: Sh
     K, P, G, F = layer_weights(ops, mesh, hw, law)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     b_full = ops.lumping @ hw
-    active = (b_full > 0) & ~ops.wall
+    presc = np.zeros(n, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
+    active = ((b_full > 0) | presc) & ~ops.wall
     act = np.flatnonzero(active)
     dofs = np.concatenate([act + k * n for k in range(dim)])
     wcells = np.flatnonzero(wet)
@@ -202,11 +220,19 @@ def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: Sh
     cell_w = np.tile(visc + r * a, ns)
     node_w = np.tile(mass / dt + r_f * b, dim)
     H = (S.T @ sp.diags(cell_w) @ S + sp.diags(node_w)).tocsc()
-    lu = factorise(H)
+    fixed = np.tile(presc[act], dim)
+    free_dofs = fixed_dofs = coupling = None
+    if np.any(fixed):
+        free_dofs, fixed_dofs = np.flatnonzero(~fixed), np.flatnonzero(fixed)
+        Hr = H.tocsr()[free_dofs]
+        coupling = Hr[:, fixed_dofs].tocsr()
+        H = Hr[:, free_dofs].tocsc()
+    lu = factorise(H) if H.shape[0] > 0 else None
     return StepSystem(h=h.copy(), dt=float(dt), wet=wet, active=active, dofs=dofs, S=S,
                       mass=mass, b=b, a=a, plastic=2.0 * K[wcells], friction=F[act],
                       load=load_full[dofs], h_wet=hw[wcells], r=r, r_f=r_f, matrix=H, lu=lu,
-                      factor_seconds=time.perf_counter() - t0)
+                      factor_seconds=time.perf_counter() - t0, prescribed=presc & active,
+                      free_dofs=free_dofs, fixed_dofs=fixed_dofs, coupling=coupling)
 
 
 def factorise(H: sp.csc_matrix):
@@ -228,15 +254,27 @@ class Alg2Result:
 
 def solve_velocity(system: StepSystem, ops: MeshOperators, u_star: np.ndarray, law: ShallowLaw,
                    viscosity: ViscosityLaw, tolerance: float, max_iterations: int,
-                   sigma0=None, tau0=None, q0=None, z0=None, factorised=True) -> Alg2Result:
-    """ALG2 iterations for one step (see the module docstring). Raises Alg2NotConverged."""
+                   sigma0=None, tau0=None, q0=None, z0=None, factorised=True,
+                   prescribed_velocity: np.ndarray | None = None) -> Alg2Result:
+    """ALG2 iterations for one step (see the module docstring). Raises Alg2NotConverged.
+
+    prescribed_velocity (n, dim): v_D on ``system.prescribed`` (required when it has any node);
+    u* is taken equal to it there."""
     t0 = time.perf_counter()
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     act = np.flatnonzero(system.active)
     wc = np.flatnonzero(system.wet)
     na, mw = len(act), len(wc)
     r, r_f, dt = system.r, system.r_f, system.dt
-    us = np.asarray(u_star, dtype=float)[act].T  # (dim, na)
+    us = np.asarray(u_star, dtype=float)[act].T.copy()  # (dim, na)
+    fixed, free = system.fixed_dofs, system.free_dofs
+    if fixed is not None:
+        if prescribed_velocity is None:
+            raise ValueError("solve_velocity: the system has prescribed nodes but no prescribed_velocity")
+        v_fixed = np.asarray(prescribed_velocity, dtype=float)[act].T.ravel()[fixed]
+        flat = us.reshape(-1)
+        flat[fixed] = v_fixed
+        us = flat.reshape(dim, na)
     U = max(float(np.max(np.linalg.norm(us, axis=0))) if na else 0.0, law.gravity * dt)
     ell = ops.cell_size
     # residuals as velocity changes they cause through the multipliers (see module docstring)
@@ -256,10 +294,16 @@ def solve_velocity(system: StepSystem, ops: MeshOperators, u_star: np.ndarray, l
     power = viscosity.kind == "power-law"
     prim = dual = np.inf
     v = np.zeros(dim * na)
+    if fixed is not None:
+        v[fixed] = v_fixed
+        lift = system.coupling @ v_fixed          # H_FD v_D
     it = 0
     for it in range(1, max_iterations + 1):
         rhs = rhs0 + ST @ (a * (r * q - sig)).ravel() + (b * (r_f * z - tau)).ravel()
-        v = system.lu.solve(rhs)
+        if fixed is None:
+            v = system.lu.solve(rhs)
+        elif len(free):
+            v[free] = system.lu.solve(rhs[free] - lift)
         e = (system.S @ v).reshape(ns, mw)
         V = v.reshape(dim, na)
         y = e + sig / r

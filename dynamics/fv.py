@@ -11,10 +11,18 @@ with h_up the thickness of the upwind cell, except that a dry cell (h <= dry_thr
 sends nothing out. Facet kinds on the boundary:
 
 - wall facets (both nodes on a wall): F = 0;
-- inflow facets (on an [[inflow]] segment): only the prescribed inflow q(t) |e| enters
-  (q = discharge, or thickness * max(0, -u_in . n)), evaluated at mid-step t + dt/2;
+- inflow facets (on an [[inflow]] segment) while the inflow is *active* on the step (its entering
+  volume over the step is > 0): only the prescribed inflow enters, the volume
+  int_t^{t+dt} q(s) ds |e| with q = discharge, or h_in(s) max(0, -u_in(s) . n)
+  (``inflow_volumes``: integrated exactly for the piecewise-linear series: the step is cut at the
+  series' breakpoints and at the sign change of u_in . n, and Simpson's rule is exact for the
+  product of two linear functions); an inflow facet that is not active on the step (the series
+  has reached zero) is an open facet like the others;
 - every other boundary facet is open: mass leaves where u.n > 0 (counted as outflow) and
   nothing enters where u.n < 0 (the ground outside is dry).
+
+While an inflow is active its nodes carry a prescribed velocity (``inflow_velocity``, an
+inhomogeneous Dirichlet condition of the ALG2 v-step, see ``dynamics.alg2``).
 
 The update is conservative (each interior flux is added to one cell and removed from the
 other), so sum |T| h_T changes only by inflow - outflow, to round-off. It keeps h >= 0 when
@@ -23,6 +31,7 @@ step proposal ``cfl_time_step`` uses the wave speed |u| + sqrt(g cos(theta) h).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +77,9 @@ def fv_geometry(mesh: Mesh, walls: tuple[Wall, ...] = (), inflow: tuple[Inflow, 
 
 
 def inflow_rates(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float) -> np.ndarray:
-    """Prescribed volume rate entering through every facet at time t (m3/s; 0 off inflow facets)."""
+    """Prescribed volume rate entering through every facet at time t (m3/s; 0 off inflow facets).
+
+    Instantaneous; the time loop uses the exact step integral ``inflow_volumes`` instead."""
     rate = np.zeros(len(geom.c0))
     for k, f in enumerate(inflow):
         sel = geom.inflow == k
@@ -91,6 +102,133 @@ def _series(times, values, t):
     return float(np.interp(t, times, values))
 
 
+def _inflow_vector(f: Inflow, t: float) -> np.ndarray:
+    """u_in(t) (2,) of a thickness + velocity inflow (piecewise linear in t)."""
+    return np.array([_series(f.times, [v[c] for v in f.velocity], t) for c in range(2)])
+
+
+def inflow_volumes(geom: FVGeometry, inflow: tuple[Inflow, ...], t0: float, t1: float) -> np.ndarray:
+    """Volume entering through every facet during [t0, t1] (m3, m2 in 1D; 0 off inflow facets).
+
+    discharge:             int q(t) dt |e|                       (q piecewise linear: trapezoids)
+    thickness + velocity:  int h_in(t) max(0, -u_in(t) . n) dt |e|
+
+    exact for the piecewise-linear series: [t0, t1] is cut at the breakpoints of ``times``
+    inside it, each piece at the zero of the (linear) w = -u_in . n, and on the part where
+    w > 0 Simpson's rule integrates the quadratic h_in w exactly.
+    """
+    vol = np.zeros(len(geom.c0))
+    for k, f in enumerate(inflow):
+        sel = geom.inflow == k
+        if not np.any(sel) or t1 <= t0:
+            continue
+        cuts = [t0] + [float(tb) for tb in (f.times or ()) if t0 < tb < t1] + [t1]
+        meas = geom.measure[sel]
+        normal = geom.normal[sel]
+        dim = normal.shape[1]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            L = b - a
+            if f.discharge is not None:
+                qa, qb = _series(f.times, f.discharge, a), _series(f.times, f.discharge, b)
+                vol[sel] += 0.5 * (qa + qb) * L * meas
+                continue
+            ha, hb = _series(f.times, f.thickness, a), _series(f.times, f.thickness, b)
+            wa = -(normal @ _inflow_vector(f, a)[:dim])
+            wb = -(normal @ _inflow_vector(f, b)[:dim])
+            vol[sel] += _positive_product_integral(ha, hb, wa, wb) * L * meas
+    return vol
+
+
+def _positive_product_integral(ha, hb, wa, wb):
+    """int_0^1 h(s) max(0, w(s)) ds for h, w linear in s (h(0)=ha, h(1)=hb; w per facet), exact."""
+    wa, wb = np.asarray(wa, float), np.asarray(wb, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(wa != wb, wa / (wa - wb), 0.0)      # zero of w (used only where w changes sign)
+    s0 = np.where((wa >= 0) & (wb >= 0), 0.0, np.where(wa > 0, 0.0, c))
+    s1 = np.where((wa >= 0) & (wb >= 0), 1.0, np.where(wa > 0, c, 1.0))
+    none = (wa <= 0) & (wb <= 0)
+    s0, s1 = np.where(none, 0.0, s0), np.where(none, 0.0, s1)
+
+    def f(s):
+        return (ha + (hb - ha) * s) * np.maximum(wa + (wb - wa) * s, 0.0)
+
+    return (s1 - s0) / 6.0 * (f(s0) + 4.0 * f(0.5 * (s0 + s1)) + f(s1))
+
+
+def critical_thickness(q: float, gravity_normal: float) -> float:
+    """h_c = (q^2 / (g cos theta))^(1/3) (m): the thickness at which q / h = sqrt(g cos theta h)."""
+    return float((q * q / gravity_normal) ** (1.0 / 3.0))
+
+
+def inflow_velocity(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float, active: np.ndarray,
+                    h: np.ndarray, n_nodes: int, gravity_normal: float):
+    """The prescribed velocity on the nodes of the active inflow facets at time t.
+
+    Returns (prescribed (n,) bool, velocity (n, dim) m/s, zero off the prescribed nodes).
+    ``active`` (nf,) marks the facets whose inflow is on during the step (entering volume > 0).
+
+    - thickness + velocity:  u = u_in(t) (the given vector; in 1D its first component);
+    - discharge q(t) (m2/s, no thickness given): u = q / h_ref along the inward normal -n, with
+      h_ref = max(h_T, h_c), h_T the thickness of the cell adjacent to the facet (m) and
+      h_c = (q^2 / (g cos theta))^(1/3) the critical thickness. A discharge alone is one
+      condition; it fixes u only together with a thickness. Taking the inside thickness h_T is
+      the subcritical (Froude q/(h sqrt(g' h)) <= 1) choice: the entering layer continues the
+      layer that is there. Where the inside is thinner than h_c (dry ground, start of the
+      feeding) that would be a supercritical inflow with an unbounded speed q/h_T; the
+      reservoir then discharges at critical flow, h_ref = h_c, u = sqrt(g cos theta h_c) —
+      the speed stays bounded by (g cos theta q)^(1/3) and the CFL step with it.
+    A node shared by several active inflow facets gets the mean of their velocities.
+    The mass entering is ``inflow_volumes`` (the prescribed q |e| dt or h_in max(0, -u_in.n) |e| dt),
+    not h_ref u |e| dt: the two agree when h_ref = h_T (the upwind thickness of the facet).
+    """
+    dim = geom.normal.shape[1]
+    total = np.zeros((n_nodes, dim))
+    count = np.zeros(n_nodes)
+    for k, f in enumerate(inflow):
+        sel = np.flatnonzero((geom.inflow == k) & active)
+        if len(sel) == 0:
+            continue
+        if f.discharge is not None:
+            q = _series(f.times, f.discharge, t)
+            h_ref = np.maximum(h[geom.c0[sel]], critical_thickness(q, gravity_normal))
+            speed = np.divide(q, h_ref, out=np.zeros_like(h_ref), where=h_ref > 0)
+            uf = -geom.normal[sel] * speed[:, None]
+        else:
+            uf = np.broadcast_to(_inflow_vector(f, t)[:dim], (len(sel), dim))
+        nodes = geom.nodes[sel]
+        for j in range(nodes.shape[1]):
+            np.add.at(total, nodes[:, j], uf)
+            np.add.at(count, nodes[:, j], 1.0)
+    prescribed = count > 0
+    velocity = np.zeros((n_nodes, dim))
+    velocity[prescribed] = total[prescribed] / count[prescribed, None]
+    return prescribed, velocity
+
+
+def inflow_wave_speed(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float, gravity_normal: float,
+                      n_cells: int) -> np.ndarray:
+    """An upper bound (m/s) of |u| + sqrt(g cos theta h) of the fluid entering the cells next to
+    the inflow facets, from time t on (0 elsewhere, and where the inflow has stopped for good):
+    max over the series values at t and later of |u_in| + sqrt(g' h_in) (thickness + velocity),
+    2 (g' q)^(1/3) (discharge: u = q / h_ref <= q / h_c = sqrt(g' h_c)). Used by the CFL step so that
+    a feeding onto dry ground gets a finite step."""
+    speed = np.zeros(n_cells)
+    for k, f in enumerate(inflow):
+        sel = geom.inflow == k
+        if not np.any(sel):
+            continue
+        times = [t] + ([float(x) for x in f.times if x > t] if f.times is not None else [])
+        if f.discharge is not None:
+            q = max(_series(f.times, f.discharge, s) for s in times)
+            c = 2.0 * (gravity_normal * q) ** (1.0 / 3.0) if q > 0 else 0.0
+        else:
+            c = max((float(np.linalg.norm(_inflow_vector(f, s))) +
+                     math.sqrt(gravity_normal * _series(f.times, f.thickness, s)))
+                    if _series(f.times, f.thickness, s) > 0 else 0.0 for s in times)
+        np.maximum.at(speed, geom.c0[sel], c)
+    return speed
+
+
 def normal_velocity(geom: FVGeometry, u: np.ndarray) -> np.ndarray:
     """u_e . n with u_e the mean of the nodal velocities of the facet (m/s)."""
     ue = u[geom.nodes].mean(axis=1)  # (nf, dim)
@@ -106,8 +244,17 @@ class FluxBalance:
 
 
 def upwind_update(geom: FVGeometry, h: np.ndarray, u: np.ndarray, dt: float, dry_threshold: float,
-                  inflow_rate: np.ndarray | None = None) -> FluxBalance:
-    """One upwind step of dh/dt + div(h u) = 0 (see the module docstring)."""
+                  inflow_rate: np.ndarray | None = None,
+                  inflow_active: np.ndarray | None = None) -> FluxBalance:
+    """One upwind step of dh/dt + div(h u) = 0 (see the module docstring).
+
+    inflow_rate (nf,): mean entering rate over the step (m3/s; ``inflow_volumes`` / dt);
+    inflow_active (nf,) bool: the inflow facets that are on during the step; the others are open
+    (None: every inflow facet is closed to outflow).
+    """
+    is_open = geom.open
+    if inflow_active is not None:
+        is_open = geom.open | ((geom.inflow >= 0) & ~np.asarray(inflow_active, bool))
     un = normal_velocity(geom, u)
     c0, c1 = geom.c0, geom.c1
     interior = c1 >= 0
@@ -120,8 +267,8 @@ def upwind_update(geom: FVGeometry, h: np.ndarray, u: np.ndarray, dt: float, dry
     F = h_up * un * geom.measure
     F[geom.wall] = 0.0
     bnd = ~interior
-    F[bnd & ~geom.open] = 0.0          # walls and inflow facets: no free exchange
-    F[geom.open & (F < 0)] = 0.0       # nothing enters through open facets
+    F[bnd & ~is_open] = 0.0            # walls and active inflow facets: no free exchange
+    F[is_open & (F < 0)] = 0.0         # nothing enters through open facets
     if inflow_rate is not None:
         F = F - inflow_rate             # entering = negative flux out of c0
     m = len(h)
@@ -133,7 +280,7 @@ def upwind_update(geom: FVGeometry, h: np.ndarray, u: np.ndarray, dt: float, dry
     out1 = np.where(interior & (F < 0), -F, 0.0)
     outgoing = np.bincount(c0, weights=out0, minlength=m) + np.bincount(c1s, weights=out1, minlength=m)
     ratio = dt * outgoing / np.maximum(geom.area * np.where(wet, h, np.inf), 1e-300)
-    outflow = dt * float(np.sum(F[geom.open]))
+    outflow = dt * float(np.sum(F[is_open]))
     inflow = dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0
     # round-off below zero (a cell emptied exactly) is set to 0 only when |value| is at round-off
     tiny = (h_new < 0) & (h_new > -1e-12 * max(1.0, float(h.max(initial=0.0))))
@@ -143,14 +290,21 @@ def upwind_update(geom: FVGeometry, h: np.ndarray, u: np.ndarray, dt: float, dry
 
 
 def cfl_time_step(geom: FVGeometry, h: np.ndarray, u: np.ndarray, cfl: float, gravity_normal: float,
-                  dry_threshold: float, cells_nodes: np.ndarray) -> float:
-    """cfl * min over wet cells of l_T / (max |u| at its nodes + sqrt(g cos(theta) h_T)) (s)."""
+                  dry_threshold: float, cells_nodes: np.ndarray,
+                  inflow_speed: np.ndarray | None = None) -> float:
+    """cfl * min over wet cells of l_T / (max |u| at its nodes + sqrt(g cos(theta) h_T)) (s).
+
+    inflow_speed (m,): ``inflow_wave_speed`` of the cells fed by an inflow (they count as wet,
+    with speed c_T + inflow_speed)."""
     wet = h > dry_threshold
-    if not np.any(wet):
+    fed = np.zeros(len(h), dtype=bool) if inflow_speed is None else inflow_speed > 0
+    if not np.any(wet | fed):
         return np.inf
     speed = np.linalg.norm(u, axis=1)[cells_nodes].max(axis=0)
     c = speed + np.sqrt(gravity_normal * np.maximum(h, 0.0))
-    c = np.where(wet, c, 0.0)
+    c = np.where(wet | fed, c, 0.0)
+    if inflow_speed is not None:
+        c = c + inflow_speed
     with np.errstate(divide="ignore"):
         dt = np.where(c > 0, geom.cell_length / c, np.inf)
     return float(cfl * dt.min())

@@ -16,6 +16,18 @@ Step n -> n+1 (MODEL.md section 5):
 4. h^{n+1} by the upwind update (``dynamics.fv``). If u^{n+1} would empty a cell
    (outflow ratio > 1) the step is redone with dt / 2.
 
+Inflow edges ([[inflow]]): on a step [t, t + dt] an inflow is active on the facets where its
+entering volume ``fv.inflow_volumes`` (exact integral of the piecewise-linear series) is > 0.
+Then (a) that volume enters the adjacent cell (mass_inflow counts it); (b) the nodes of those
+facets carry the prescribed velocity u_D = ``fv.inflow_velocity`` at mid-step t + dt/2 (u_in, or
+q / h_ref along the inward normal) as a Dirichlet condition of the ALG2 v-step; (c) in the
+transport, the foot of the characteristic through a prescribed node lies outside the mesh,
+upstream in the reservoir, where the velocity is u_in: u* = u_D there, and since u^n = u_D on
+those nodes the nodes downstream interpolate the momentum of the entering fluid. The CFL
+step counts the fed cells as wet with the wave speed of the entering fluid
+(``fv.inflow_wave_speed``). When the series reaches zero the inflow is off: its nodes are free
+unknowns again and its facets are open edges (mass may leave there, counted as outflow).
+
 Dry cells (h <= dry_threshold) send no flux out and are left out of the velocity problem;
 the run is *arrested* when the largest speed of the active nodes is below
 10 * tolerance * U (U the ALG2 velocity scale max(|u*|, g dt)); the velocity of an arrested
@@ -44,7 +56,8 @@ from onset.problem import DynamicsSettings, Problem, ProblemError
 from onset.thickness import MeshThickness, thickness_from_spec
 
 from .alg2 import Alg2Status, MeshOperators, build_step, mesh_operators, solve_velocity
-from .fv import FVGeometry, cfl_time_step, fv_geometry, inflow_rates, upwind_update
+from .fv import (FVGeometry, cfl_time_step, fv_geometry, inflow_velocity, inflow_volumes,
+                 inflow_wave_speed, upwind_update)
 
 ARREST_FACTOR = 10.0   # arrested when max speed <= ARREST_FACTOR * tolerance * U
 
@@ -265,7 +278,9 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
             break
         t_out = float(setup.output_times[st.output_index]) if st.output_index < len(setup.output_times) \
             else s.t_end
-        dt = cfl_time_step(geom, st.h, st.u, s.cfl, g_normal, s.dry_threshold, ops.cell_nodes)
+        fed = inflow_wave_speed(geom, problem.inflow, st.t, g_normal, ops.n_cells) if problem.inflow \
+            else None
+        dt = cfl_time_step(geom, st.h, st.u, s.cfl, g_normal, s.dry_threshold, ops.cell_nodes, fed)
         if s.dt_max is not None:
             dt = min(dt, s.dt_max)
         if not math.isfinite(dt):  # everything has left or thinned below the threshold
@@ -277,26 +292,36 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
         if hit:
             dt = t_out - st.t
         for _ in range(30):
-            reuse = system is not None and system.dt == dt and np.array_equal(system.h, st.h)
+            t_new = t_out if hit else st.t + dt
+            presc = u_in = rates = feeding = None
+            if problem.inflow:
+                vols = inflow_volumes(geom, problem.inflow, st.t, t_new)
+                feeding = vols > 0
+                rates = vols / dt
+                presc, u_in = inflow_velocity(geom, problem.inflow, st.t + 0.5 * dt, feeding, st.h,
+                                              ops.n_nodes, g_normal)
+            reuse = system is not None and system.dt == dt and np.array_equal(system.h, st.h) and \
+                _same_mask(system.prescribed, presc, ops.wall)
             if not reuse:
                 system = build_step(ops, setup.mesh, st.h, dt, law, visc, s.dry_threshold,
-                                    s.alg2.penalty)
+                                    s.alg2.penalty, prescribed=presc)
             if s.transport == "none":
                 ustar = np.where(system.active[:, None], st.u, 0.0)
             else:
                 ustar = transported_velocity(setup, st.u, dt, system.active, st.active)
+            if presc is not None:
+                ustar[system.prescribed] = u_in[system.prescribed]   # the foot is in the reservoir
             res = solve_velocity(system, ops, ustar, law, visc, s.alg2.tolerance, s.alg2.max_iterations,
-                                 sigma0=st.sigma, tau0=st.tau, q0=st.q, z0=st.z, factorised=not reuse)
+                                 sigma0=st.sigma, tau0=st.tau, q0=st.q, z0=st.z, factorised=not reuse,
+                                 prescribed_velocity=u_in)
             arrested = res.status.max_speed <= ARREST_FACTOR * s.alg2.tolerance * res.status.velocity_scale
             u_new = np.zeros_like(res.velocity) if arrested else res.velocity
-            rates = inflow_rates(geom, problem.inflow, st.t + 0.5 * dt) if problem.inflow else None
-            fb = upwind_update(geom, st.h, u_new, dt, s.dry_threshold, rates)
+            fb = upwind_update(geom, st.h, u_new, dt, s.dry_threshold, rates, feeding)
             if fb.outflow_ratio <= 1.0:
                 break
             dt, hit = 0.5 * dt, False
         else:
             raise SolverError("dynamics: no time step keeps h >= 0 (30 halvings of dt)")
-        t_new = t_out if hit else st.t + dt
         st = replace(st, t=t_new, step=st.step + 1, h=fb.h, u=u_new, sigma=res.sigma,
                      tau=res.tau, q=res.q, z=res.z,
                      mass_inflow=st.mass_inflow + law.density * fb.inflow,
@@ -323,6 +348,14 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
     st = replace(st, wall_seconds=wall0 + time.perf_counter() - t_wall)
     result = SimulationResult(setup=setup, state=st, mass_initial=mass_initial, final_safety_factor=factor)
     return replace(result, summary=summary_dict(result))
+
+
+def _same_mask(previous: np.ndarray | None, prescribed: np.ndarray | None, wall: np.ndarray) -> bool:
+    """Whether the prescribed nodes of a new step (walls excluded, as in build_step) equal those
+    of the factorised system."""
+    old = previous if previous is not None else np.zeros(len(wall), dtype=bool)
+    new = np.zeros(len(wall), dtype=bool) if prescribed is None else prescribed & ~wall
+    return bool(np.array_equal(old, new))
 
 
 def final_safety_factor(setup: FlowSetup, h: np.ndarray) -> float:

@@ -6,8 +6,8 @@
 The problem is examples/reservoir.toml: 1.5 m of fluid in a 3 m x 3 m reservoir at the top of a
 15-degree slope (back and side walls), held by a gate at x1 = 3 m. The gate is removed at t = 0:
 the run starts from rest without it (the gate is not a wall of the problem), so what happens before
-t = 0 does not matter. (Not an [[inflow]] edge: the dynamics package's inflow adds mass but neither
-prescribes the velocity of the entering fluid nor adds its momentum.)
+t = 0 does not matter. (A reservoir can also feed the slope through an [[inflow]] edge with a
+prescribed discharge: see examples/inflow_channel.toml.)
 
 For each yield stress kappa0 (default 200, 500, 1000 Pa) the run goes to arrest; printed and
 written into --out: runout (furthest x1 of a wet cell), arrest time, final P1 safety factor,
