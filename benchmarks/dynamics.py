@@ -107,7 +107,7 @@ def main(argv=None) -> int:
 
     try:
         res = simulate_mod.simulate(pb, setup=setup, on_step=on_step, final_factor=True)
-        state, summary, finished = res.state, res.summary, True
+        summary, finished = res.summary, True
     except TimeoutError:
         finished, summary = False, None
     wall = time.perf_counter() - t0

@@ -44,7 +44,7 @@ from shapely.geometry import LineString
 from skfem.quadrature import get_quadrature
 from skfem.refdom import RefLine, RefTri
 
-from onset.discretization import QUADRATURE_ORDER, _mesh_values
+from onset.discretization import QUADRATURE_ORDER, mesh_values
 from onset.thickness import ThicknessFunction
 
 from .geometry import PlanDomain
@@ -146,7 +146,7 @@ class SplitQuadrature:
             parent = self._locate(flat)
         else:
             parent = np.broadcast_to(np.asarray(parent), shape).reshape(-1)
-        loc, vals = _mesh_values(self.mesh, self.thickness)
+        loc, vals = mesh_values(self.mesh, self.thickness)
         if loc == "cell":
             return vals[parent].reshape(shape)
         lam = self._barycentric(flat, parent)
@@ -382,7 +382,6 @@ class SplitQuadrature:
         hi = np.minimum(x[1:], b)
         ok = hi > lo
         lo, hi = lo[ok], hi[ok]
-        cells = np.flatnonzero(ok)
         qp = lo[:, None] + (hi - lo)[:, None] * self.gauss_x[None, :]
         if isinstance(self.thickness, ThicknessFunction):
             h = self.thickness(qp[..., None])
@@ -394,7 +393,7 @@ class SplitQuadrature:
     def _h_point(self, x: float) -> float:
         if isinstance(self.thickness, ThicknessFunction):
             return float(self.thickness(np.array([[x]]))[0])
-        loc, vals = _mesh_values(self.mesh, self.thickness)
+        loc, vals = mesh_values(self.mesh, self.thickness)
         xs = self.mesh.p[0]
         if loc == "node":
             o = np.argsort(xs)

@@ -82,7 +82,7 @@ def wall_forces(setup: FlowSetup, state: FlowState, walls: tuple[Wall, ...] | No
     walls = setup.problem.walls if walls is None else walls
     ops, mesh, law = setup.ops, setup.mesh, setup.law
     system, res = rest_multipliers(setup, state, tolerance=tolerance)
-    n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
+    n, m, dim = ops.n_nodes, ops.n_cells, ops.dim
     hw = np.where(system.wet, state.h, 0.0)
     K, P, G, F = layer_weights(ops, mesh, hw, law)
     load = np.concatenate([G] + [np.zeros(n)] * (dim - 1)) + ops.divergence.T @ P

@@ -33,13 +33,20 @@ def layer(angle_deg: float, yield_stress: float, basal: float, mesh_size: float)
                    thickness=Thickness("uniform", value=1.0))
 
 
-def onset_map(angles, yields, basal, mesh_size, progress=None):
+def bracket(problem: Problem, target_gap: float | None, max_cells: int = 2000):
+    """lower <= lambda_c <= upper: on the problem's mesh, or refined adaptively to ``target_gap``."""
+    if target_gap is None:
+        return onset.safety_factor(problem, "bracket")
+    return onset.safety_factor(problem, "bracket", refine="adaptive", target_gap=target_gap, max_cells=max_cells)
+
+
+def onset_map(angles, yields, basal, mesh_size, target_gap=None, progress=None):
     """lower and upper bounds of lambda_c on the (angle, yield stress) grid."""
     lo = np.zeros((len(yields), len(angles)))
     up = np.zeros_like(lo)
     for i, k0 in enumerate(yields):
         for j, a in enumerate(angles):
-            r = onset.safety_factor(layer(a, k0, basal, mesh_size), "bracket")
+            r = bracket(layer(a, k0, basal, mesh_size), target_gap)
             lo[i, j], up[i, j] = r.lower, r.upper
             if progress:
                 progress.update(1)
@@ -61,8 +68,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    n = 5 if args.quick else 11
-    mesh_size = 1.0 if args.quick else 0.5
+    # quick: one coarse mesh per point; default: adaptive refinement to a 10 % gap (start mesh 1 m)
+    n = 5 if args.quick else 9
+    mesh_size = 1.0
+    map_gap = None if args.quick else 0.10
+    mech_gap = 0.15 if args.quick else 0.03
     angles = np.linspace(5.0, 40.0, n)
     yields = np.linspace(500.0, 5000.0, n)
     frictions = (0.3, 0.6)
@@ -72,15 +82,15 @@ def main(argv=None):
     maps = {}
     with tqdm(total=len(frictions) * n * n, desc="onset map (bracket solves)") as bar:
         for mu_f in frictions:
-            maps[mu_f] = onset_map(angles, yields, mu_f, mesh_size, bar)
+            maps[mu_f] = onset_map(angles, yields, mu_f, mesh_size, map_gap, bar)
 
     # mechanisms on either side of lambda = 1, DVDS beside the finite elements
     cases = {"corner/edge collapse": (30.0, 1000.0, 0.6), "sliding": (30.0, 5000.0, 0.3),
              "mixed": (25.0, 1500.0, 0.45)}
     mechanisms = {}
     for name, (a, k0, mu_f) in cases.items():
-        p = layer(a, k0, mu_f, mesh_size / 2)
-        fe = onset.safety_factor(p, "bracket")
+        p = layer(a, k0, mu_f, mesh_size)
+        fe = bracket(p, mech_gap, max_cells=8000)
         row = {"angle_deg": a, "yield_stress": k0, "basal_friction": mu_f, "lower": fe.lower,
                "upper_p1": fe.upper}
         if not args.no_dvds:
@@ -94,7 +104,8 @@ def main(argv=None):
     _plot_maps(out / "onset_map.png", angles, yields, maps)
     _plot_mechanisms(out / "mechanisms.png", mechanisms)
     summary = {
-        "grid": {"angles_deg": angles.tolist(), "yield_stress_Pa": yields.tolist(), "mesh_size_m": mesh_size},
+        "grid": {"angles_deg": angles.tolist(), "yield_stress_Pa": yields.tolist(), "mesh_size_m": mesh_size,
+                 "target_gap": map_gap},
         "maps": {str(k): {"lower": v[0].tolist(), "upper": v[1].tolist()} for k, v in maps.items()},
         "mechanisms": {k: v[0] for k, v in mechanisms.items()},
         "max_relative_gap": float(max(np.max((u - lo) / u) for lo, u in maps.values())),
@@ -103,7 +114,8 @@ def main(argv=None):
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     lines = ["# Example 1: onset of a uniform Bingham layer", "",
              "Layer 10 m x 5 m x 1 m, rho = 1000 kg/m3, free on every side; bracket lower <= lambda_c <= upper",
-             f"on a {mesh_size} m mesh. Largest relative gap on the maps: {summary['max_relative_gap']:.3f}.", "",
+             f"from a {mesh_size} m mesh" + ("" if map_gap is None else f", refined adaptively to a {map_gap:.0%} gap")
+             + f". Largest relative gap on the maps: {summary['max_relative_gap']:.3f}.", "",
              "![onset map](onset_map.png)", "", "| mechanism | angle | kappa0 (Pa) | mu_f | lower | upper (P1) | DVDS |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for name, (row, _) in mechanisms.items():

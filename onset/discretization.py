@@ -82,7 +82,7 @@ def thickness_at_cells(mesh: Mesh, thickness, pts: np.ndarray, lam: np.ndarray) 
     """h at the cell quadrature points (m, nq)."""
     if isinstance(thickness, ThicknessFunction):
         return thickness(pts)
-    loc, vals = _mesh_values(mesh, thickness)
+    loc, vals = mesh_values(mesh, thickness)
     if loc == "cell":
         return np.repeat(vals[:, None], pts.shape[1], axis=1)
     return vals[mesh.t].T @ lam.T
@@ -91,7 +91,7 @@ def thickness_at_cells(mesh: Mesh, thickness, pts: np.ndarray, lam: np.ndarray) 
 def thickness_at_nodes(mesh: Mesh, thickness) -> np.ndarray:
     if isinstance(thickness, ThicknessFunction):
         return thickness(mesh.p.T)
-    loc, vals = _mesh_values(mesh, thickness)
+    loc, vals = mesh_values(mesh, thickness)
     if loc == "node":
         return vals
     # area-weighted average of the adjacent cells
@@ -107,7 +107,7 @@ def thickness_at_nodes(mesh: Mesh, thickness) -> np.ndarray:
 def _thickness_at_facets(mesh, thickness, fac: Facets, pts, lam):
     if isinstance(thickness, ThicknessFunction):
         return thickness(pts)
-    loc, vals = _mesh_values(mesh, thickness)
+    loc, vals = mesh_values(mesh, thickness)
     if loc == "cell":
         c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
         v = np.where(c1 >= 0, 0.5 * (vals[c0] + vals[np.maximum(c1, 0)]), vals[c0])
@@ -115,7 +115,8 @@ def _thickness_at_facets(mesh, thickness, fac: Facets, pts, lam):
     return vals[fac.nodes] @ lam.T
 
 
-def _mesh_values(mesh: Mesh, thickness: MeshThickness):
+def mesh_values(mesh: Mesh, thickness: MeshThickness):
+    """("cell" | "node", values) of a thickness attached to the mesh; a count that fits neither is an error."""
     vals = np.asarray(thickness.values, dtype=float)
     n_cells, n_nodes = mesh.t.shape[1], mesh.p.shape[1]
     loc = thickness.location

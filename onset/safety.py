@@ -14,11 +14,9 @@ solve raises ``SolverError``; it is never reported as a result.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from .constitutive import ShallowLaw
 from .discretization import LayerIntegrals, layer_integrals
@@ -26,7 +24,7 @@ from .kinematic import (KinematicResult, OnsetMechanism, SolverError, SolverStat
                         p1_discontinuous_operators, p1_operators, solve_kinematic)
 from .mesh import Mesh, build_mesh
 from .problem import Problem, ProblemError
-from .thickness import ThicknessFunction, thickness_from_spec
+from .thickness import sheet_thickness, thickness_from_spec
 
 KINEMATIC_METHODS = ("p1", "p1-discontinuous")
 METHODS = KINEMATIC_METHODS + ("sheet", "dvds")
@@ -133,13 +131,9 @@ def _sheet(problem: Problem, thickness, t0) -> SafetyFactor:
     dom = problem.domain
     if dom.shape != "interval":
         raise ProblemError("method 'sheet': needs domain.shape = 'interval'")
-    th = thickness or thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
-    if not isinstance(th, ThicknessFunction):
-        vals = np.asarray(th.values, dtype=float)
-        xs = np.linspace(dom.origin[0], dom.origin[0] + dom.length, len(vals))
-        th = ThicknessFunction(lambda x, y, xs=xs, v=vals: np.interp(x, xs, v), "file values")
+    h = sheet_thickness(problem, thickness)
     law = ShallowLaw.from_problem(problem)
-    res = interval_factor(law, lambda x: th(np.asarray(x)[..., None]), dom.length, dom.origin[0],
+    res = interval_factor(law, h, dom.length, dom.origin[0],
                           walls=tuple(w.start[0] for w in problem.walls))
     elapsed = time.perf_counter() - t0
     f = res.factor

@@ -35,7 +35,7 @@ from .section_mesh import (PATTERNS, SectionBoundary, SectionGeometry, section_b
                            section_mesh)
 from .section_static import SectionLower, solve_static
 from .section_upper import BASES, SectionData, SectionUpper, solve_upper
-from .thickness import ThicknessFunction, thickness_from_spec
+from .thickness import sheet_thickness
 
 SECTION_METHODS = ("upper", "static", "bracket")
 MAX_CELLS = 60000
@@ -58,12 +58,7 @@ def section_geometry(problem: Problem, thickness=None) -> SectionGeometry:
     dom = problem.domain
     if dom.shape != "interval":
         raise ProblemError("model 'section': needs domain.shape = 'interval' (a sheet)")
-    th = thickness or thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
-    if not isinstance(th, ThicknessFunction):
-        vals = np.asarray(th.values, dtype=float)
-        xs = np.linspace(dom.origin[0], dom.origin[0] + dom.length, len(vals))
-        th = ThicknessFunction(lambda x, y, xs=xs, v=vals: np.interp(x, xs, v), "file values")
-    return SectionGeometry(thickness=lambda x, th=th: th(np.asarray(x, dtype=float)[..., None]),
+    return SectionGeometry(thickness=sheet_thickness(problem, thickness),
                            length=dom.length, origin=dom.origin[0],
                            walls=tuple(float(w.start[0]) for w in problem.walls))
 

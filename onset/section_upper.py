@@ -105,7 +105,6 @@ def solve_upper(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Section
     m = mesh.t.shape[1]
     nloc = 3 * m
     ndof = 2 * nloc                                     # [v1 (T,a) ..., v3 (T,a) ...]
-    p = mesh.p / H
     area = cell_measures(mesh) / H ** 2
     div, dev, d13 = strain_operators(mesh, H)
     kap = data.yield_stress / unit

@@ -79,7 +79,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .constitutive import ShallowLaw
-from .discretization import cell_quadrature, thickness_at_cells
+from .discretization import cell_quadrature, mesh_values, thickness_at_cells
 from .kinematic import SolverError, SolverStatus
 from .mesh import Mesh, barycentric_gradients, facets, wall_facets
 from .problem import Wall
@@ -150,11 +150,7 @@ def cell_thickness_range(mesh: Mesh, thickness) -> tuple[np.ndarray, np.ndarray]
     sampled at vertices, edge midpoints and quadrature points for a function."""
     dim = mesh.p.shape[0]
     if isinstance(thickness, MeshThickness):
-        vals = np.asarray(thickness.values, dtype=float)
-        m, n = mesh.t.shape[1], mesh.p.shape[1]
-        loc = thickness.location
-        if loc == "auto":
-            loc = "cell" if len(vals) == m else "node"
+        loc, vals = mesh_values(mesh, thickness)
         if loc == "cell":
             return vals.copy(), vals.copy()
         hv = vals[mesh.t]

@@ -135,3 +135,30 @@ def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
             raise ProblemError(f"thickness.file: cannot read {path} ({exc})") from None
         return MeshThickness(np.ravel(vals), "auto")
     raise ProblemError(f"thickness.kind: {spec.kind!r}")
+
+
+def sheet_thickness(problem, thickness=None) -> Callable[[np.ndarray], np.ndarray]:
+    """h(x1) (m) of an interval-domain problem as a vectorised function of x1.
+
+    Values attached to the mesh (a thickness file) are interpolated linearly between the nodes, or
+    between the cell centres, of the problem's interval mesh, whichever count they match.
+    """
+    dom = problem.domain
+    if dom.shape != "interval":
+        raise ProblemError("thickness: a sheet needs domain.shape = 'interval'")
+    th = thickness or thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
+    if isinstance(th, ThicknessFunction):
+        return lambda x: th(np.asarray(x, dtype=float)[..., None])
+    from .mesh import build_mesh
+    mesh = build_mesh(dom, problem.walls, resolve=problem.resolve)
+    vals = np.asarray(th.values, dtype=float)
+    nodes = np.sort(mesh.p[0])
+    centres = np.sort(mesh.p[0, mesh.t].mean(axis=0))
+    if len(vals) == len(nodes) and th.location in ("node", "auto"):
+        xs = nodes
+    elif len(vals) == len(centres) and th.location in ("cell", "auto"):
+        xs = centres
+    else:
+        raise ProblemError(f"thickness.file: {len(vals)} values, but the interval mesh has "
+                           f"{len(centres)} cells and {len(nodes)} nodes")
+    return lambda x: np.interp(np.asarray(x, dtype=float), xs, vals)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import make_problem
-from onset import ShallowLaw, Thickness, Wall, interval_factor, safety_factor
+from onset import ShallowLaw, Thickness, Wall, safety_factor
 from onset.mesh import structured_interval, structured_rectangle
 
 DOME = Thickness("dome", center=(5.0, 0.0), radius=5.0, height=1.0)

@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import pytest
 
-from onset import ProblemError, load_problem
+from onset import load_problem
 from onset.cli import main
 
 GOOD = """

@@ -5,7 +5,6 @@ sys.path.insert(0, "examples")
 import barriers
 from flow_common import run_flow
 from dynamics.wall_force import wall_forces
-import numpy as np
 for ms in [float(x) for x in sys.argv[1:]]:
     t0=time.time()
     name, walls = barriers.cases()[1]
