@@ -161,14 +161,19 @@ def _plot_maps(path, angles, yields, maps):
 
 
 def _plot_mechanisms(path, mechanisms):
+    """Per case: the mechanism speed (arrows where it moves) over the refined mesh, and where it
+    dissipates (log scale: the collapse mechanisms live in thin zones at the free edges and corners)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
     from matplotlib.tri import Triangulation
+    from onset.plotting import plan_view_axes
 
-    fig, axs = plt.subplots(1, len(mechanisms), figsize=(6 * len(mechanisms), 3.8), squeeze=False)
-    for ax, (name, (row, fe)) in zip(axs[0], mechanisms.items()):
+    fig, axs = plt.subplots(2, len(mechanisms), figsize=(6 * len(mechanisms), 7), squeeze=False)
+    for k, (name, (row, fe)) in enumerate(mechanisms.items()):
         disc, mech = fe.discretisation, fe.mechanism
+        ax, ax2 = axs[0, k], axs[1, k]
         if mech is None:
             continue
         mesh = disc.mesh
@@ -176,18 +181,46 @@ def _plot_mechanisms(path, mechanisms):
         sp = np.linalg.norm(v, axis=1)
         v, sp = v / sp.max(), sp / sp.max()
         tri = Triangulation(mesh.p[0], mesh.p[1], mesh.t.T)
-        c = ax.tripcolor(tri, sp, shading="gouraud", cmap="viridis")
-        fig.colorbar(c, ax=ax, label="|v| / max|v|")
-        step = max(1, mesh.p.shape[1] // 300)
-        ax.quiver(mesh.p[0, ::step], mesh.p[1, ::step], v[::step, 0], v[::step, 1], color="white", width=0.003)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x1, downslope (m)  →")
-        ax.set_ylabel("x2, across (m)")
+        c = ax.tripcolor(tri, sp, shading="gouraud", cmap="viridis", vmin=0.0, vmax=1.0)
+        ax.triplot(tri, color="white", lw=0.1, alpha=0.4)
+        fig.colorbar(c, ax=ax, label="mechanism speed |v| / max|v|")
+        moving = np.flatnonzero(sp > 0.05)
+        step = max(1, len(moving) // 250)
+        idx = moving[::step]
+        ax.quiver(mesh.p[0, idx], mesh.p[1, idx], v[idx, 0], v[idx, 1], color="white", width=0.003)
+        plan_view_axes(ax)
         ax.set_title(f"{name}: theta {row['angle_deg']:g}°, kappa0 {row['yield_stress']:g} Pa, mu_f "
-                     f"{row['basal_friction']:g}\n{row['lower']:.3f} <= lambda <= {row['upper_p1']:.3f}",
-                     fontsize=9)
+                     f"{row['basal_friction']:g}\n{row['lower']:.3f} <= lambda <= {row['upper_p1']:.3f} "
+                     f"({mesh.t.shape[1]} cells, adaptive)", fontsize=9)
+        dens = mech.dissipation / disc.layer.area
+        pos = dens[dens > 0]
+        plastic = float(np.sum(mech.dissipation))  # W for L(v) = 1 W: the plastic part of lambda
+        if plastic > 1e-6 * fe.upper:
+            c2 = ax2.tripcolor(tri, facecolors=np.maximum(dens, pos.max() * 1e-4), cmap="magma",
+                               norm=LogNorm(vmin=pos.max() * 1e-4, vmax=pos.max()))
+            fig.colorbar(c2, ax=ax2, label="plastic dissipation density (W/m2, L(v) = 1 W)")
+        else:
+            ax2.text(0.5, 0.5, "no plastic dissipation:\nrigid sliding (friction only)", ha="center",
+                     va="center", transform=ax2.transAxes)
+            ax2.set_xlim(mesh.p[0].min(), mesh.p[0].max())
+            ax2.set_ylim(mesh.p[1].min(), mesh.p[1].max())
+        plan_view_axes(ax2)
+        ax2.set_title(f"where the mechanism dissipates (plastic part {plastic / fe.upper:.0%} of lambda)",
+                      fontsize=9)
+        # a collapse lives in a corner: zoom onto the moving part when it is small
+        x0, x1 = mesh.p[0, moving].min(), mesh.p[0, moving].max()
+        y0, y1 = mesh.p[1, moving].min(), mesh.p[1, moving].max()
+        span = max(x1 - x0, y1 - y0, 1.0)
+        if span < 0.5 * np.ptp(mesh.p[0]):
+            cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+            (xa, xb), (ya, yb) = (mesh.p[0].min(), mesh.p[0].max()), (mesh.p[1].min(), mesh.p[1].max())
+            for a in (ax, ax2):
+                a.set_xlim(max(cx - span, xa), min(cx + span, xb))
+                a.set_ylim(max(cy - span, ya), min(cy + span, yb))
+                a.text(0.98, 0.02, "zoom on the moving part", transform=a.transAxes, ha="right",
+                       fontsize=8, color="white" if a is ax else "black")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
