@@ -210,7 +210,7 @@ def _plot_mechanisms(path, mechanisms):
         # a collapse lives in a corner: zoom onto the moving part when it is small
         x0, x1 = mesh.p[0, moving].min(), mesh.p[0, moving].max()
         y0, y1 = mesh.p[1, moving].min(), mesh.p[1, moving].max()
-        span = max(x1 - x0, y1 - y0, 1.0)
+        span = max(1.5 * max(x1 - x0, y1 - y0), 0.03 * np.ptp(mesh.p[0]))
         if span < 0.5 * np.ptp(mesh.p[0]):
             cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
             (xa, xb), (ya, yb) = (mesh.p[0].min(), mesh.p[0].max()), (mesh.p[1].min(), mesh.p[1].max())
