@@ -33,11 +33,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .kinematic import KinematicResult, SolverError, p1_discontinuous_operators, p1_operators, solve_kinematic
+from .constitutive import shallow_strain_norm
+from .kinematic import OPERATORS, KinematicResult, SolverError, solve_kinematic
 from .mesh import Mesh
 from .problem import Problem, ProblemError
 from .static import StaticResult, solve_static
@@ -88,7 +89,6 @@ def gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarra
     v = mech.velocity  # (n_nodes, dim)
     vT = v[mesh.t]     # (nv, m, dim)
     d = mech.strain_rate  # (m, 3) or (m, 1)
-    from .constitutive import shallow_strain_norm
     if dim == 1:
         dn = np.abs(d[:, 0])
     else:
@@ -150,7 +150,7 @@ def refine_cells(mesh: Mesh, marked: np.ndarray) -> Mesh:
 def _solve_pair(disc, walls, upper_method, solver_options, static_degree=1):
     t0 = time.perf_counter()
     st = solve_static(disc.mesh, disc.thickness, disc.law, walls, solver_options, degree=static_degree)
-    ops = (p1_operators if upper_method == "p1" else p1_discontinuous_operators)(disc.mesh, disc.layer, walls)
+    ops = OPERATORS[upper_method](disc.mesh, disc.layer, walls)
     kin = solve_kinematic(ops, solver_options)
     if kin.status is not None and not kin.status.converged and not solver_options:
         for retry in KINEMATIC_RETRIES:  # the same SOCP with other solver settings
@@ -162,7 +162,6 @@ def _solve_pair(disc, walls, upper_method, solver_options, static_degree=1):
             and str(kin.status.status) == "optimal":
         # j(v)/L(v) is recomputed from an admissible v: an upper bound whatever the solver's accuracy;
         # its distance to the discrete optimum (the dual gap) is small and reported with the bracket
-        from dataclasses import replace
         kin = replace(kin, status=replace(kin.status, converged=True,
                                           status=f"optimal (upper bound; dual gap {gap:.1e})"))
     if kin.status is not None and not kin.status.converged:
@@ -182,13 +181,15 @@ def bracket_factor(problem: Problem, disc, *, upper_method: str = "p1", refine: 
     from .safety import discretise
     if refine not in REFINE_MODES:
         raise ValueError(f"unknown refine {refine!r} (expected one of {REFINE_MODES})")
-    if upper_method not in ("p1", "p1-discontinuous"):
-        raise ValueError(f"unknown upper_method {upper_method!r} (expected 'p1' or 'p1-discontinuous')")
+    if upper_method not in OPERATORS:
+        raise ValueError(f"unknown upper_method {upper_method!r} (expected one of {tuple(OPERATORS)})")
     if refine is not None and isinstance(disc.thickness, MeshThickness):
         raise ProblemError("refine: needs a thickness given as a function (uniform, dome, expression); "
                            "values attached to a mesh cannot follow a refinement")
     if not target_gap >= 0:
         raise ValueError(f"target_gap must be >= 0, got {target_gap}")
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     history: list[BracketStep] = []
     for step in range(max_steps):
         st, kin, secs = _solve_pair(disc, problem.walls, upper_method, solver_options, static_degree)
@@ -322,7 +323,7 @@ def bracket_safety_factor(problem: Problem, method: str = "bracket", *, mesh=Non
     if problem.domain.dim not in (1, 2):
         raise ProblemError(f"domain: dimension {problem.domain.dim} not supported")
     disc = discretisation or discretise(problem, mesh, thickness)
-    if method in ("p1", "p1-discontinuous"):
+    if method in OPERATORS:
         upper_method = method
         method = "bracket"
     if method == "static" and refine is None:

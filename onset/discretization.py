@@ -41,9 +41,7 @@ class LayerIntegrals:
     F: np.ndarray
     Ke: np.ndarray
     Pe: np.ndarray
-    h_mean: np.ndarray   # mean thickness per cell (m)
-    h_min: np.ndarray    # smallest sampled thickness per cell (m)
-    h_max: np.ndarray    # largest sampled thickness per cell (m)
+    h_mean: np.ndarray   # mean thickness per cell (m); a certified range per cell: static.cell_thickness_range
     h_nodes: np.ndarray  # thickness at the nodes (m)
     area: np.ndarray     # cell measures (m2, or m in 1D)
     facets: Facets
@@ -89,6 +87,7 @@ def thickness_at_cells(mesh: Mesh, thickness, pts: np.ndarray, lam: np.ndarray) 
 
 
 def thickness_at_nodes(mesh: Mesh, thickness) -> np.ndarray:
+    """h at the nodes (m): exact for a function and node values, area-weighted mean of the cells for P0."""
     if isinstance(thickness, ThicknessFunction):
         return thickness(mesh.p.T)
     loc, vals = mesh_values(mesh, thickness)
@@ -96,11 +95,9 @@ def thickness_at_nodes(mesh: Mesh, thickness) -> np.ndarray:
         return vals
     # area-weighted average of the adjacent cells
     meas = cell_measures(mesh)
-    num = np.zeros(mesh.p.shape[1])
-    den = np.zeros(mesh.p.shape[1])
-    for i in range(mesh.t.shape[0]):  # over the 2 or 3 local vertices, not over cells
-        np.add.at(num, mesh.t[i], meas * vals)
-        np.add.at(den, mesh.t[i], meas)
+    nv, n = mesh.t.shape[0], mesh.p.shape[1]
+    num = np.bincount(mesh.t.ravel(), weights=np.tile(meas * vals, nv), minlength=n)
+    den = np.bincount(mesh.t.ravel(), weights=np.tile(meas, nv), minlength=n)
     return num / np.maximum(den, 1e-300)
 
 
@@ -145,11 +142,6 @@ def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRAT
     hf = _thickness_at_facets(mesh, thickness, fac, fp, flam)
     Ke = np.einsum("fq,qa->fa", fw * law.shallow_yield_limit(hf), flam)
     Pe = np.einsum("fq,qa->fa", fw * law.depth_integrated_pressure(hf), flam)
-    h_nodes = thickness_at_nodes(mesh, thickness)
-    hv = h_nodes[mesh.t].T  # (m, nv)
     area = cell_measures(mesh)
-    return LayerIntegrals(K=K, P=P, G=G, F=F, Ke=Ke, Pe=Pe,
-                          h_mean=np.sum(w * hq, axis=1) / area,
-                          h_min=np.minimum(hq.min(axis=1), hv.min(axis=1)),
-                          h_max=np.maximum(hq.max(axis=1), hv.max(axis=1)),
-                          h_nodes=h_nodes, area=area, facets=fac)
+    return LayerIntegrals(K=K, P=P, G=G, F=F, Ke=Ke, Pe=Pe, h_mean=np.sum(w * hq, axis=1) / area,
+                          h_nodes=thickness_at_nodes(mesh, thickness), area=area, facets=fac)

@@ -20,7 +20,7 @@ upper bound whatever the solver's accuracy.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import cvxpy as cp
 import numpy as np
@@ -63,8 +63,9 @@ class OnsetMechanism:
     """The minimising velocity (normalised so that L(v) = 1, units m/s per unit power W).
 
     continuous: ``velocity`` is (n_nodes, dim); discontinuous: (n_cells, nv, dim).
-    ``dissipation`` is the plastic + friction dissipation per cell (W) of that
-    velocity, ``jump_dissipation`` the dissipation per facet (W, zeros for p1).
+    ``dissipation`` is the plastic dissipation 2 K_T ||D_T||_s per cell (W) of that velocity
+    (the basal friction is not in it), ``jump_dissipation`` the dissipation per jump row
+    (facet end point, W; empty for p1).
     """
 
     velocity: np.ndarray
@@ -93,7 +94,6 @@ class KinematicResult:
     mechanism: OnsetMechanism | None
     status: SolverStatus | None
     n_dofs: int
-    dissipation: float = field(default=float("nan"))  # j(v) for the returned v (normalised load)
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,24 @@ class _Operators:
     full_shape: tuple
 
 
+def _strain_rows(grad_mat, dim: int) -> list:
+    """Sparse maps from the component-major velocity dofs to the rows of E (d11, d22, d12)
+    per cell (|.| of them is ||D||_s), or to d11 = v' in 1D; grad_mat(k) is d/dx_k per cell."""
+    if dim == 1:
+        return [grad_mat(0).tocsr()]
+    Dx, Dy = grad_mat(0), grad_mat(1)
+    Z = sp.csr_matrix(Dx.shape)
+    d11, d22, d12 = sp.hstack([Dx, Z]), sp.hstack([Z, Dy]), 0.5 * sp.hstack([Dy, Dx])
+    E = shallow_norm_map()
+    return [(E[r, 0] * d11 + E[r, 1] * d22 + E[r, 2] * d12).tocsr() for r in range(3)]
+
+
+def _component_rows(sel: sp.csr_matrix, ncomp: int) -> list:
+    """For each velocity component k, the selection ``sel`` applied to that component's block."""
+    return [sp.hstack([sel if j == k else sp.csr_matrix(sel.shape) for j in range(ncomp)]).tocsr()
+            for k in range(ncomp)]
+
+
 def p1_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> _Operators:
     """Continuous P1: dofs are the nodal velocities of the non-wall nodes, component-major."""
     dim = mesh.p.shape[0]
@@ -120,8 +138,6 @@ def p1_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> 
     grads = barycentric_gradients(mesh)  # (m, nv, dim)
     free = ~wall_nodes(mesh, walls)
     nfree = int(free.sum())
-    idx = -np.ones(n, dtype=int)
-    idx[free] = np.arange(nfree)
     ncomp = dim
     expand = sp.block_diag([sp.csr_matrix((np.ones(nfree), (np.flatnonzero(free), np.arange(nfree))),
                                           shape=(n, nfree))] * ncomp, format="csr")
@@ -131,27 +147,14 @@ def p1_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> 
     def grad_mat(k):  # (m, n): d/dx_k of a nodal scalar field, per cell
         return sp.csr_matrix((grads[:, :, k].ravel(), (rows, cols)), shape=(m, n))
 
-    if dim == 1:
-        D1 = grad_mat(0)
-        strain = [D1 @ expand]
-    else:
-        Dx, Dy = grad_mat(0), grad_mat(1)
-        Z = sp.csr_matrix((m, n))
-        d11 = sp.hstack([Dx, Z])
-        d22 = sp.hstack([Z, Dy])
-        d12 = 0.5 * sp.hstack([Dy, Dx])
-        E = shallow_norm_map()
-        strain = [(E[r, 0] * d11 + E[r, 1] * d22 + E[r, 2] * d12).tocsr() @ expand for r in range(3)]
+    strain = [S @ expand for S in _strain_rows(grad_mat, dim)]
     # friction lumped at the nodes
     Fn = np.bincount(mesh.t.T.ravel(), weights=layer.F.ravel(), minlength=n)
     Gn = np.bincount(mesh.t.T.ravel(), weights=layer.G.ravel(), minlength=n)
     fric_nodes = np.flatnonzero(free & (Fn > 0))
     sel = sp.csr_matrix((np.ones(len(fric_nodes)), (np.arange(len(fric_nodes)), fric_nodes)),
                         shape=(len(fric_nodes), n))
-    friction = []
-    for k in range(ncomp):
-        pick = sp.hstack([sel if j == k else sp.csr_matrix(sel.shape) for j in range(ncomp)])
-        friction.append((pick @ expand).tocsr())
+    friction = [(pick @ expand).tocsr() for pick in _component_rows(sel, ncomp)]
     # load: int f . v + int pbar div v
     div = grad_mat(0) if dim == 1 else sp.hstack([grad_mat(0), grad_mat(1)])
     load_full = np.concatenate([Gn] + [np.zeros(n)] * (ncomp - 1)) + div.T @ layer.P
@@ -179,20 +182,12 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
     def grad_mat(k):
         return sp.csr_matrix((grads[:, :, k].ravel(), (rows, cols)), shape=(m, nloc))
 
-    if dim == 1:
-        strain = [grad_mat(0)]
-    else:
-        Dx, Dy = grad_mat(0), grad_mat(1)
-        Z = sp.csr_matrix((m, nloc))
-        d11, d22, d12 = sp.hstack([Dx, Z]), sp.hstack([Z, Dy]), 0.5 * sp.hstack([Dy, Dx])
-        E = shallow_norm_map()
-        strain = [(E[r, 0] * d11 + E[r, 1] * d22 + E[r, 2] * d12).tocsr() for r in range(3)]
+    strain = _strain_rows(grad_mat, dim)
     # friction at every cell vertex
     fw = layer.F.ravel()
     fric = np.flatnonzero(fw > 0)
     sel = sp.csr_matrix((np.ones(len(fric)), (np.arange(len(fric)), fric)), shape=(len(fric), nloc))
-    friction = [sp.hstack([sel if j == k else sp.csr_matrix(sel.shape) for j in range(ncomp)]).tocsr()
-                for k in range(ncomp)]
+    friction = _component_rows(sel, ncomp)
     # jumps w = v(plus) - v(minus), normal from minus to plus; a wall side has v = 0:
     #   interior facet off walls: (minus, plus) = (cells0, cells1)
     #   interior facet on a wall: two rows, (cells0, wall) and (wall, cells1)
@@ -244,6 +239,10 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
     return _Operators(strain=strain, strain_weight=2 * layer.K, friction=friction,
                       friction_weight=fw[fric], jump=jump, jump_weight=jw[keep],
                       load=load, load_gross=gross, expand=expand, full_shape=(ncomp, m, nv))
+
+
+# method name -> operator builder (mesh, layer, walls)
+OPERATORS = {"p1": p1_operators, "p1-discontinuous": p1_discontinuous_operators}
 
 
 def solve_kinematic(ops: _Operators, solver_options: dict | None = None) -> KinematicResult:
@@ -315,8 +314,7 @@ def solve_kinematic(ops: _Operators, solver_options: dict | None = None) -> Kine
     mech = OnsetMechanism(velocity=vel, discontinuous=len(ops.full_shape) == 3,
                           dissipation=parts["cell"] / L, jump_dissipation=parts["jump"] / L,
                           strain_rate=parts["strain"] / L)
-    return KinematicResult(factor=factor, no_load=False, mechanism=mech, status=status, n_dofs=ndof,
-                           dissipation=factor)
+    return KinematicResult(factor=factor, no_load=False, mechanism=mech, status=status, n_dofs=ndof)
 
 
 def _dissipation(ops: _Operators, x: np.ndarray):
@@ -336,6 +334,5 @@ def _dissipation(ops: _Operators, x: np.ndarray):
         strain = np.linalg.solve(E, sv.T).T
     else:
         strain = sv
-    cell = plastic.copy()
     total = float(plastic.sum() + friction.sum() + jump.sum())
-    return total, {"cell": cell, "friction": friction, "jump": jump, "strain": strain}
+    return total, {"cell": plastic, "friction": friction, "jump": jump, "strain": strain}

@@ -20,16 +20,14 @@ from dataclasses import dataclass, field
 
 from .constitutive import ShallowLaw
 from .discretization import LayerIntegrals, layer_integrals
-from .kinematic import (KinematicResult, OnsetMechanism, SolverError, SolverStatus,
-                        p1_discontinuous_operators, p1_operators, solve_kinematic)
+from .kinematic import OPERATORS, KinematicResult, OnsetMechanism, SolverError, SolverStatus, solve_kinematic
 from .mesh import Mesh, build_mesh
 from .problem import Problem, ProblemError
 from .thickness import sheet_thickness, thickness_from_spec
 
-KINEMATIC_METHODS = ("p1", "p1-discontinuous")
-METHODS = KINEMATIC_METHODS + ("sheet", "dvds")
+KINEMATIC_METHODS = tuple(OPERATORS)  # "p1", "p1-discontinuous"
 BOUND_METHODS = ("static", "bracket")  # certified lower bound, and lower + upper (onset.static, onset.adaptive)
-METHODS = METHODS + BOUND_METHODS
+METHODS = KINEMATIC_METHODS + ("sheet", "dvds") + BOUND_METHODS
 
 
 @dataclass(frozen=True)
@@ -110,11 +108,7 @@ def safety_factor(problem: Problem, method: str = "p1", mesh: Mesh | None = None
                                      max_cells=max_cells, upper_method=upper_method,
                                      solver_options=solver_options, static_degree=static_degree)
     disc = discretisation or discretise(problem, mesh, thickness)
-    if method == "p1":
-        ops = p1_operators(disc.mesh, disc.layer, problem.walls)
-    else:
-        ops = p1_discontinuous_operators(disc.mesh, disc.layer, problem.walls)
-    res: KinematicResult = solve_kinematic(ops, solver_options)
+    res: KinematicResult = solve_kinematic(OPERATORS[method](disc.mesh, disc.layer, problem.walls), solver_options)
     if res.status is not None and not res.status.converged:
         raise SolverError(f"{res.status.solver} did not converge on the {method} problem "
                           f"(status {res.status.status}, {res.status.iterations} iterations, "

@@ -40,7 +40,10 @@ class SheetFactor:
 
 def uniform_sheet_factor(law: ShallowLaw, h: float) -> SheetFactor:
     """Closed form for a uniform sheet with free ends:
-    min(mu_f / tan(theta), 4 kbar(h) / (rho g h^2 cos(theta)))."""
+    min(mu_f / tan(theta), 4 kbar(h) / (rho g h^2 cos(theta))).
+
+    The length does not enter, so the block [a, b] is given as fractions of it: (0, 1) the whole
+    sheet (sliding), (1, 1) its downslope edge (edge collapse)."""
     if not h > 0:
         raise ValueError(f"thickness must be > 0, got {h}")
     slide = law.sliding_factor()
@@ -55,17 +58,24 @@ def interval_factor(law: ShallowLaw, h, length: float, origin: float = 0.0,
                     polish: bool = True) -> SheetFactor:
     """Exact 1D safety factor for a thickness h(x) (vectorised callable, m) on [origin, origin+length].
 
-    walls: positions (m) where the velocity vanishes. Returns the factor and its block.
+    walls: positions (m) where the velocity vanishes, inside [origin, origin + length].
+    Returns the factor and its block.
     """
+    if not length > 0:
+        raise ValueError(f"length must be > 0, got {length}")
     x0, x1 = float(origin), float(origin) + float(length)
+    tol = 1e-12 * length
+    outside = [w for w in walls if not x0 - tol <= float(w) <= x1 + tol]
+    if outside:
+        raise ValueError(f"walls {outside} lie outside the sheet [{x0}, {x1}]")
     cuts = sorted({min(max(float(w), x0), x1) for w in walls})
     bounds = [x0] + cuts + [x1]
     best = SheetFactor(math.inf, x0, x1, 1, "none", n_samples, no_load=True)
     for c, d in zip(bounds[:-1], bounds[1:]):
-        if d - c <= 1e-12 * length:
+        if d - c <= tol:
             continue
         n = max(3, int(round(n_samples * (d - c) / length)))
-        res = _segment_factor(law, h, c, d, wall_c=c > x0 or c in cuts, wall_d=d < x1 or d in cuts,
+        res = _segment_factor(law, h, c, d, wall_c=c in cuts, wall_d=d in cuts,
                               n=n, polish=polish)
         if res.factor < best.factor:
             best = res
@@ -135,6 +145,8 @@ def _segment_factor(law, h, c, d, wall_c, wall_d, n, polish):
             if not r < lam * (1 - 1e-15):
                 break
             lam, pair = r, (i, j)
+        else:  # Dinkelbach ends in finitely many steps on a finite set: this is not expected
+            raise RuntimeError(f"Dinkelbach iteration did not settle in 100 steps (ratio {lam:g})")
         cands.append((lam, pair[0], pair[1], s))
     # zero-length limits at free ends: the edge collapse 2 kbar / pbar
     for end, s in ((0, -1), (n - 1, 1)):
@@ -202,8 +214,8 @@ def _polish(law, h, I, c, d, wall_c, wall_d, xs, i, j, s, lam):
             return math.inf
         if not b > a:
             return math.inf
-        al, pa = end_cost(a, not free_a and i == 0, wall_c)
-        bl, pb = end_cost(b, not free_b and j == n - 1, wall_d)
+        al, pa = end_cost(a, not free_a, wall_c)
+        bl, pb = end_cost(b, not free_b, wall_d)
         Hab = I(b) - I(a)
         J = al + bl + law.basal_friction * law.normal_weight * Hab
         P = s * (law.downslope_weight * Hab + pa - pb)

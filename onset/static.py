@@ -64,11 +64,15 @@ sigma0 = max kbar, max pbar over the layer; each cone divided by max(its radius,
 its scale); dividing thin cells' cones by their own tiny radius made Clarabel stall). The returned
 factor is certified in double precision: the inequality cones are re-evaluated
 from the solution and (S, lambda) is shrunk by the largest violation (all left-hand
-sides are homogeneous of degree 1 in (S, lambda)). The equality residuals
-(traction continuity, relative to the stress scale) are reported in ``status``.
+sides are homogeneous of degree 1 in (S, lambda)). Where yield limit and pressure both fall below
+ZERO_RHS x sigma0, S is set to 0 and the cone there becomes lambda |pbar / sqrt 3| <= kbar (1D:
+lambda pbar <= 2 kbar), a cap applied in the same certification (kappa0 = 0: sqrt(3) mu, 1D 2 mu).
+The equality residual (traction continuity, relative to the stress scale) is returned in
+``equality_residual``; above EQUALITY_TOLERANCE the answer is a SolverError, not a bound.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -118,16 +122,6 @@ class StressField:
     control: np.ndarray | None = None     # S at the Bernstein control points (n_cells, nc, ncomp)
     divergence: np.ndarray | None = None  # div S at the vertices (n_cells, nv, dim)
     degree: int = 1
-
-    def membrane_yield_ratio(self, kbar_vertex: np.ndarray) -> np.ndarray:
-        """||A^{-1} N'||_s / kbar at the vertices (2D) or |N'11| / (2 kbar) (1D)."""
-        N = self.membrane
-        if N.shape[-1] == 1:
-            val = np.abs(N[..., 0]) / 2
-        else:
-            val = np.sqrt((N[..., 0] + N[..., 1]) ** 2 / 12 + (N[..., 0] - N[..., 1]) ** 2 / 4
-                          + N[..., 2] ** 2)
-        return np.where(kbar_vertex > 0, val / np.maximum(kbar_vertex, 1e-300), 0.0)
 
 
 @dataclass(frozen=True)
@@ -182,14 +176,10 @@ def _controls(dim: int, degree: int):
 
 def _local_vertex_thickness(mesh: Mesh, thickness) -> np.ndarray:
     """h at the vertices of every cell as seen from that cell (m, nv): cell value for P0 data."""
-    m, nv = mesh.t.shape[1], mesh.t.shape[0]
     if isinstance(thickness, MeshThickness):
-        vals = np.asarray(thickness.values, dtype=float)
-        loc = thickness.location
-        if loc == "auto":
-            loc = "cell" if len(vals) == m else "node"
+        loc, vals = mesh_values(mesh, thickness)
         if loc == "cell":
-            return np.repeat(vals[:, None], nv, axis=1)
+            return np.repeat(vals[:, None], mesh.t.shape[0], axis=1)
         return vals[mesh.t].T
     return np.asarray(thickness(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)), dtype=float)
 
@@ -284,6 +274,7 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
     # yield: (cell, control point, h) with s = h^2; friction: (cell, vertex, h)
     cells_all = np.arange(m)
     varies = (hhi - hlo) > 1e-12 * np.maximum(hhi, 1e-300)
+    hv = _local_vertex_thickness(mesh, thickness)  # (m, nv), also for the returned field
     if degree == 1:
         yT = [np.repeat(cells_all, nc), np.repeat(cells_all[varies], nc)]
         yC = [np.tile(np.arange(nc), m), np.tile(np.arange(nc), int(varies.sum()))]
@@ -292,7 +283,6 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
         fJ = [np.zeros(m, dtype=int), np.zeros(int(varies.sum()), dtype=int)]
         fH = [hlo, hhi[varies]]
     else:
-        hv = _local_vertex_thickness(mesh, thickness)
         r_lo, r_hi, rho_lo, rho_hi = _interpolation_remainders(mesh, thickness, hv)
         sig = np.stack([hv[:, i] * hv[:, j] for i, j in ctrl], axis=1)  # Bernstein coefficients of h_I^2
         tol = 1e-12 * hscale ** 2
@@ -332,6 +322,7 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
     fT, fJ, fH = np.concatenate(fT), np.concatenate(fJ), np.concatenate(fH)
 
     pinned = np.zeros(nz, dtype=bool)
+    lam_cap = math.inf  # lambda <= lam_cap from the cones at pinned points (S = 0 there)
     yield_rows = []   # (rows matrices, lam coefficients, scaled radius, cell of each row)
     eq_blocks = []    # (sparse A_z, lam coefficient vector)
     fr_rows = []
@@ -360,6 +351,12 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
         pin = zero & (p <= ZERO_RHS * sigma0)  # yield limit and pressure both vanish: S = 0 there
         for comp in range(ncomp):
             pinned[col(comp, yT[pin], yC[pin])] = True
+        # with S = 0 the cone there still reads lambda |lamc| <= rhs: a cap on lambda (it binds when
+        # kbar / pbar stays bounded as h -> 0, e.g. kappa0 = 0)
+        lam_norm = np.linalg.norm(np.stack([lc[pin] for lc in lamc]), axis=0)
+        loaded = lam_norm > 0
+        if loaded.any():
+            lam_cap = min(lam_cap, float(np.min(rhs[pin][loaded] / lam_norm[loaded])))
         zero &= ~pin
         if zero.any():
             for Yc, lc in zip(Y, lamc):
@@ -525,6 +522,11 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
         worst = max(worst, float(ratio.max(initial=0.0)))
         np.maximum.at(fu, cells, ratio)
     shrink = 1.0 / worst if worst > 1.0 else 1.0
+    cone_shrink = shrink
+    # the cap of the pinned points: imposed here, not in the SOCP (a constraint lambda <= huge cap
+    # makes Clarabel fail); when it binds, shrinking to lambda = cap is the capped optimum
+    if lv * shrink > lam_cap:
+        shrink = lam_cap / lv
     factor = lv * shrink
     eq_res = float(np.abs(Aeq @ (zv * shrink) + ceq * factor).max(initial=0.0)) if Aeq.shape[0] else 0.0
     zc = zfull * shrink
@@ -534,25 +536,21 @@ def solve_static(mesh: Mesh, thickness, law: ShallowLaw, walls: tuple[Wall, ...]
     # an interior-point method that stalls just short of its gap tolerance ("almost solved")
     # still returns a feasible point; it is accepted only when the certification barely moved
     # it and the equalities hold, and the status says so
-    certified = (1.0 - shrink) <= ALMOST_TOLERANCE and eq_res <= EQUALITY_TOLERANCE
+    if eq_res > EQUALITY_TOLERANCE:  # the cones are certified above, the equalities only here
+        raise SolverError(f"{solver} returned a static field whose traction residual {eq_res:.2e} "
+                          f"(units of the stress scale) exceeds {EQUALITY_TOLERANCE:g}: not a certified bound "
+                          f"(status {prob.status!r})")
+    certified = (1.0 - cone_shrink) <= ALMOST_TOLERANCE
     if prob.status != cp.OPTIMAL and not certified:
         raise SolverError(f"{solver} did not solve the static problem: status {prob.status!r}, "
-                          f"cone violation {1 / shrink - 1:.2e}, equality residual {eq_res:.2e}")
+                          f"cone violation {1 / cone_shrink - 1:.2e}, equality residual {eq_res:.2e}")
     if prob.status != cp.OPTIMAL:
-        import dataclasses
         status = dataclasses.replace(status, converged=True,
-                                     status=f"{prob.status} (certified: shrink {1 / shrink - 1:.1e})")
+                                     status=f"{prob.status} (certified: shrink {1 / cone_shrink - 1:.1e})")
 
     # ---- the field --------------------------------------------------------
     Sc = np.moveaxis((sigma0 * zc).reshape(ncomp, m, nc), 0, -1)  # (m, nc, ncomp) control points
     S = Sc[:, :nv].copy()  # values at the vertices (the vertex control points)
-    if isinstance(thickness, MeshThickness) and (thickness.location == "cell" or
-                                                 (thickness.location == "auto" and len(thickness.values) == m)):
-        hv = np.repeat(np.asarray(thickness.values, dtype=float)[:, None], nv, axis=1)
-    elif isinstance(thickness, MeshThickness):
-        hv = np.asarray(thickness.values, dtype=float)[mesh.t].T
-    else:
-        hv = np.asarray(thickness(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)))
     pv = law.depth_integrated_pressure(hv)
     N = S.copy()
     N[..., 0] += factor * pv

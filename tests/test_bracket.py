@@ -101,6 +101,10 @@ def test_adaptive_needs_a_thickness_function_and_valid_options():
                       thickness=MeshThickness(np.ones(disc.mesh.t.shape[1]), "cell"), mesh=disc.mesh)
     with pytest.raises(ValueError, match="refine"):
         bracket_factor(p, disc, refine="sometimes")
+    with pytest.raises(ValueError, match="upper_method"):
+        bracket_factor(p, disc, upper_method="p2")
+    with pytest.raises(ValueError, match="max_steps"):
+        bracket_factor(p, disc, max_steps=0)
     assert relative_gap(math.inf, math.inf) == 0.0
 
 

@@ -61,3 +61,9 @@ def test_report_2d_polygon_with_wall(tmp_path):
     assert main(["report", str(EXAMPLES / "dome_wall.toml"), "--out", str(out)]) == 0
     d = json.loads((out / "report.json").read_text())
     assert math.isfinite(d["safety_factor"]) and d["n_cells"] > 1000
+    # an upper bound, so above the stress-free lower bound S = 0, N' = lambda pbar I, tau_b = -lambda f:
+    # lambda_c >= min(mu_f / tan(theta), sqrt(3) min_h kbar(h) / pbar(h)), the min at the top h = 1.2 m
+    lw = ShallowLaw.from_problem(load_problem(EXAMPLES / "dome_wall.toml"))
+    lower = min(lw.sliding_factor(), math.sqrt(3) * lw.shallow_yield_limit(1.2) / lw.depth_integrated_pressure(1.2))
+    assert lower <= d["safety_factor"] and d["flows"] == (d["safety_factor"] < 1)
+    assert d["status"]["converged"] and d["bounds"]["upper"] == d["safety_factor"]

@@ -47,6 +47,32 @@ def brute_force(lw, h, length, walls=(), n=161):
     return best
 
 
+def block_ratio(lw, h, length, walls, a, b, s):
+    """J / (s P) of MODEL.md section 4 for the block v = s on [a, b] (a == b: the zero-length limit
+    2 kbar / pbar at a free end); an end is free only at 0 or length and not on a wall."""
+    from scipy.integrate import quad
+    hx = lambda x: float(h(np.array([x]))[0])  # noqa: E731
+    if a == b:
+        return 2 * lw.shallow_yield_limit(hx(a)) / lw.depth_integrated_pressure(hx(a))
+    ca = 0.0 if (a == 0.0 and a not in walls) else 1.0
+    cb = 0.0 if (b == length and b not in walls) else 1.0
+    Hab = quad(hx, a, b, epsabs=0.0, epsrel=1e-13, limit=200)[0]
+    J = 2 * lw.shallow_yield_limit(hx(a)) * ca + 2 * lw.shallow_yield_limit(hx(b)) * cb \
+        + lw.basal_friction * lw.normal_weight * Hab
+    P = lw.downslope_weight * Hab + lw.depth_integrated_pressure(hx(a)) * ca - lw.depth_integrated_pressure(hx(b)) * cb
+    return J / (s * P)
+
+
+def test_bad_sheet_input_is_a_clear_error():
+    lw = law()
+    with pytest.raises(ValueError, match="outside the sheet"):
+        interval_factor(lw, lambda x: np.ones_like(x), 10.0, walls=(12.0,))
+    with pytest.raises(ValueError, match="length"):
+        interval_factor(lw, lambda x: np.ones_like(x), 0.0)
+    with pytest.raises(ValueError, match=">= 0"):
+        interval_factor(lw, lambda x: np.ones_like(x) - 2.0, 10.0)
+
+
 @pytest.mark.parametrize("k0,mu,muf,angle", [(2000, 0, 0.5, 20), (2000, 0, 0.3, 20), (500, 0.4, 0.6, 30),
                                              (100, 0.0, 0.2, 5)])
 def test_uniform_interval_equals_closed_form(k0, mu, muf, angle):
@@ -73,8 +99,9 @@ def test_interval_formula_matches_brute_force(h, walls, k0, mu):
     # the fast one minimises over a finer set (4001 samples + polish): never above, and close
     assert fast.factor <= slow * (1 + 1e-9)
     assert fast.factor == pytest.approx(slow, rel=2e-3)
-    # and its block reproduces its factor
-    assert fast.a <= fast.b
+    # and its block reproduces its factor through the formula (adaptive quadrature of int h)
+    assert fast.a <= fast.b and not any(fast.a < w < fast.b for w in walls)
+    assert block_ratio(lw, h, 10.0, walls, fast.a, fast.b, fast.sign) == pytest.approx(fast.factor, rel=1e-9)
 
 
 def test_wall_raises_the_factor():

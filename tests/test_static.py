@@ -331,3 +331,23 @@ def test_quadratic_field_is_admissible_inside_cells():
     assert np.all(np.linalg.norm(tau, axis=2) <= tf * (1 + 1e-7) + 1e-9 * tf.max())
     up = safety_factor(p, "p1", discretisation=r.discretisation).safety_factor
     assert lam <= up and lam > static(p, discretisation=r.discretisation).lower
+
+
+def test_thin_cell_yield_is_kept_for_a_granular_layer():
+    """kappa0 = 0 (kbar = mu pbar): a cell 1e-5 m thick has yield limit and pressure below the pinning
+    threshold, so S = 0 is imposed there; its cone still reads lambda pbar / sqrt(3) <= mu pbar, i.e.
+    lambda <= sqrt(3) mu. Walled box (no free corner imposes that cap elsewhere): the returned field must
+    satisfy the yield condition at every vertex, the thin cell included."""
+    L, W = 4.0, 2.0
+    walls = [Wall((0, 0), (L, 0)), Wall((L, 0), (L, W)), Wall((L, W), (0, W)), Wall((0, W), (0, 0))]
+    p = make_problem("rectangle", yield_stress=0.0, mu=0.3, basal=1.5, length=L, width=W, mesh_size=0.5,
+                     law="drucker-prager", walls=walls)
+    mesh = structured_rectangle(L, W, 0.5)
+    c = mesh.p[:, mesh.t].mean(axis=1)
+    h = np.ones(mesh.t.shape[1])
+    h[np.argmin(np.hypot(c[0] - 2.0, c[1] - 1.0))] = 1e-5
+    r = static(p, mesh=mesh, thickness=MeshThickness(h, "cell"))
+    kb = r.discretisation.law.shallow_yield_limit(h)
+    assert np.all(shallow_strain_norm(A_inv(r.stress.membrane)) <= kb[:, None] * (1 + 1e-9))
+    assert r.lower == pytest.approx(math.sqrt(3) * 0.3, rel=1e-7)
+    assert r.lower <= safety_factor(p, "p1-discontinuous", mesh=mesh, thickness=MeshThickness(h, "cell")).safety_factor
