@@ -184,6 +184,12 @@ def layer_weights(ops: MeshOperators, mesh: Mesh, h: np.ndarray, law: ShallowLaw
     return layer.K, layer.P, G, F
 
 
+def load_vector(ops: MeshOperators, G: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """l = [G, 0] + div^T P (N, component-major dim * n): L_h(v) = l . v (MODEL.md section 2)."""
+    rest = [np.zeros(ops.n_nodes)] * (ops.dim - 1)
+    return np.concatenate([G] + rest) + ops.divergence.T @ P
+
+
 def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: ShallowLaw,
                viscosity: ViscosityLaw, dry_threshold: float, penalty: float | None = None,
                prescribed: np.ndarray | None = None) -> StepSystem:
@@ -213,7 +219,7 @@ def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: Sh
     ell = ops.cell_size
     r = float(penalty) if penalty is not None else DEFAULT_PENALTY_FACTOR * rho * ell * ell / dt
     r_f = r / (ell * ell)
-    load_full = np.concatenate([G] + [np.zeros(n)] * (dim - 1)) + ops.divergence.T @ P
+    load_full = load_vector(ops, G, P)
     visc = np.zeros(len(wcells))
     if viscosity.kind == "constant":
         visc = 4.0 * law.viscosity * a  # 4 etabar |T| = 4 eta h |T|
@@ -294,15 +300,18 @@ def solve_velocity(system: StepSystem, ops: MeshOperators, u_star: np.ndarray, l
     power = viscosity.kind == "power-law"
     prim = dual = np.inf
     v = np.zeros(dim * na)
+    V = v.reshape(dim, na)
     if fixed is not None:
         v[fixed] = v_fixed
         lift = system.coupling @ v_fixed          # H_FD v_D
     it = 0
     for it in range(1, max_iterations + 1):
         rhs = rhs0 + ST @ (a * (r * q - sig)).ravel() + (b * (r_f * z - tau)).ravel()
-        if fixed is None:
+        if system.lu is None:       # no unknown (no active node, or all of them prescribed)
+            pass
+        elif fixed is None:
             v = system.lu.solve(rhs)
-        elif len(free):
+        else:
             v[free] = system.lu.solve(rhs[free] - lift)
         e = (system.S @ v).reshape(ns, mw)
         V = v.reshape(dim, na)
@@ -331,9 +340,8 @@ def solve_velocity(system: StepSystem, ops: MeshOperators, u_star: np.ndarray, l
                                f"{prim:.3g}, dual residual {dual:.3g}, tolerance {tolerance:g})", status)
     vel = np.zeros((n, dim))
     vel[act] = v.reshape(dim, na).T
-    full = lambda x, k, idx, size: _scatter(x, k, idx, size)  # noqa: E731
-    return Alg2Result(velocity=vel, sigma=full(sig, ns, wc, m), tau=full(tau, dim, act, n),
-                      q=full(q, ns, wc, m), z=full(z, dim, act, n), status=status)
+    return Alg2Result(velocity=vel, sigma=_scatter(sig, ns, wc, m), tau=_scatter(tau, dim, act, n),
+                      q=_scatter(q, ns, wc, m), z=_scatter(z, dim, act, n), status=status)
 
 
 def _scatter(x, k, idx, size):

@@ -31,9 +31,14 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("out") / (Path(args.problem).stem + "-flow")
     setup = setup_flow(problem)
     state = last_state(out) if args.restart else None
+    if state is not None and (state.h.shape != (setup.ops.n_cells,) or
+                              state.u.shape != (setup.ops.n_nodes, setup.ops.dim)):
+        raise ProblemError(f"--restart: the state in {out} ({state.h.size} cells, {len(state.u)} nodes) "
+                           f"does not fit the mesh of {args.problem} ({setup.ops.n_cells} cells, "
+                           f"{setup.ops.n_nodes} nodes)")
     if not args.restart and out.exists():
         for f in list(out.glob("snapshot_*.vtu")) + list(out.glob("state_*.npz")) + \
-                [out / "flow.pvd", out / "summary.json"]:
+                [out / "flow.pvd", out / "summary.json", out / "thickness.png", out / "front_energy.png"]:
             if f.exists():
                 f.unlink()
     writer = SnapshotWriter(out, keep_existing=args.restart)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onset.mesh import Mesh, cell_measures, facets, wall_facets
+from onset.mesh import Mesh, cell_measures, facets, wall_facets, wall_nodes
 from onset.problem import Inflow, Wall
 
 
@@ -60,10 +60,8 @@ def fv_geometry(mesh: Mesh, walls: tuple[Wall, ...] = (), inflow: tuple[Inflow, 
     wall = wall_facets(mesh, walls) if walls else np.zeros(nf, dtype=bool)
     boundary = fac.cells[:, 1] < 0
     which = -np.ones(nf, dtype=int)
-    P = mesh.p.T
     for k, f in enumerate(inflow):
-        on = _on_segment(P, np.asarray(f.segment[0], float), np.asarray(f.segment[1], float),
-                         1e-9 * max(1.0, float(np.ptp(P))))
+        on = wall_nodes(mesh, (Wall(*f.segment),))       # the nodes on the segment
         sel = boundary & np.all(on[fac.nodes], axis=1) & ~wall
         which[sel & (which < 0)] = k
     area = cell_measures(mesh)
@@ -90,8 +88,7 @@ def inflow_rates(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float) -> np.n
             rate[sel] = q * geom.measure[sel]
         else:
             hin = _series(f.times, f.thickness, t)
-            vel = np.array([_series(f.times, [v[c] for v in f.velocity], t) for c in range(2)])
-            un = -(geom.normal[sel] @ vel[: geom.normal.shape[1]])
+            un = -(geom.normal[sel] @ _inflow_vector(f, t)[: geom.normal.shape[1]])
             rate[sel] = hin * np.maximum(un, 0.0) * geom.measure[sel]
     return rate
 
@@ -137,6 +134,13 @@ def inflow_volumes(geom: FVGeometry, inflow: tuple[Inflow, ...], t0: float, t1: 
             wb = -(normal @ _inflow_vector(f, b)[:dim])
             vol[sel] += _positive_product_integral(ha, hb, wa, wb) * L * meas
     return vol
+
+
+def inflow_pending(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float) -> bool:
+    """Whether any inflow still brings fluid in after time t: ``inflow_volumes`` over [t, T] > 0
+    with T one second past the last breakpoint (after it every series is constant)."""
+    last = max([t] + [float(f.times[-1]) for f in inflow if f.times is not None])
+    return bool(np.any(inflow_volumes(geom, inflow, t, last + 1.0) > 0))
 
 
 def _positive_product_integral(ha, hb, wa, wb):
@@ -209,9 +213,15 @@ def inflow_wave_speed(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float, gr
                       n_cells: int) -> np.ndarray:
     """An upper bound (m/s) of |u| + sqrt(g cos theta h) of the fluid entering the cells next to
     the inflow facets, from time t on (0 elsewhere, and where the inflow has stopped for good):
-    max over the series values at t and later of |u_in| + sqrt(g' h_in) (thickness + velocity),
-    2 (g' q)^(1/3) (discharge: u = q / h_ref <= q / h_c = sqrt(g' h_c)). Used by the CFL step so that
-    a feeding onto dry ground gets a finite step."""
+
+    - thickness + velocity: max |u_in| + sqrt(g' max h_in), both maxima over the series values at
+      t and later. Between breakpoints |u_in(s)| is convex and h_in(s) linear, so each maximum is
+      at a breakpoint; the maximum of the sum need not be (h rising while |u| falls), hence the
+      sum of the two maxima;
+    - discharge: 2 (g' q)^(1/3) with q the largest value from t on (u = q / h_ref <= q / h_c =
+      sqrt(g' h_c) = (g' q)^(1/3)).
+
+    Used by the CFL step so that a feeding onto dry ground gets a finite step."""
     speed = np.zeros(n_cells)
     for k, f in enumerate(inflow):
         sel = geom.inflow == k
@@ -222,9 +232,9 @@ def inflow_wave_speed(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float, gr
             q = max(_series(f.times, f.discharge, s) for s in times)
             c = 2.0 * (gravity_normal * q) ** (1.0 / 3.0) if q > 0 else 0.0
         else:
-            c = max((float(np.linalg.norm(_inflow_vector(f, s))) +
-                     math.sqrt(gravity_normal * _series(f.times, f.thickness, s)))
-                    if _series(f.times, f.thickness, s) > 0 else 0.0 for s in times)
+            h_max = max(_series(f.times, f.thickness, s) for s in times)
+            u_max = max(float(np.linalg.norm(_inflow_vector(f, s))) for s in times)
+            c = u_max + math.sqrt(gravity_normal * h_max) if h_max > 0 else 0.0
         np.maximum.at(speed, geom.c0[sel], c)
     return speed
 
@@ -309,12 +319,3 @@ def cfl_time_step(geom: FVGeometry, h: np.ndarray, u: np.ndarray, cfl: float, gr
         dt = np.where(c > 0, geom.cell_length / c, np.inf)
     return float(cfl * dt.min())
 
-
-def _on_segment(P, a, b, tol):
-    if P.shape[1] == 1:
-        return np.abs(P[:, 0] - a[0]) <= tol
-    ab = b - a
-    L2 = float(ab @ ab)
-    t = np.clip(((P - a) @ ab) / max(L2, 1e-300), 0.0, 1.0)
-    d = P - (a + t[:, None] * ab)
-    return np.hypot(d[:, 0], d[:, 1]) <= tol

@@ -112,11 +112,14 @@ def load_state(path: Path) -> FlowState:
 
 def last_state(out_dir: str | Path) -> FlowState:
     """The state of the last snapshot in ``out_dir`` (for a restart)."""
+    from onset.problem import ProblemError
     files = sorted(Path(out_dir).glob("state_[0-9][0-9][0-9][0-9].npz"))
     if not files:
-        from onset.problem import ProblemError
         raise ProblemError(f"--restart: no state_NNNN.npz snapshot in {out_dir}")
-    return load_state(files[-1])
+    try:
+        return load_state(files[-1])
+    except (OSError, ValueError, KeyError, TypeError) as exc:   # truncated, foreign or older file
+        raise ProblemError(f"--restart: cannot read the flow state {files[-1]}: {exc}") from exc
 
 
 def write_summary(result: SimulationResult, out_dir: str | Path) -> Path:

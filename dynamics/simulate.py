@@ -30,7 +30,8 @@ unknowns again and its facets are open edges (mass may leave there, counted as o
 
 Dry cells (h <= dry_threshold) send no flux out and are left out of the velocity problem;
 the run is *arrested* when the largest speed of the active nodes is below
-10 * tolerance * U (U the ALG2 velocity scale max(|u*|, g dt)); the velocity of an arrested
+10 * tolerance * U (U the ALG2 velocity scale max(|u*|, g dt)) and no inflow is still to enter
+(``fv.inflow_pending``: a feeding that starts later is not an arrest); the velocity of an arrested
 step is then set to exactly 0 (the exact minimiser from rest is 0 when the P1 factor is >= 1,
 and ALG2 has found it to its tolerance), so that h and dt stop changing and the factorised
 v-step matrix is reused from step to step. With ``stop_at_arrest`` the run ends there. At the end the P1 safety factor of the final (wet) thickness is computed
@@ -55,9 +56,9 @@ from onset.mesh import Mesh, build_mesh
 from onset.problem import DynamicsSettings, Problem, ProblemError
 from onset.thickness import MeshThickness, thickness_from_spec
 
-from .alg2 import Alg2Status, MeshOperators, build_step, mesh_operators, solve_velocity
-from .fv import (FVGeometry, cfl_time_step, fv_geometry, inflow_velocity, inflow_volumes,
-                 inflow_wave_speed, upwind_update)
+from .alg2 import MeshOperators, build_step, mesh_operators, solve_velocity
+from .fv import (FVGeometry, cfl_time_step, fv_geometry, inflow_pending, inflow_velocity,
+                 inflow_volumes, inflow_wave_speed, upwind_update)
 
 ARREST_FACTOR = 10.0   # arrested when max speed <= ARREST_FACTOR * tolerance * U
 
@@ -99,6 +100,7 @@ class FlowSetup:
     ops: MeshOperators
     geom: FVGeometry
     output_times: np.ndarray
+    trifinder: object | None = None     # matplotlib TriFinder of a 2D mesh (feet of characteristics)
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,9 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
         mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
     law = ShallowLaw.from_problem(problem)
     ops = mesh_operators(mesh, problem.walls)
+    for k, f in enumerate(problem.inflow):
+        if ops.dim == 2 and f.segment[0] == f.segment[1]:
+            raise ProblemError(f"inflow[{k}].segment: the two end points coincide")
     geom = fv_geometry(mesh, problem.walls, problem.inflow)
     for k, f in enumerate(problem.inflow):
         if not np.any(geom.inflow == k):
@@ -126,7 +131,8 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
     if len(times) == 0 or times[-1] < settings.t_end * (1 - 1e-12):
         times = np.append(times, settings.t_end)
     return FlowSetup(problem=problem, settings=settings, mesh=mesh, law=law, ops=ops, geom=geom,
-                     output_times=times)
+                     output_times=times,
+                     trifinder=_trifinder(mesh) if ops.dim == 2 and settings.transport != "none" else None)
 
 
 def initial_state(setup: FlowSetup, h: np.ndarray | None = None) -> FlowState:
@@ -144,7 +150,7 @@ def initial_state(setup: FlowSetup, h: np.ndarray | None = None) -> FlowState:
     st = FlowState(t=0.0, step=0, h=h, u=u, sigma=np.zeros((ops.n_strain, ops.n_cells)),
                    tau=np.zeros((ops.dim, ops.n_nodes)), q=np.zeros((ops.n_strain, ops.n_cells)),
                    z=u.T.copy(), runout=_front(setup, h), active=on_wet & ~ops.wall)
-    return replace(st, history=(_record(setup, st, 0.0, None),))
+    return replace(st, history=(_record(setup, st, 0.0),))
 
 
 def total_mass(setup: FlowSetup, h: np.ndarray) -> float:
@@ -160,7 +166,7 @@ def _front(setup: FlowSetup, h: np.ndarray) -> float:
     return float(x1.max())
 
 
-def _record(setup: FlowSetup, st: FlowState, dt: float, status: Alg2Status | None) -> dict:
+def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
     ops = setup.ops
     mass_nodes = setup.law.density * (ops.lumping @ np.where(st.h > setup.settings.dry_threshold,
                                                                  st.h, 0.0))
@@ -218,7 +224,7 @@ def transported_velocity(setup: FlowSetup, u: np.ndarray, dt: float, active: np.
         nodes = np.stack([i0, i1], axis=1)
         lam = np.stack([1 - w1, w1], axis=1)
     else:
-        finder = _trifinder(mesh)
+        finder = setup.trifinder or _trifinder(mesh)
         cell = finder(foot[:, 0], foot[:, 1])
         inside = cell >= 0
         c = np.where(inside, cell, 0)
@@ -238,16 +244,9 @@ def transported_velocity(setup: FlowSetup, u: np.ndarray, dt: float, active: np.
     return ustar
 
 
-_FINDERS: dict = {}
-
-
 def _trifinder(mesh):
-    key = id(mesh)
-    if key not in _FINDERS or _FINDERS[key][0] is not mesh:
-        from matplotlib.tri import Triangulation
-        _FINDERS.clear()
-        _FINDERS[key] = (mesh, Triangulation(mesh.p[0], mesh.p[1], mesh.t.T).get_trifinder())
-    return _FINDERS[key][1]
+    from matplotlib.tri import Triangulation
+    return Triangulation(mesh.p[0], mesh.p[1], mesh.t.T).get_trifinder()
 
 
 def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None = None,
@@ -260,6 +259,7 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
     at every output time (snapshots). Raises Alg2NotConverged if a velocity step fails.
     """
     setup = setup or setup_flow(problem, mesh)
+    problem = setup.problem              # the settings, mesh and law below are the setup's
     st = state or initial_state(setup)
     s = setup.settings
     law, ops, geom = setup.law, setup.ops, setup.geom
@@ -281,13 +281,14 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
         fed = inflow_wave_speed(geom, problem.inflow, st.t, g_normal, ops.n_cells) if problem.inflow \
             else None
         dt = cfl_time_step(geom, st.h, st.u, s.cfl, g_normal, s.dry_threshold, ops.cell_nodes, fed)
-        if s.dt_max is not None:
-            dt = min(dt, s.dt_max)
-        if not math.isfinite(dt):  # everything has left or thinned below the threshold
-            st = replace(st, history=st.history + (_record(setup, st, 0.0, None),))
+        if not math.isfinite(dt):  # everything has left or thinned below the threshold, no inflow to come
+            st = replace(st, history=st.history + (_record(setup, st, 0.0),))
             if on_output is not None:
                 on_output(setup, st)
             break
+        if s.dt_max is not None:
+            dt = min(dt, s.dt_max)
+        pending = bool(problem.inflow) and inflow_pending(geom, problem.inflow, st.t)
         hit = dt >= (t_out - st.t) * (1 - 1e-9)
         if hit:
             dt = t_out - st.t
@@ -314,7 +315,8 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
             res = solve_velocity(system, ops, ustar, law, visc, s.alg2.tolerance, s.alg2.max_iterations,
                                  sigma0=st.sigma, tau0=st.tau, q0=st.q, z0=st.z, factorised=not reuse,
                                  prescribed_velocity=u_in)
-            arrested = res.status.max_speed <= ARREST_FACTOR * s.alg2.tolerance * res.status.velocity_scale
+            arrested = not pending and \
+                res.status.max_speed <= ARREST_FACTOR * s.alg2.tolerance * res.status.velocity_scale
             u_new = np.zeros_like(res.velocity) if arrested else res.velocity
             fb = upwind_update(geom, st.h, u_new, dt, s.dry_threshold, rates, feeding)
             if fb.outflow_ratio <= 1.0:
@@ -339,7 +341,7 @@ def simulate(problem: Problem, mesh: Mesh | None = None, state: FlowState | None
         stop = s.stop_at_arrest and st.arrest_time is not None
         if hit or stop or st.t >= s.t_end * (1 - 1e-12):
             st = replace(st, output_index=st.output_index + (1 if hit else 0),
-                         history=st.history + (_record(setup, st, dt, res.status),))
+                         history=st.history + (_record(setup, st, dt),))
             if on_output is not None:
                 on_output(setup, st)
     factor = None

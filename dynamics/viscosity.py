@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from onset.kinematic import SolverError
+
 
 def plastic_shrink(y: np.ndarray, threshold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """q = y max(0, 1 - threshold/|y|) column-wise; y has shape (ncomp, n), threshold (n,).
@@ -64,7 +66,8 @@ def power_law_magnitude(c: np.ndarray, r: float, consistency: float, exponent: f
         bad = ~((sn > lo) & (sn < hi))
         s = np.where(done, s, np.where(bad, 0.5 * (lo + hi), sn))
     else:
-        raise RuntimeError("power-law pointwise step: Newton did not converge")
+        raise SolverError(f"power-law pointwise step: Newton did not converge in {max_iterations} "
+                          "iterations")
     return s
 
 

@@ -11,20 +11,21 @@ layer exerts on the wall there:
 
     R_i = l_i - (S^T (a sigma))_i        (N; friction at wall nodes is taken by the wall)
 
-``nodal_wall_force`` sums R_i over the nodes of each wall. Because S and div vanish on
+``WallForce.nodal`` sums R_i over the nodes of each wall. Because S and div vanish on
 translations, sum_i R_i = sum_i G_i e1 - sum_i b_i tau_i: the total wall force is the weight of
 the layer along the slope minus the basal friction the layer carries (momentum balance of the
 whole layer at rest).
 
-Second, independent estimate (``traction_wall_force``): the depth-integrated stress of each wet
+Second, independent estimate (``WallForce.traction``): the depth-integrated stress of each wet
 cell, N = N' - pbar I with (MODEL.md section 2; at rest the viscous part is zero)
 
-    (N'_11, N'_22, 2 N'_12)_T = h_T E^T sigma_T,   pbar_T = P_T / |T|
+    (N'_11, N'_22, 2 N'_12)_T = h_T E^T sigma_T,   pbar_T = P_T / |T|      (1D: N'_11 = h_T sigma_T)
 
 (E = ``shallow_norm_map``: the power a_T sigma . E d = |T| N' : d), integrated along the wall
 facets: force on the wall = sum over wall facets e and wet cells T beside e of
 -(N'_T - pbar_T I) n_T |e|, n_T the normal out of T. The two agree as the mesh is refined; on a
-given mesh they differ by the load and friction of the cells that touch the wall at a vertex only.
+given mesh they differ by the load and friction of the cells that touch the wall at a vertex only
+(in 1D, where the wall is a node, by the load G_i of the wall node: nodal = traction + G_wall).
 
 The multipliers are one equilibrium stress field, the one the flow selected: a layer at rest is
 statically indeterminate, and a different history could leave a different field (and a
@@ -40,7 +41,7 @@ from onset.constitutive import shallow_norm_map
 from onset.mesh import wall_nodes
 from onset.problem import Wall
 
-from .alg2 import build_step, layer_weights, solve_velocity
+from .alg2 import build_step, layer_weights, load_vector, solve_velocity
 from .simulate import FlowSetup, FlowState
 
 
@@ -57,6 +58,15 @@ class WallForce:
     iterations: int
     yield_ratio: float         # max_T |sigma_T| a_T / (2 K_T): the yield condition (<= 1: admissible)
     friction_ratio: float      # max_i |b_i tau_i| / F_i         (<= 1)
+
+
+def membrane_stress(h: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """N' (m, dim, dim) (N/m) of the multipliers sigma (n_strain, m) on cells of thickness h:
+    (N'_11, N'_22, 2 N'_12) = h E^T sigma in 2D, N'_11 = h sigma in 1D (module docstring)."""
+    if sigma.shape[0] == 1:
+        return (h * sigma[0])[:, None, None]
+    n11, n22, two_n12 = h[None, :] * (shallow_norm_map().T @ sigma)
+    return np.stack([np.stack([n11, 0.5 * two_n12], -1), np.stack([0.5 * two_n12, n22], -1)], -2)
 
 
 def rest_multipliers(setup: FlowSetup, state: FlowState, dt: float | None = None,
@@ -85,14 +95,13 @@ def wall_forces(setup: FlowSetup, state: FlowState, walls: tuple[Wall, ...] | No
     n, m, dim = ops.n_nodes, ops.n_cells, ops.dim
     hw = np.where(system.wet, state.h, 0.0)
     K, P, G, F = layer_weights(ops, mesh, hw, law)
-    load = np.concatenate([G] + [np.zeros(n)] * (dim - 1)) + ops.divergence.T @ P
+    load = load_vector(ops, G, P)
     a_full = hw * ops.area
     internal = ops.strain.T @ (a_full[None, :] * res.sigma).ravel()
     R = (load - internal).reshape(dim, n)            # (dim, n) force on the wall at each node
-    # facet tractions
-    E = shallow_norm_map()
-    nst = hw[None, :] * (E.T @ res.sigma)              # (N11, N22, 2 N12) per cell
+    # facet tractions: N = N' - pbar I per cell, (m, dim, dim)
     pbar = np.divide(P, ops.area, out=np.zeros(m), where=ops.area > 0)
+    N = membrane_stress(hw, res.sigma) - pbar[:, None, None] * np.eye(dim)
     geom = setup.geom
     nodal = np.zeros((len(walls), dim))
     traction = np.zeros((len(walls), dim))
@@ -107,11 +116,7 @@ def wall_forces(setup: FlowSetup, state: FlowState, walls: tuple[Wall, ...] | No
             sel_idx = np.flatnonzero(fac & (cells >= 0) & system.wet[real])   # wall facets, wet cell
             c = cells[sel_idx]
             nrm = sign * geom.normal[sel_idx]           # out of the cell
-            N11, N22, N12 = nst[0, c] - pbar[c], nst[1, c] - pbar[c], 0.5 * nst[2, c]
-            t1 = N11 * nrm[:, 0] + N12 * nrm[:, 1]
-            t2 = N12 * nrm[:, 0] + N22 * nrm[:, 1]
-            traction[k] -= np.array([np.sum(t1 * geom.measure[sel_idx]),
-                                     np.sum(t2 * geom.measure[sel_idx])])
+            traction[k] -= np.einsum("fij,fj,f->i", N[c], nrm, geom.measure[sel_idx])
     tau_full = res.tau                               # (dim, n), zero off the active nodes
     b_full = ops.lumping @ hw
     basal = (tau_full * b_full[None, :]).sum(axis=1)

@@ -50,6 +50,11 @@ def test_simulate_writes_outputs_and_restarts(tmp_path, capsys):
     assert s2["steps"] == s1["steps"] and s2["mass_final"] == s1["mass_final"]
     assert s2["history"] == s1["history"]
     assert "steps" in capsys.readouterr().out
+    # a restart whose problem has another mesh is refused before anything is written
+    f.write_text(PROBLEM.replace("mesh_size = 0.2", "mesh_size = 0.1"))
+    assert main(["simulate", str(f), "--out", str(out), "--no-progress", "--restart"]) == 2
+    assert "does not fit the mesh" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text()) == s2
 
 
 @pytest.mark.parametrize("text, exit_code, message", [

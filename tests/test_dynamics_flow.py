@@ -13,8 +13,10 @@ from onset import Thickness, Wall
 from onset.problem import (Alg2Settings, DynamicsSettings, Inflow, ProblemError, ViscosityLaw,
                            parse_problem)
 
+from dynamics.alg2 import layer_weights
 from dynamics.output import SnapshotWriter, last_state, plot_run, write_summary
 from dynamics.simulate import initial_state, setup_flow, simulate
+from dynamics.wall_force import wall_forces
 
 from conftest import make_problem
 
@@ -83,7 +85,7 @@ def test_mass_conserved_between_walls_and_h_nonnegative(viscosity):
 
 
 @pytest.mark.parametrize("feed, volume", [
-    # piecewise linear discharge q(t): int_0^2 q = 0.1 + 0.2 (m2); the mid-step rule is exact for it
+    # piecewise linear discharge q(t): int_0^2 q = 0.1 + 0.2 (m2) (fv.inflow_volumes integrates it exactly)
     ({"discharge": [0.0, 0.2, 0.2], "times": [0.0, 1.0, 10.0]}, 0.3),
     # constant thickness 0.25 m entering at 0.8 m/s: 0.2 m2/s for 2 s
     ({"thickness": 0.25, "velocity": [0.8, 0.0]}, 0.4),
@@ -141,7 +143,7 @@ def test_dome_on_level_ground_stays_symmetric():
     h0 = res.state.history[0]
     assert res.summary["history"][-1]["max_speed"] > 0.05
     assert np.abs(h - h[img]).max() <= 1e-6 * h.max()
-    # and across the diagonal-free mirror x2 -> 4 - x2 the front stays level within a cell
+    # the half-turn maps u to -u: the mass-weighted mean velocity is zero
     assert abs(res.summary["history"][-1]["mean_velocity"][0]) < 1e-6
     assert h0["mass"] == pytest.approx(res.summary["mass_final"], rel=1e-12)
 
@@ -193,3 +195,37 @@ def test_transport_is_first_order_upwind_in_1d():
     expected = uo[1:] - uo[1:] * dt / 0.1 * (uo[1:] - uo[:-1])
     np.testing.assert_allclose(us[1:], expected, rtol=1e-12)
     assert us[0] == uo[0]  # foot outside the mesh: no transport
+
+
+def test_layer_that_leaves_the_slope_ends_the_run_also_with_dt_max():
+    """A stiff sheet sliding out of the open end: once no cell is wet (and no inflow is to come)
+    the run stops before t_end, also when dt_max would give a finite step on dry ground."""
+    pb = _dyn(make_problem(length=4.0, mesh_size=0.2, basal=0.1, yield_stress=1e5,
+                           thickness=Thickness("expression", expression="0.2 * heaviside(x - 2.5)")),
+              t_end=3.0, dt_max=0.05, tolerance=1e-5)
+    res = simulate(pb, final_factor=False)
+    s = res.summary
+    assert s["t_final"] < 3.0 and s["arrest_time"] is None
+    assert np.all(res.state.h <= pb.dynamics.dry_threshold)
+    assert s["mass_outflow"] > 0.99 * s["mass_initial"]
+    assert abs(s["mass_balance_error"]) <= 1e-12 * s["mass_initial"]
+
+
+def test_wall_force_of_a_sheet_held_by_a_wall_in_1d():
+    """1D (the wall is a node): the nodal residual and the facet traction differ by exactly the
+    load G of the wall node; their total is the momentum balance (weight along the slope minus
+    the basal friction carried), at least the weight minus the largest friction; the stress
+    field is admissible."""
+    pb = make_problem(length=8.0, mesh_size=0.1, basal=0.2, yield_stress=6000.0,
+                      thickness=Thickness("expression", expression="0.5 * heaviside(x - 2) * heaviside(6 - x)"),
+                      walls=(Wall((6.0, 0.0), (6.0, 0.0)),))
+    setup = setup_flow(_dyn(pb, t_end=1.0, dt_max=0.01))
+    st = initial_state(setup)
+    wf = wall_forces(setup, st)
+    _, _, G, F = layer_weights(setup.ops, setup.mesh, st.h, setup.law)
+    wall = setup.ops.wall
+    assert wf.max_speed <= 1e-6
+    np.testing.assert_allclose(wf.nodal - wf.traction, G[wall].sum(), rtol=1e-9)
+    assert wf.nodal[0, 0] == pytest.approx(wf.driving[0] - wf.basal[0], rel=1e-5)
+    assert wf.nodal[0, 0] >= wf.driving[0] - F[~wall].sum() - 1e-6 * wf.driving[0] > 0
+    assert wf.yield_ratio <= 1 + 1e-6 and wf.friction_ratio <= 1 + 1e-6

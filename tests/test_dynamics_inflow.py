@@ -11,7 +11,7 @@ import pytest
 from onset.mesh import build_mesh
 from onset.problem import Inflow, parse_problem
 
-from dynamics.fv import critical_thickness, fv_geometry, inflow_volumes
+from dynamics.fv import critical_thickness, fv_geometry, inflow_volumes, inflow_wave_speed
 from dynamics.simulate import initial_state, setup_flow, simulate
 
 from conftest import make_problem
@@ -199,3 +199,34 @@ def test_alg2_dirichlet_lift_matches_the_direct_constrained_solve():
     assert np.max(np.abs(res.velocity[:, 0] - v)) <= 1e-8 * np.max(np.abs(v))
     second = int(np.argsort(x)[1])
     assert v[second] - u_star[second, 0] > 0.1          # the inlet drags its neighbour
+
+
+def test_inflow_wave_speed_is_an_upper_bound_between_breakpoints():
+    """h_in rising while |u_in| falls: |u_in| + sqrt(g' h_in) peaks between the breakpoints
+    (2.46 m/s at t = 0.25 s against 2 and 1.92 m/s at the ends); the CFL speed bounds it."""
+    pb = make_problem(length=5.0, mesh_size=0.5)
+    f = Inflow(segment=((0.0, 0.0), (0.0, 0.0)), thickness=(0.0, 0.4), velocity=((2.0, 0.0), (0.0, 0.0)),
+               times=(0.0, 1.0))
+    geom = fv_geometry(build_mesh(pb.domain, ()), (), (f,))
+    fed = geom.c0[geom.inflow == 0]
+    for t0 in (0.0, 0.1, 0.5):
+        s = np.linspace(t0, 2.0, 2001)
+        u = np.abs(np.interp(s, f.times, [v[0] for v in f.velocity]))
+        actual = np.max(u + np.sqrt(G_NORMAL * np.interp(s, f.times, f.thickness)))
+        bound = inflow_wave_speed(geom, (f,), t0, G_NORMAL, len(geom.area))
+        assert np.all(bound[fed] >= actual) and np.all(np.delete(bound, fed) == 0.0)
+
+
+def test_feeding_that_starts_later_onto_dry_ground():
+    """Dry slope, discharge 0 until 0.3 s then rising to 0.2 m2/s at 0.6 s: the steps before the
+    feeding have no unknown (no wet node) and are not an arrest; the run goes on to t_end and
+    takes in exactly int q = 0.2 * 0.3 / 2 + 0.2 * 0.4 = 0.11 m2."""
+    pb = _channel({"discharge": [0.0, 0.0, 0.2], "times": [0.0, 0.3, 0.6]}, 0.2, yield_stress=50.0,
+                  thickness={"kind": "uniform", "value": 0.0}, length=3.0, t_end=1.0, tolerance=1e-5)
+    setup, res, steps = _run(pb)
+    s = res.summary
+    assert s["arrest_time"] is None and s["t_final"] == pytest.approx(1.0)
+    assert all(np.all(h == 0.0) for t, _, _, h in steps if t <= 0.3)
+    assert s["mass_inflow"] == pytest.approx(RHO * 0.11, rel=1e-12)
+    assert abs(s["mass_balance_error"]) <= 1e-13 * s["mass_inflow"]
+    assert s["runout"] > 0.3
