@@ -46,6 +46,8 @@ def run(args) -> int:
             fams = [parse_family(f.strip()) for f in args.families.split(",") if f.strip()]
         except ValueError as exc:
             raise ProblemError(f"--families: {exc}") from None
+    if args.friction_cells is not None and args.friction_cells < 0:
+        raise ProblemError("--friction-cells: must be >= 0 (0: one row per mesh vertex)")
     for name in ("starts", "polish", "iterations"):
         if getattr(args, name) < 1:
             raise ProblemError(f"--{name}: must be >= 1")

@@ -7,7 +7,7 @@ union of the mesh cells for a mesh domain). Lengths are in m.
 
     line       one straight cut: direction angle phi = pi p0, signed offset from the
                domain centre along the normal (p1); 2 pieces
-    lines      n straight cuts (2 parameters each); up to 2^n pieces (n <= 3)
+    lines      n straight cuts (2 parameters each); up to n (n + 1) / 2 + 1 pieces
     spline     a smooth cut from boundary to boundary: a cubic spline through k
                control points (2 parameters each), extended straight past the
                boundary at both ends, sampled as a polyline; 2 pieces
@@ -82,6 +82,8 @@ class Family:
 def parse_family(text: str) -> Family:
     """'line', 'lines-2', 'spline-3', 'star-2', 'voronoi-3', 'points-2' -> Family."""
     name, _, size = text.partition("-")
+    if size and not size.isdigit():
+        raise ValueError(f"split family {text!r}: the size after '-' must be a whole number")
     fam = Family(name, int(size) if size else {"lines": 2, "spline": 3, "star": 2, "voronoi": 3,
                                                 "points": 2}.get(name, 1))
     fam.n_params  # validates the name
@@ -206,7 +208,7 @@ def _box_point(u, v, domain: PlanDomain, margin=0.0):
 
 
 def _spline_cut(p, domain: PlanDomain, samples: int = 48) -> LineString:
-    """Cubic spline through the control points (ordered by their parameter), extended past the box."""
+    """Cubic spline through the control points (in the order given), extended past the box."""
     from scipy.interpolate import CubicSpline
     pts = np.array([_box_point(p[2 * k], p[2 * k + 1], domain, margin=0.05) for k in range(len(p) // 2)])
     if len(pts) == 1:
@@ -230,8 +232,8 @@ def _spline_cut(p, domain: PlanDomain, samples: int = 48) -> LineString:
     t1 = t1 / max(np.linalg.norm(t1), 1e-300)
     line = np.vstack([curve[0] + R * t0, curve, curve[-1] + R * t1])
     ls = LineString(line)
-    if not ls.is_simple:  # a self-crossing cut: keep its simple part up to the first crossing
-        ls = LineString([line[0], line[-1]]) if len(line) else ls
+    if not ls.is_simple:  # a self-crossing cut: the straight chord between its extended ends
+        ls = LineString([line[0], line[-1]])
     return ls
 
 
@@ -251,7 +253,7 @@ def _star(p, domain: PlanDomain, samples: int = 64) -> Polygon:
 
 def _voronoi(seeds01, domain: PlanDomain) -> list:
     pts = np.array([_box_point(u, v, domain) for u, v in seeds01])
-    # coincident seeds: nudge deterministically
+    # coincident seeds (to 1e-9 of the diameter): keep one of them
     key = np.round(pts / (1e-9 * domain.diameter))
     _, first = np.unique(key, axis=0, return_index=True)
     pts = pts[np.sort(first)]

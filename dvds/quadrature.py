@@ -105,6 +105,9 @@ class SplitQuadrature:
         self.friction_grid = None
         self.mesh, self.law, self.layer = disc.mesh, disc.law, disc.layer
         self.thickness = disc.thickness
+        # (location, values) of a thickness given on the mesh; None for a function of x
+        self.mesh_thickness = None if isinstance(self.thickness, ThicknessFunction) \
+            else mesh_values(self.mesh, self.thickness)
         self.walls = disc.problem.walls
         self.dim = self.mesh.p.shape[0]
         self.order = order
@@ -138,7 +141,7 @@ class SplitQuadrature:
     def thickness_at(self, pts: np.ndarray, parent: np.ndarray | None = None) -> np.ndarray:
         """h at points (..., dim); for mesh values, ``parent`` cells (same leading shape) or located."""
         pts = np.asarray(pts, dtype=float)
-        if isinstance(self.thickness, ThicknessFunction):
+        if self.mesh_thickness is None:
             return self.thickness(pts)
         shape = pts.shape[:-1]
         flat = pts.reshape(-1, self.dim)
@@ -146,16 +149,14 @@ class SplitQuadrature:
             parent = self._locate(flat)
         else:
             parent = np.broadcast_to(np.asarray(parent), shape).reshape(-1)
-        loc, vals = mesh_values(self.mesh, self.thickness)
+        loc, vals = self.mesh_thickness
         if loc == "cell":
             return vals[parent].reshape(shape)
         lam = self._barycentric(flat, parent)
         return np.sum(vals[self.mesh.t[:, parent].T] * lam, axis=1).reshape(shape)
 
     def _locate(self, flat):
-        if self.dim == 1:  # the cell whose centre is nearest (a point inside a cell)
-            cx = self.mesh.p[0][self.mesh.t].mean(axis=0)
-            return np.argmin(np.abs(cx[None, :] - flat[:, :1]), axis=1)
+        """The cell of each point (2D)."""
         idx = self.tree.query(shapely.points(flat), predicate="intersects")
         parent = np.full(len(flat), -1)
         parent[idx[0][::-1]] = idx[1][::-1]  # first hit per point
@@ -176,11 +177,10 @@ class SplitQuadrature:
         return np.stack([1 - st[:, 0] - st[:, 1], st[:, 0], st[:, 1]], axis=1)
 
     # ------------------------------------------------------------------ 2D
-    def system(self, pieces: list, translation_only: bool = False, n_pieces: int | None = None
-               ) -> tuple[SplitSystem, np.ndarray]:
+    def system(self, pieces: list, translation_only: bool = False) -> tuple[SplitSystem, np.ndarray]:
         """The SOCP data of a split (pieces: shapely polygons), and the piece centroids (K, 2)."""
         if self.dim == 1:
-            return self._system_1d(pieces, n_pieces)
+            return self._system_1d(pieces)
         K = len(pieces)
         dofs = 2 if translation_only else 3
         nz = K * dofs
@@ -342,7 +342,8 @@ class SplitQuadrature:
         L = np.linalg.norm(S[:, 1] - S[:, 0], axis=1)
         nsub = np.maximum(1, np.ceil(L / self.segment_length).astype(int))
         seg_id = np.repeat(np.arange(len(S)), nsub)
-        j = np.concatenate([np.arange(m) for m in nsub])
+        start = np.concatenate([[0], np.cumsum(nsub + 1)[:-1]])   # first row (node) of each segment
+        j = np.arange(int(nsub.sum())) - np.repeat(np.cumsum(nsub) - nsub, nsub)  # sub-segment number
         t0 = j / nsub[seg_id]
         t1 = (j + 1) / nsub[seg_id]
         a = S[seg_id, 0] + t0[:, None] * (S[seg_id, 1] - S[seg_id, 0])
@@ -354,24 +355,26 @@ class SplitQuadrature:
         Ps = np.einsum("sq,qa->sa", wq * self.law.depth_integrated_pressure(h), self.line_lam)
         # rows at the subdivision nodes of each segment: node i of segment s gets
         # Ks[sub i-1, 1] + Ks[sub i, 0]
-        start = np.concatenate([[0], np.cumsum(nsub + 1)[:-1]])
         node_of_a = start[seg_id] + j
         nrow = int((nsub + 1).sum())
         Kr = np.bincount(node_of_a, Ks[:, 0], nrow) + np.bincount(node_of_a + 1, Ks[:, 1], nrow)
         Pr = np.bincount(node_of_a, Ps[:, 0], nrow) + np.bincount(node_of_a + 1, Ps[:, 1], nrow)
         row_seg = np.repeat(np.arange(len(S)), nsub + 1)
-        tt = np.concatenate([np.arange(m + 1) / m for m in nsub])
+        tt = (np.arange(nrow) - start[row_seg]) / nsub[row_seg]
         pts = S[row_seg, 0] + tt[:, None] * (S[row_seg, 1] - S[row_seg, 0])
         return pts, n[row_seg], k[row_seg], l[row_seg], Kr, Pr
 
     # ------------------------------------------------------------------ 1D
     def _init_1d(self):
-        x = np.sort(self.mesh.p[0])
+        self.node_order = np.argsort(self.mesh.p[0])
+        x = self.mesh.p[0][self.node_order]
         self.nodes_1d = x
         self.x0, self.x1 = float(x[0]), float(x[-1])
         self.ell = self.x1 - self.x0
         self.tol = 1e-9 * self.ell
         self.wall_x = np.array(sorted(w.start[0] for w in self.walls))
+        # cell i of the sorted nodes' intervals [x_i, x_i+1] (the cells partition the interval)
+        self.interval_cells = np.argsort(self.mesh.p[0][self.mesh.t].mean(axis=0))
         X, W = get_quadrature(RefLine, max(self.order, 15))
         self.gauss_x, self.gauss_w = X[0], W / W.sum()
 
@@ -383,27 +386,27 @@ class SplitQuadrature:
         ok = hi > lo
         lo, hi = lo[ok], hi[ok]
         qp = lo[:, None] + (hi - lo)[:, None] * self.gauss_x[None, :]
-        if isinstance(self.thickness, ThicknessFunction):
-            h = self.thickness(qp[..., None])
-        else:
-            parent = self._locate(((lo + hi) / 2)[:, None])
-            h = self.thickness_at(qp[..., None], np.repeat(parent[:, None], qp.shape[1], axis=1))
+        h = self.thickness_at(qp[..., None], self.interval_cells[ok][:, None])
         return float(np.sum((hi - lo)[:, None] * self.gauss_w[None, :] * fn(h)))
 
     def _h_point(self, x: float) -> float:
-        if isinstance(self.thickness, ThicknessFunction):
+        """h at a cut point: the value of the cell that contains x; on a node, the mean of the
+        two cells that meet there (as on facets)."""
+        if self.mesh_thickness is None:
             return float(self.thickness(np.array([[x]]))[0])
-        loc, vals = mesh_values(self.mesh, self.thickness)
-        xs = self.mesh.p[0]
+        loc, vals = self.mesh_thickness
+        xs = self.nodes_1d
         if loc == "node":
-            o = np.argsort(xs)
-            return float(np.interp(x, xs[o], vals[o]))
-        cx = xs[self.mesh.t].mean(axis=0)
-        d = np.abs(cx - x)
-        near = np.flatnonzero(d <= d.min() * (1 + 1e-9) + self.tol)
-        return float(vals[near].mean())  # on a node: mean of the two cells (as on facets)
+            return float(np.interp(x, xs, vals[self.node_order]))
+        i = int(np.searchsorted(xs, x))          # xs[i - 1] < x <= xs[i]
+        near = [k for k in (i - 1, i) if 0 <= k < len(xs) and abs(xs[k] - x) <= self.tol]
+        if near:   # a node: the intervals on both of its sides
+            cells = self.interval_cells[[k for k in (near[0] - 1, near[0]) if 0 <= k < len(xs) - 1]]
+        else:
+            cells = self.interval_cells[[min(max(i - 1, 0), len(xs) - 2)]]
+        return float(vals[cells].mean())
 
-    def _system_1d(self, intervals, n_pieces=None):
+    def _system_1d(self, intervals):
         K = len(intervals)
         nz = K
         law = self.law
@@ -430,19 +433,11 @@ class SplitQuadrature:
         for k, (a, b) in enumerate(intervals):
             e = np.zeros(nz)
             e[k] = 1.0
-            # left end of piece k
-            if k == 0:
-                if is_wall(a):
-                    add(a, e, 1)        # w = v_0 - 0, n = +1
-            elif is_wall(a):
-                add(a, e, 1)            # the wall to the left of piece k
-            # right end
-            if k == K - 1:
-                if is_wall(b):
-                    add(b, -e, 1)
-            elif is_wall(b):
+            if is_wall(a):              # the wall to the left of piece k: w = v_k - 0, n = +1
+                add(a, e, 1)
+            if is_wall(b):              # the wall to its right: w = 0 - v_k
                 add(b, -e, 1)
-            else:
+            elif k < K - 1:
                 c = np.zeros(nz)
                 c[k + 1], c[k] = 1.0, -1.0
                 add(b, c, 1)            # w = v_{k+1} - v_k, n = +1

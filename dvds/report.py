@@ -52,6 +52,9 @@ def dvds_safety_factor(problem, mesh=None, thickness=None, discretisation=None, 
             raise ProblemError(f"dvds families: {f.label()!r} does not split a "
                                f"{'interval' if dim == 1 else 'plan-view domain'} "
                                f"(use {'points-N' if dim == 1 else 'line, lines-N, spline-K, star-M, voronoi-N'})")
+    if friction_cells is not None and int(friction_cells) < 1:
+        raise ProblemError(f"dvds friction_cells: must be >= 1 (or None: one row per mesh vertex), "
+                           f"got {friction_cells}")
     workers = available_cores() if workers is None else workers
     if dim == 1:  # evaluations cost about a millisecond: polish to round-off
         n_polish, polish_iterations = max(n_polish, 4), max(polish_iterations, 600)
@@ -60,6 +63,10 @@ def dvds_safety_factor(problem, mesh=None, thickness=None, discretisation=None, 
                                     progress=progress, translation_only=translation_only,
                                     friction_cells=friction_cells)
     ev = best.best
+    if not math.isfinite(best.factor) and not ev.result.no_load:
+        # every split failed (lost cuts, solver failures): that is not "no load"
+        raise SolverError(f"dvds: no split of the families {[f.label() for f in fams]} could be evaluated "
+                          f"({sum(r.failures for r in results)} failed evaluations)")
     search_seconds = sum(r.seconds for r in results)
     n_eval = sum(r.evaluations for r in results)
     details = {

@@ -45,7 +45,7 @@ class SplitSystem:
 
     friction: (n_comp, R_f, nz) rows A_r; jump: (n_comp_j, R_j, nz) rows B_s;
     load: (nz,) vector c; gross: sum of |terms| of the load (to detect L == 0);
-    n_pieces, dofs (per piece), active_dofs (bool (nz,): pieces that exist).
+    n_pieces, dofs (per piece).
     """
 
     friction: np.ndarray
@@ -116,14 +116,15 @@ class RigidSolver:
         self._compiled = False
 
     def solve(self, system: SplitSystem) -> RigidResult:
-        """lambda(split) for one split (raises nothing: an unconverged solve returns status)."""
+        """lambda(split) for one split (an unconverged solve returns its status, no exception;
+        a split larger than the solver's piece capacity is a ValueError)."""
         if system.n_pieces > self.n_pieces or system.dofs != self.dofs:
             raise ValueError(f"split with {system.n_pieces} pieces x {system.dofs} dofs does not fit "
                              f"a solver built for {self.n_pieces} x {self.dofs}")
         load = np.zeros(self.n_pieces * self.dofs)
         load[:system.nz] = system.load
         lnorm = float(np.abs(load).max())
-        if lnorm <= 1e-12 * max(system.gross, 1e-300) or lnorm == 0.0:
+        if lnorm <= 1e-12 * max(system.gross, 1e-300):
             return RigidResult(math.inf, None, True, None)
         rf, rj = system.friction.shape[1], system.jump.shape[1]
         if rf > self.rf or rj > self.rj:
@@ -131,31 +132,28 @@ class RigidSolver:
             self._build(max(rf, int(1.5 * self.rf)), max(rj, int(1.5 * self.rj)))
         t0 = time.perf_counter()
         nz = self.n_pieces * self.dofs
-        # column scaling z_j = y_j / s_j (a tiny piece moves fast: keep the solver's y of order one)
-        colmax = np.zeros(system.nz)
+        # column scaling z_j = y_j / s_j (a tiny piece moves fast: keep the solver's y of order one),
+        # then all rows divided by the largest scaled load entry
+        colmax = np.abs(system.load)
         for A in (system.friction, system.jump):
             if A.shape[1]:
                 colmax = np.maximum(colmax, np.abs(A).max(axis=(0, 1)))
-        colmax = np.maximum(colmax, np.abs(system.load))
         s = np.where(colmax > 0, colmax, 1.0)
         s = s / s.max()
-        system_s = SplitSystem(system.friction / s, system.jump / s, system.load / s, system.gross,
-                               system.n_pieces, system.dofs)
-        load[:system.nz] = system_s.load
-        lnorm = float(np.abs(load).max())
-        scale = lnorm
+        load[:system.nz] = system.load / s
+        scale = float(np.abs(load).max())
         # unused dofs (pieces beyond system.n_pieces): a unit row keeps them at zero
         unused = np.zeros(nz)
         unused[system.nz:] = 1.0
         for c in range(self.n_comp):
             M = np.zeros((self.rf + nz, nz))
-            M[:rf, :system.nz] = system_s.friction[c] / scale
+            M[:rf, :system.nz] = system.friction[c] / (s * scale)
             if c == 0:
                 M[self.rf:, :] = np.diag(unused)
             self.Pf[c].value = M
         for c in range(self.n_comp_jump):
             M = np.zeros((self.rj, nz))
-            M[:rj, :system.nz] = system_s.jump[c] / scale
+            M[:rj, :system.nz] = system.jump[c] / (s * scale)
             self.Pj[c].value = M
         self.c.value = load / scale
         opts = dict(self.solver_options)

@@ -88,7 +88,9 @@ def _init_worker(spec: EvaluatorSpec, screen: EvaluatorSpec | None):
 
 
 def _eval_batch(points):
-    return [_SCREEN(p) for p in points], _SCREEN.evaluations, _SCREEN.failures
+    """Factors of the points and the failures among them (a no-load split is not a failure)."""
+    f0 = _SCREEN.failures
+    return [_SCREEN(p) for p in points], _SCREEN.failures - f0
 
 
 def _polish_task(args):
@@ -170,16 +172,17 @@ def search(disc, family: Family, n_starts: int = 64, n_polish: int = 4, polish_i
                                        initargs=(spec, screen_spec))
             chunks = np.array_split(starts, min(len(starts), 4 * workers))
             values = []
-            for vals, _, _ in pool.map(_eval_batch, chunks):
+            for vals, nf in pool.map(_eval_batch, chunks):
                 values.extend(vals)
+                failures += nf
                 bar.update(len(vals))
-            failures += sum(1 for v in values if not math.isfinite(v))
         else:
             values = []
+            f0 = screen.failures
             for p in starts:
                 values.append(screen(p))
                 bar.update(1)
-            failures += screen.failures
+            failures += screen.failures - f0
         evaluations += len(starts)
         values = np.asarray(values)
         record(values, starts)  # translations are rigid motions: these are upper bounds too

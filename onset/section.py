@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematic import SolverStatus
+from .kinematic import SolverError, SolverStatus
 from .problem import Problem, ProblemError
 from .safety import SafetyFactor
 from .section_mesh import (PATTERNS, SectionBoundary, SectionGeometry, section_boundary,
@@ -117,8 +117,10 @@ def section_factor(problem: Problem, method: str = "upper", base: str = "frictio
     upper = None if up is None or up.no_load else up.factor
     lower = None if lo is None or lo.no_load else lo.factor
     no_load = bool((up is not None and up.no_load) or (lo is not None and lo.no_load))
+    if up is not None and lo is not None and up.no_load != lo.no_load:
+        raise SolverError(f"section: the bounds disagree on the load: upper "
+                          f"{'no load' if up.no_load else up.factor}, lower {'no load' if lo.no_load else lo.factor}")
     if upper is not None and lower is not None and lower > upper * (1 + 1e-6):
-        from .kinematic import SolverError
         raise SolverError(f"section: lower bound {lower:.6g} above upper bound {upper:.6g}")
     factor = math.inf if no_load else (upper if upper is not None else lower)
     status = _combined_status(up, lo)

@@ -209,7 +209,7 @@ def local_index(mesh: skfem.MeshTri, cells: np.ndarray, nodes: np.ndarray) -> np
     return np.argmax(mesh.t[:, cells].T == nodes[:, None], axis=1)
 
 
-def edge_weights(geom: SectionGeometry, mesh: skfem.MeshTri, edge_nodes: np.ndarray,
+def edge_weights(mesh: skfem.MeshTri, edge_nodes: np.ndarray,
                  density: Callable[[np.ndarray], np.ndarray], n_gauss: int = 6) -> np.ndarray:
     """int_e density(x1) phi_a ds for both end points a of every edge (n_e, 2), by Gauss quadrature."""
     g, w = np.polynomial.legendre.leggauss(n_gauss)
@@ -225,7 +225,14 @@ def edge_weights(geom: SectionGeometry, mesh: skfem.MeshTri, edge_nodes: np.ndar
 
 
 def discrete_thickness(mesh: skfem.MeshTri) -> Callable[[np.ndarray], np.ndarray]:
-    """The thickness of the meshed section: h_d(x1) = highest boundary node at x1, interpolated.
+    """h_d(x1) of the meshed section (see ``discrete_top``), as a vectorised function (m -> m)."""
+    xs, zs = discrete_top(mesh)
+    return lambda q: np.interp(np.asarray(q, dtype=float), xs, zs)
+
+
+def discrete_top(mesh: skfem.MeshTri) -> tuple[np.ndarray, np.ndarray]:
+    """The thickness of the meshed section: its breakpoints (x1, h_d) (increasing x1, m), h_d(x1)
+    = the highest boundary node at x1, linear in between.
 
     The top of a section mesh is the piecewise-linear interpolant of h through its
     boundary nodes; the solvers take the basal threshold tf(h_d(x1)) of this
@@ -245,4 +252,4 @@ def discrete_thickness(mesh: skfem.MeshTri) -> Callable[[np.ndarray], np.ndarray
     starts = np.flatnonzero(new)
     xs = x[starts]
     zs = np.maximum.reduceat(z, starts)
-    return lambda q: np.interp(np.asarray(q, dtype=float), xs, zs)
+    return xs, zs

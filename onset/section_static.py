@@ -13,8 +13,8 @@ one, s22 = (s11 + s33)/2, which minimises the deviator, so that
 - traction sigma n continuous across every interior edge at both end points
   (hence along the edge); zero traction on the free top and free ends;
 - base x3 = 0: normal stress free, basal shear |s13| <= tf(h(x1)) at the base
-  vertices (``"friction"``, tf of the shallow model: lithostatic normal
-  stress, frozen like every resistance), s13 = 0 (``"frictionless"``), or only
+  vertices and at the kinks of tf(h_d) inside base edges (``"friction"``, tf of the
+  shallow model: lithostatic normal stress, frozen like every resistance), s13 = 0 (``"frictionless"``), or only
   the yield condition (``"no-slip"``, which implies |s13| <= kappa0);
 - walls carry any traction;
 - the yield condition at every vertex of every triangle (convex criterion of a
@@ -22,8 +22,8 @@ one, s22 = (s11 + s33)/2, which minimises the deviator, so that
 
 Maximise lambda: any feasible point is statically admissible, so lambda is a
 lower bound of the plane-strain factor of the meshed section, whose basal
-threshold tf(h_d(x1)) is linear along every base edge (h_d the piecewise-linear
-thickness of the mesh), so |s13| <= tf at the two ends holds along the edge. Scaled units as in
+threshold tf(h_d(x1)) is piecewise linear (h_d the piecewise-linear thickness of the
+mesh), so |s13| <= tf at the ends and the kinks of every base edge holds along it. Scaled units as in
 ``section_upper``.
 """
 from __future__ import annotations
@@ -38,11 +38,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .kinematic import SolverError, SolverStatus
-from .mesh import barycentric_gradients
-from .section_mesh import SectionBoundary, SectionGeometry, discrete_thickness, local_index
-from .section_upper import SectionData, project_affine
-
-LAMBDA_CAP = 1e6  # a larger lambda means there is no load that could move the section
+from .section_mesh import SectionBoundary, SectionGeometry, discrete_thickness, discrete_top, local_index
+from .section_upper import SectionData, gradient_operators, project_affine, solve_upper
 
 
 @dataclass(frozen=True)
@@ -71,14 +68,7 @@ def static_system(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Secti
     m = mesh.t.shape[1]
     nloc = 3 * m
     n = 3 * nloc                             # [s11 (T,a), s33 (T,a), s13 (T,a)]
-    grads = barycentric_gradients(mesh) * H  # scaled coordinates
-    rows = np.repeat(np.arange(m), 3)
-    cols = np.arange(nloc)
-
-    def gmat(k):
-        return sp.csr_matrix((grads[:, :, k].ravel(), (rows, cols)), shape=(m, nloc))
-
-    Gx, Gz = gmat(0), gmat(1)
+    Gx, Gz = gradient_operators(mesh, H)     # scaled coordinates
     Z = sp.csr_matrix((m, nloc))
     b = data.body_force / (data.density * data.gravity)
     # equilibrium: d s11/dx + d s13/dz + lam b1 = 0 ; d s13/dx + d s33/dz + lam b3 = 0
@@ -116,16 +106,31 @@ def static_system(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Secti
     base_s13 = None
     base_tf = None
     if len(be):
+        # s13 at the base vertices, and (friction) at the breakpoints of h_d inside base edges:
+        # s13 is linear along an edge, tf(h_d) only piecewise linear (an unstructured mesh's base
+        # nodes are not below its top nodes), so |s13| <= tf must hold at both ends and at the kinks
         c0 = fac.cells[be, 0]
-        sel = []
-        xs = []
-        for a in (0, 1):
-            la = local_index(mesh, c0, fac.nodes[be, a])
-            sel.append(c0 * 3 + la)
-            xs.append(mesh.p[0, fac.nodes[be, a]])
-        sel = np.concatenate(sel)
-        xs = np.concatenate(xs)
-        S13 = sp.csr_matrix((np.ones(len(sel)), (np.arange(len(sel)), 2 * nloc + sel)), shape=(len(sel), n))
+        ends = np.stack([c0 * 3 + local_index(mesh, c0, fac.nodes[be, a]) for a in (0, 1)], axis=1)
+        xa, xb = mesh.p[0, fac.nodes[be, 0]], mesh.p[0, fac.nodes[be, 1]]
+        nb = len(be)
+        rows, cols, vals = [np.arange(2 * nb)], [ends.T.ravel()], [np.ones(2 * nb)]
+        xs = np.concatenate([xa, xb])
+        if data.base == "friction":
+            xk_all, _ = discrete_top(mesh)
+            tol = 1e-9 * geom.length
+            lo, hi = np.minimum(xa, xb), np.maximum(xa, xb)
+            i0 = np.searchsorted(xk_all, lo + tol, "right")
+            cnt = np.maximum(np.searchsorted(xk_all, hi - tol, "left") - i0, 0)
+            edge = np.repeat(np.arange(nb), cnt)
+            xk = xk_all[np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt) + i0[edge]]
+            t = (xk - xa[edge]) / (xb[edge] - xa[edge])
+            r = 2 * nb + np.arange(len(xk))
+            rows += [r, r]
+            cols += [ends[edge, 0], ends[edge, 1]]
+            vals += [1.0 - t, t]
+            xs = np.concatenate([xs, xk])
+        S13 = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), 2 * nloc + np.concatenate(cols))),
+                            shape=(len(xs), n))
         if data.base == "frictionless":
             eqs.append(S13)
         elif data.base == "friction":
@@ -185,19 +190,29 @@ def solve_static(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Sectio
         except cp.error.SolverError as exc:
             failures.append(str(exc))
             continue
+        if prob.status == cp.UNBOUNDED:
+            # lambda unbounded iff no admissible velocity has L(v) = 1 (duality): not trusted, the
+            # kinematic problem checks that the load vanishes on the admissible fields
+            if solve_upper(mesh, geom, bnd, data, solver_options).no_load:
+                return SectionLower(math.inf, True, None, None, S["n"] + 1)
+            failures.append("unbounded, but the kinematic problem carries a load")
+            break
         if lam.value is None or prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             failures.append(str(prob.status))
             continue
         cand = _certify(prob, lam, s, A_full, S, dev, sh, time.perf_counter() - t0, str(solver))
-        if best is None or cand.factor > best.factor:
-            best = cand
+        if best is None or (cand.status.converged, cand.factor) > (best.status.converged, best.factor):
+            best = cand   # the highest certified bound (an uncertified point never wins over one)
         if prob.status == cp.OPTIMAL:
             break
     if best is None:
         raise SolverError(f"{solver} did not solve the section lower-bound problem ({'; '.join(failures)})")
     if not best.status.converged:
-        raise SolverError(f"{solver} returned only inaccurate lower-bound points (best certified "
-                          f"{best.factor:.6g}, solver value {best.status.primal_objective:.6g})")
+        st = best.stress
+        raise SolverError(f"{solver} returned only inaccurate lower-bound points (best "
+                          f"{best.factor:.6g}, solver value {best.status.primal_objective:.6g}, equilibrium "
+                          f"residual {st.max_equilibrium_residual:.3g} N/m3, traction jump "
+                          f"{st.max_traction_jump:.3g} Pa after projection)")
     return best
 
 
@@ -208,7 +223,8 @@ def _certify(prob, lam, s, A_full, S, dev, sh, elapsed, solver) -> SectionLower:
     traction continuity, free edges; minimum-norm correction), then shrink
     (sigma, lambda) by the largest violation c >= 1 of the yield and friction
     conditions: (sigma, lambda)/c keeps every equality. The bound lambda/c is
-    rigorous to round-off whatever the solver's accuracy; an 'inaccurate' solve is
+    rigorous to round-off whatever the solver's accuracy, provided the projection reached
+    round-off (residuals <= 1e-8 rho g H, else not converged); an 'inaccurate' solve is
     accepted (converged) only when c - 1 <= 1e-3.
     """
     m, nloc, n, kap, unit, H, b = (S[k] for k in ("m", "nloc", "n", "kap", "unit", "H", "b"))
@@ -225,14 +241,15 @@ def _certify(prob, lam, s, A_full, S, dev, sh, elapsed, solver) -> SectionLower:
     res = A_full @ sv - rhs
     res_eq = float(np.max(np.abs(res[:2 * m])))
     res_tr = float(np.max(np.abs(res[2 * m:]))) if A_full.shape[0] > 2 * m else 0.0
-    ok = prob.status == cp.OPTIMAL or excess - 1.0 <= 1e-3
+    # the projection must have reached round-off (scaled units: stresses / (rho g H)), else the
+    # field is not statically admissible and lambda / c is not a bound
+    admissible = max(res_eq, res_tr) <= 1e-8
+    ok = admissible and (prob.status == cp.OPTIMAL or excess - 1.0 <= 1e-3)
     status = SolverStatus(solver=solver, status=str(prob.status), converged=bool(ok),
                           iterations=stats.num_iters, primal_objective=lv, dual_objective=None,
                           compile_seconds=float(prob.compilation_time or 0.0),
                           solve_seconds=float(stats.solve_time or 0.0) + float(stats.setup_time or 0.0),
                           total_seconds=elapsed)
-    if lv >= 0.999 * LAMBDA_CAP:
-        return SectionLower(math.inf, True, None, status, n + 1)
     factor = lv / excess
     stress = np.stack([sv[:nloc], sv[nloc:2 * nloc], sv[2 * nloc:]], axis=1).reshape(m, 3, 3) * unit / excess
     st = SectionStress(stress=stress, yield_ratio=(yr / excess).reshape(m, 3),

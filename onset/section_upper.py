@@ -33,6 +33,8 @@ The SOCP  min j(v)  s.t.  L(v) = 1  is solved in scaled units (lengths / H,
 stresses / (rho g H), H the largest thickness); after the solve the velocity
 is projected (least squares, sparse) onto the linear constraints, so that the
 reported factor j(v)/L(v) is the upper bound of an exactly admissible field.
+When L(v) = 1 is infeasible and the load is checked to vanish on the admissible fields
+(its projection onto the kernel of the constraints is zero), the result is "no load".
 """
 from __future__ import annotations
 
@@ -155,7 +157,7 @@ def solve_upper(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Section
             dens = lambda x: np.minimum(data.basal_threshold(hd(x)), data.yield_stress)  # noqa: E731
         eq_rows.append(v3sel)
         if dens is not None:
-            bw = edge_weights(geom, mesh, fac.nodes[be], dens) / (unit * H)   # (nb, 2) scaled
+            bw = edge_weights(mesh, fac.nodes[be], dens) / (unit * H)   # (nb, 2) scaled
             base_sel_1 = sp.csr_matrix((np.ones(2 * nb), (np.arange(2 * nb), ends.ravel())),
                                        shape=(2 * nb, ndof))
             base_w = bw.ravel()
@@ -207,9 +209,17 @@ def solve_upper(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Section
         except cp.error.SolverError as exc:
             failures.append(str(exc))
             continue
-        if prob.status == cp.OPTIMAL:
+        if prob.status in (cp.OPTIMAL, cp.INFEASIBLE):
             break
         failures.append(str(prob.status))
+    if prob.status == cp.INFEASIBLE:
+        # L(v) = 1 has no admissible solution iff L vanishes on every admissible field (walls at both
+        # ends of a level sheet): no load can move the section. Checked, not trusted: the part of
+        # the load vector in the kernel of the constraints must vanish.
+        free_load = _project(A_eq, load)
+        if np.abs(free_load).max() <= 1e-9 * np.abs(load).max():
+            return SectionUpper(math.inf, True, None, None, ndof, {})
+        failures.append(f"infeasible, but the load has a free part {np.abs(free_load).max():.3g}")
     if prob.status != cp.OPTIMAL or x.value is None:
         # an inaccurate point would still give a valid bound after the projection, but not the
         # optimum of this discretisation: it is not reported
@@ -223,8 +233,6 @@ def solve_upper(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Section
                           compile_seconds=float(prob.compilation_time or 0.0),
                           solve_seconds=float(stats.solve_time or 0.0) + float(stats.setup_time or 0.0),
                           total_seconds=total)
-    if x.value is None or prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        raise SolverError(f"{solver} did not solve the section upper-bound problem: status {prob.status!r}")
     xv = np.asarray(x.value, dtype=float)
     div_solver = float(np.max(np.abs(div @ xv) * np.sqrt(area)))
     xv = _project(A_eq, xv)
@@ -253,16 +261,22 @@ def solve_upper(mesh, geom: SectionGeometry, bnd: SectionBoundary, data: Section
                         parts=parts)
 
 
+def gradient_operators(mesh, length_unit: float = 1.0):
+    """(Gx, Gz): sparse maps (m, 3 m) of the vertex values of a field linear on every triangle
+    (flattened cell-major: (T, a) -> 3 T + a) to its constant d/dx1, d/dx3 (coordinates in length_unit)."""
+    m = mesh.t.shape[1]
+    grads = barycentric_gradients(mesh) * length_unit
+    rows = np.repeat(np.arange(m), 3)
+    cols = np.arange(3 * m)
+    return tuple(sp.csr_matrix((grads[:, :, k].ravel(), (rows, cols)), shape=(m, 3 * m)) for k in (0, 1))
+
+
 def strain_operators(mesh, length_unit: float = 1.0):
     """Sparse maps of the local velocities [v1 (T, a); v3 (T, a)] (flattened, cell-major) to
     div v = D11 + D33, (D11 - D33)/2 and D13 per triangle (coordinates in length_unit)."""
     m = mesh.t.shape[1]
     nloc = 3 * m
-    grads = barycentric_gradients(mesh) * length_unit
-    rows = np.repeat(np.arange(m), 3)
-    cols = np.arange(nloc)
-    Gx = sp.csr_matrix((grads[:, :, 0].ravel(), (rows, cols)), shape=(m, nloc))
-    Gz = sp.csr_matrix((grads[:, :, 1].ravel(), (rows, cols)), shape=(m, nloc))
+    Gx, Gz = gradient_operators(mesh, length_unit)
     Z = sp.csr_matrix((m, nloc))
     d11 = sp.hstack([Gx, Z])
     d33 = sp.hstack([Z, Gz])

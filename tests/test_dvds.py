@@ -129,16 +129,10 @@ def test_clipped_pieces_integrate_like_the_whole_mesh():
 
 
 def _lower_bound(problem, disc):
-    """The static (equilibrium) lower bound if the lower-bound issue's module works, else None."""
-    try:
-        res = safety_factor(problem, "static", discretisation=disc)
-        return res.safety_factor
-    except Exception:  # noqa: BLE001 - module absent or unfinished: the caller uses another bound
-        try:
-            from onset.static import solve_static
-            return solve_static(disc.mesh, disc.thickness, disc.law, problem.walls).factor
-        except Exception:  # noqa: BLE001
-            return None
+    """The certified static (equilibrium-element) lower bound on the same mesh."""
+    res = safety_factor(problem, "static", discretisation=disc)
+    assert res.status.converged and res.lower == res.safety_factor
+    return res.lower
 
 
 DOME = dict(angle=25.0, yield_stress=500.0, mu=0.2, basal=0.35, density=1800.0, length=12.0, width=8.0,
@@ -157,10 +151,7 @@ def test_dvds_is_an_upper_bound_and_compares_with_p1(case):
                         solver_options=dict(families=fams, n_starts=16, n_polish=1, polish_iterations=60,
                                             progress=False, workers=1))
     lower = _lower_bound(problem, disc)
-    if lower is None:
-        # proved bound: the P1 discontinuous factor is an upper bound too, not a lower one; the
-        # only certified bound without onset.static is lambda >= 0
-        lower = 0.0
+    assert lower > 0
     assert res.safety_factor >= lower * (1 - 1e-6)
     assert res.details["p1_factor"] > 0
     assert res.status.converged
@@ -227,6 +218,11 @@ def test_cli_dvds_rejects_a_family_of_the_wrong_dimension(tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "voronoi-3" in capsys.readouterr().err
     assert not out.exists()
+    assert main(["dvds", str(sheet), "--families", "points-x", "--quiet", "--out", str(out)]) == 2
+    assert "whole number" in capsys.readouterr().err
+    assert main(["dvds", str(sheet), "--friction-cells", "-1", "--quiet", "--out", str(out)]) == 2
+    assert "--friction-cells" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_coarse_friction_grid_is_a_looser_bound_exact_for_translations():
@@ -266,3 +262,22 @@ def test_mesh_thickness_values_are_integrated_exactly_on_clipped_cells():
     system, _ = ev.quad.system(pieces, translation_only=True)
     assert system.friction[0].sum() == pytest.approx(disc.layer.F.sum(), rel=1e-12)
     assert system.load[0::2].sum() == pytest.approx(disc.layer.G.sum(), rel=1e-9)
+
+
+def test_cut_inside_a_cell_of_a_nonuniform_1d_mesh_sees_that_cell():
+    """P0 thickness on an interval mesh with unequal cells: a cut inside a cell charges
+    2 kbar(h of that cell) (not of the cell whose centre is nearest), a cut on a node the mean."""
+    from skfem import MeshLine
+    from onset.thickness import MeshThickness
+    problem = make_problem("interval", mesh_size=0.5)
+    mesh = MeshLine(np.array([0.0, 1.0, 4.0, 10.0]))
+    vals = np.array([0.5, 1.0, 1.5])
+    cx = mesh.p[0, mesh.t].mean(axis=0)
+    h_cell = vals[np.argsort(np.argsort(cx))]          # cell values by position, whatever the order
+    disc = discretise(problem, mesh=mesh, thickness=MeshThickness(h_cell, "cell"))
+    quad = SplitEvaluator(disc, Family("points", 1)).quad
+    kbar = disc.law.shallow_yield_limit
+    for x, h in ((1.2, 1.0), (0.9, 0.5), (4.5, 1.5), (4.0, 1.25), (1.0, 0.75)):
+        system, _ = quad.system([(0.0, x), (x, 10.0)])
+        assert system.jump.shape[1] == 1
+        assert abs(system.jump[0, 0]).max() == pytest.approx(2 * float(kbar(h)), rel=1e-12)

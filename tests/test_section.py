@@ -105,12 +105,14 @@ def test_vertical_cut_bracket_fine():
     assert gaps[1] < gaps[0] < 0.11
 
 
-def test_rough_base_below_the_toe_does_not_matter_for_the_lower_bound_side():
-    """Friction base with mu_f large enough behaves like the rough base (tf capped at kappa0)."""
-    a = section_factor(cut_problem(0.25), method="upper", base="no-slip", pattern="crossed", shallow=False)
+def test_friction_base_with_large_mu_f_behaves_like_the_rough_base():
+    """Friction base with mu_f large enough behaves like the rough base: kinematic side, tf capped
+    at kappa0; static side, |s13| <= tf is implied by the yield condition when tf >= kappa0."""
+    a = section_factor(cut_problem(0.25), method="bracket", base="no-slip", pattern="crossed", shallow=False)
     b = section_factor(make_problem(angle=0.0, yield_stress=RHO * G, basal=5.0, length=3.0, mesh_size=0.25),
-                       method="upper", base="friction", pattern="crossed", shallow=False)
+                       method="bracket", base="friction", pattern="crossed", shallow=False)
     assert b.upper == pytest.approx(a.upper, rel=1e-6)
+    assert b.lower == pytest.approx(a.lower, rel=1e-6)
 
 
 # ---------------------------------------------------------------------------
@@ -248,3 +250,42 @@ def test_interior_wall_section_is_stronger_than_the_shallow_cut_at_the_wall():
     r = section_factor(pr, method="bracket", base="friction", pattern="crossed")
     assert int(r.mechanism.boundary.wall.sum()) == 4           # the wall's 4 edges are found
     assert r.details["shallow_sheet_factor"] * 1.05 < r.lower <= r.upper
+
+
+def test_level_sheet_between_two_walls_carries_no_load():
+    """Level ground, uniform sheet, walls at both ends: the hydrostatic stress holds any load
+    (static: unbounded) and every admissible field has L(v) = 0 (kinematic: L = 1 infeasible);
+    both bounds say "no load", as the shallow interval formula does."""
+    from onset import Wall
+    pr = make_problem(angle=0.0, yield_stress=5000.0, basal=0.2, length=3.0, mesh_size=0.5,
+                      walls=(Wall((0.0, 0.0), (0.0, 0.0)), Wall((3.0, 0.0), (3.0, 0.0))))
+    res = section_factor(pr, method="bracket", base="friction", pattern="crossed")
+    assert res.no_load and res.safety_factor == math.inf
+    assert res.upper is None and res.lower is None
+    assert res.details["shallow_sheet_factor"] == math.inf
+    # one wall only: the free end collapses, both bounds finite again
+    one = make_problem(angle=0.0, yield_stress=5000.0, basal=0.2, length=3.0, mesh_size=0.5,
+                       walls=(Wall((3.0, 0.0), (3.0, 0.0)),))
+    r1 = section_factor(one, method="bracket", base="friction", pattern="crossed", shallow=False)
+    assert not r1.no_load and 0 < r1.lower <= r1.upper < math.inf
+
+
+def test_unstructured_friction_base_lower_bound_holds_along_the_base():
+    """On an unstructured mesh the base nodes are not below the top nodes: tf(h_d(x1)) has kinks
+    inside base edges. The equilibrium field must satisfy |s13| <= tf(h_d) along every base edge,
+    not only at its ends (a convex kink would let a linear s13 pass above tf)."""
+    from onset.section_mesh import discrete_thickness, local_index
+    pr = make_problem(angle=15.0, yield_stress=3000.0, basal=0.1, length=3.0, mesh_size=0.23,
+                      thickness=Thickness("expression", expression="0.5 + 0.25*cos(2.5*x)"))
+    sol = solve_section(pr, method="static", base="friction", pattern="unstructured")
+    fac, be = sol.boundary.facets, np.flatnonzero(sol.boundary.base)
+    c0 = fac.cells[be, 0]
+    s13 = [sol.lower.stress.stress[c0, local_index(sol.mesh, c0, fac.nodes[be, a]), 2] for a in (0, 1)]
+    x = [sol.mesh.p[0, fac.nodes[be, a]] for a in (0, 1)]
+    t = np.linspace(0.0, 1.0, 101)[None, :]
+    s_line = s13[0][:, None] * (1 - t) + s13[1][:, None] * t
+    x_line = x[0][:, None] * (1 - t) + x[1][:, None] * t
+    tf = sol.data.basal_threshold(discrete_thickness(sol.mesh)(x_line))
+    assert np.all(np.abs(s_line) <= tf * (1 + 1e-7) + 1e-9 * tf.max())
+    # a lower bound of the sliding factor mu_f / tan(theta) of the whole sheet
+    assert 0 < sol.lower.factor <= 0.1 / math.tan(math.radians(15.0)) * (1 + 1e-9)
