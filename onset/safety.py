@@ -98,7 +98,13 @@ def safety_factor(problem: Problem, method: str = "p1", mesh: Mesh | None = None
     if method == "sheet":
         return _sheet(problem, thickness, t0)
     if method == "dvds":  # rigid pieces on a searched split (package dvds, imported only here)
+        import inspect
         from dvds.report import dvds_safety_factor
+        allowed = set(inspect.signature(dvds_safety_factor).parameters) - {"problem", "mesh", "thickness",
+                                                                          "discretisation"}
+        unknown = sorted(set(solver_options or {}) - allowed)
+        if unknown:
+            raise ValueError(f"method 'dvds': unknown option(s) {unknown} (allowed: {sorted(allowed)})")
         return dvds_safety_factor(problem, mesh=mesh, thickness=thickness, discretisation=discretisation,
                                   **(solver_options or {}))
     if method in BOUND_METHODS or refine is not None:  # certified brackets (onset.adaptive)

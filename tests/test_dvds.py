@@ -281,3 +281,8 @@ def test_cut_inside_a_cell_of_a_nonuniform_1d_mesh_sees_that_cell():
         system, _ = quad.system([(0.0, x), (x, 10.0)])
         assert system.jump.shape[1] == 1
         assert abs(system.jump[0, 0]).max() == pytest.approx(2 * float(kbar(h)), rel=1e-12)
+
+
+def test_unknown_dvds_option_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown option"):
+        safety_factor(make_problem("interval", mesh_size=0.5), "dvds", solver_options={"n_start": 3})
