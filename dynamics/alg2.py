@@ -222,7 +222,7 @@ def build_step(ops: MeshOperators, mesh: Mesh, h: np.ndarray, dt: float, law: Sh
     load_full = load_vector(ops, G, P)
     visc = np.zeros(len(wcells))
     if viscosity.kind == "constant":
-        visc = 4.0 * law.viscosity * a  # 4 etabar |T| = 4 eta h |T|
+        visc = 4.0 * law.shallow_viscosity(hw[wcells]) * ops.area[wcells]  # 4 etabar |T|
     cell_w = np.tile(visc + r * a, ns)
     node_w = np.tile(mass / dt + r_f * b, dim)
     H = (S.T @ sp.diags(cell_w) @ S + sp.diags(node_w)).tocsc()

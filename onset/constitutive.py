@@ -38,11 +38,6 @@ def drucker_prager_coefficient(phi: float, convention: str = "tan") -> float:
     raise ValueError(f"unknown convention {convention!r} (expected 'tan', 'plane-strain' or 'triaxial')")
 
 
-def drucker_prager_cohesion(cohesion: float, phi: float) -> float:
-    """Usual choice kappa0 = C cos(phi) (Pa)."""
-    return cohesion * math.cos(phi)
-
-
 @dataclass(frozen=True)
 class ShallowLaw:
     """Depth-integrated material of a layer on a slope (all inputs SI, theta in rad)."""
@@ -123,15 +118,8 @@ def shallow_norm_map() -> np.ndarray:
     return np.array([[r3, r3, 0.0], [0.5, -0.5, 0.0], [0.0, 0.0, 1.0]])
 
 
-def A(d):
-    """A(d) = d + (tr d) I, (d11, d22, d12) components."""
-    d = np.asarray(d, dtype=float)
-    tr = d[..., 0] + d[..., 1]
-    return np.stack([d[..., 0] + tr, d[..., 1] + tr, d[..., 2]], axis=-1)
-
-
 def A_inv(s):
-    """A^{-1}(s) = s - (tr s / 3) I."""
+    """A^{-1}(s) = s - (tr s / 3) I, the inverse of A(d) = d + (tr d) I."""
     s = np.asarray(s, dtype=float)
     tr = s[..., 0] + s[..., 1]
     return np.stack([s[..., 0] - tr / 3, s[..., 1] - tr / 3, s[..., 2]], axis=-1)
@@ -140,12 +128,3 @@ def A_inv(s):
 def membrane_yield_function(n_dev):
     """||A^{-1}(N')||_s, to be compared with kbar (N/m)."""
     return shallow_strain_norm(A_inv(n_dev))
-
-
-def jump_dissipation_density(kbar, w, normal):
-    """kbar sqrt(4 (w.n)^2 + (w.t)^2) per unit length for a velocity jump w across a curve."""
-    w = np.asarray(w, dtype=float)
-    n = np.asarray(normal, dtype=float)
-    wn = np.sum(w * n, axis=-1)
-    wt = w[..., 1] * n[..., 0] - w[..., 0] * n[..., 1]
-    return np.asarray(kbar) * np.sqrt(4 * wn * wn + wt * wt)

@@ -11,7 +11,7 @@ import skfem
 
 from conftest import make_problem
 from onset import ShallowLaw, Thickness, Wall, safety_factor
-from onset.constitutive import A_inv, shallow_strain_norm
+from onset.constitutive import membrane_yield_function
 from onset.mesh import barycentric_gradients, facets, structured_interval, structured_rectangle, wall_facets
 from onset.safety import METHODS, discretise
 from onset.static import cell_thickness_range
@@ -160,7 +160,7 @@ def test_field_is_statically_admissible_p0():
     lam = r.lower
     hv = np.asarray(h.values)
     kb = lw.shallow_yield_limit(hv)
-    ratio = shallow_strain_norm(A_inv(st.membrane)) / kb[:, None]
+    ratio = membrane_yield_function(st.membrane) / kb[:, None]
     assert ratio.max() <= 1 + 1e-9 and ratio.max() > 0.999
     assert np.all(np.linalg.norm(st.basal_shear, axis=1) <= lw.basal_friction_threshold(hv) * (1 + 1e-9))
     assert np.allclose(st.total[..., 0], st.membrane[..., 0] - lam * lw.depth_integrated_pressure(hv)[:, None])
@@ -266,7 +266,7 @@ def test_field_is_admissible_inside_cells_for_varying_thickness():
     N = S.copy()
     N[..., 0] += lam * law.depth_integrated_pressure(h)
     N[..., 1] += lam * law.depth_integrated_pressure(h)
-    yield_value = shallow_strain_norm(A_inv(N))
+    yield_value = membrane_yield_function(N)
     kb = law.shallow_yield_limit(h)
     scale = kb.max()
     assert np.all(yield_value <= kb * (1 + 1e-7) + 1e-9 * scale)
@@ -324,7 +324,7 @@ def test_quadratic_field_is_admissible_inside_cells():
     N[..., 0] += lam * law.depth_integrated_pressure(h)
     N[..., 1] += lam * law.depth_integrated_pressure(h)
     kb = law.shallow_yield_limit(h)
-    assert np.all(shallow_strain_norm(A_inv(N)) <= kb * (1 + 1e-7) + 1e-9 * kb.max())
+    assert np.all(membrane_yield_function(N) <= kb * (1 + 1e-7) + 1e-9 * kb.max())
     div = np.einsum("qv,mvd->mqd", bary, st.divergence)
     tau = div + np.stack([lam * law.driving_force(h), np.zeros_like(h)], axis=2)
     tf = law.basal_friction_threshold(h)
@@ -348,6 +348,6 @@ def test_thin_cell_yield_is_kept_for_a_granular_layer():
     h[np.argmin(np.hypot(c[0] - 2.0, c[1] - 1.0))] = 1e-5
     r = static(p, mesh=mesh, thickness=MeshThickness(h, "cell"))
     kb = r.discretisation.law.shallow_yield_limit(h)
-    assert np.all(shallow_strain_norm(A_inv(r.stress.membrane)) <= kb[:, None] * (1 + 1e-9))
+    assert np.all(membrane_yield_function(r.stress.membrane) <= kb[:, None] * (1 + 1e-9))
     assert r.lower == pytest.approx(math.sqrt(3) * 0.3, rel=1e-7)
     assert r.lower <= safety_factor(p, "p1-discontinuous", mesh=mesh, thickness=MeshThickness(h, "cell")).safety_factor
