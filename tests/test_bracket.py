@@ -173,13 +173,13 @@ def test_report_shows_both_bounds(tmp_path):
 
 
 def test_a_failed_level_keeps_the_best_bracket(monkeypatch):
-    """The static solve fails on the second mesh of an adaptive run (as a solver that gives no usable
+    """The static solve fails on the second mesh of an adaptive run with every field (as a solver that gives no usable
     answer would): the first mesh's certified field is carried to it (the same function, so the same
     bound), the refinement goes on, the result is the best bracket reached and says what failed."""
     import onset.bounds.bracket as bracket
 
     calls = {"n": 0}
-    real = bracket.solve_static
+    real = bracket.solve_static_with_fallback
 
     def failing_on_the_second_level(*args, **kw):
         calls["n"] += 1
@@ -187,7 +187,7 @@ def test_a_failed_level_keeps_the_best_bracket(monkeypatch):
             raise SolverError("CLARABEL gave no usable answer in 3 attempts: insufficient progress")
         return real(*args, **kw)
 
-    monkeypatch.setattr(bracket, "solve_static", failing_on_the_second_level)
+    monkeypatch.setattr(bracket, "solve_static_with_fallback", failing_on_the_second_level)
     p = make_problem(**THIN_EDGE)
     r = safety_factor(p, "bracket", refine="adaptive", target_gap=0.2, max_cells=3000)
     hist = r.details["history"]

@@ -129,3 +129,18 @@ def test_vtu_points_are_map_coordinates(study):
     assert np.allclose(m.points[:, 2], frame.origin_elevation - mesh.p[0] * math.sin(frame.theta))
     f = meshio.read(out / "flow_final.vtu")
     assert f.point_data["u"].shape[1] == 3 and np.all(np.abs(f.points[:, 0] - 612_440) < 60)
+
+
+def test_default_report_brackets_the_site_to_its_target(tmp_path, capsys):
+    """`onset report examples/site_study.toml` (the adaptive bracket, the default): exit 0 and a
+    certified bracket within the 2 % target. Regression: the quadratic S = pbar(h) Q failed in the
+    solver on the raster (exit 3), and its cells crossed by the raster's kinks capped the lower
+    bound at 0.34 on 2 x 10^4 cells; the polynomial S on the proved raster ranges closes the gap."""
+    from onset.cli import main
+
+    assert main(["report", str(EXAMPLES / "site_study.toml"), "--out", str(tmp_path / "out")]) == 0
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    lower, upper = rep["bounds"]["lower"], rep["bounds"]["upper"]
+    assert 0.6 < lower <= upper < 1.0
+    assert (upper - lower) / upper <= 0.02 and rep["details"]["reached_target"]
+    assert rep["details"]["static"]["weight"] == "none"

@@ -45,7 +45,7 @@ from onset.model import MeshThickness, Problem, ProblemError
 from onset.model.constitutive import shallow_strain_norm
 
 from .kinematic import OPERATORS, KinematicResult, solve_kinematic
-from .static import StaticResult, solve_static
+from .static import StaticResult, solve_static_with_fallback
 from .static.transfer import transfer_static
 
 REFINE_MODES = (None, "adaptive", "uniform")
@@ -155,7 +155,7 @@ def solve_pair(disc, walls, upper_method: str, solver_settings=None, static_degr
     SolverError, so that the other side's bound is not lost."""
     t0 = time.perf_counter()
     try:
-        st = solve_static(
+        st = solve_static_with_fallback(
             disc.mesh, disc.thickness, disc.law, walls, solver_settings, degree=static_degree, weight=static_weight
         )
     except SolverError as exc:
@@ -314,7 +314,8 @@ def bracket_factor(
             notes.append(f"refinement stopped at {n} cells: the static field could not be carried over")
             break
         gap = relative_gap(st.factor, kin.factor)
-        history.append(BracketStep(n, st.factor, kin.factor, gap, secs, static_solved=solved, static_degree=degree))
+        used = st.stress.degree if (solved and st.stress is not None) else degree
+        history.append(BracketStep(n, st.factor, kin.factor, gap, secs, static_solved=solved, static_degree=used))
         if solved:
             plan.solved(degree, st.factor, kin.factor - st.factor)
         last = (disc, st, kin)

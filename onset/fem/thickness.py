@@ -98,8 +98,9 @@ def sheet_thickness(problem, thickness=None) -> Callable[[np.ndarray], np.ndarra
 
 
 def cell_thickness_range(mesh: Mesh, thickness) -> tuple[np.ndarray, np.ndarray]:
-    """(h_min, h_max) of the thickness on every cell (m): exact for P0 / P1 values,
-    sampled at vertices, edge midpoints and quadrature points for a function."""
+    """(h_min, h_max) of the thickness on every cell (m): exact for P0 / P1 values, proved for a
+    function that knows its ``cell_range`` (uniform, dome, raster, points), sampled at vertices,
+    edge midpoints and quadrature points for any other function (an expression)."""
     dim = mesh.p.shape[0]
     if isinstance(thickness, MeshThickness):
         loc, vals = mesh_values(mesh, thickness)
@@ -107,6 +108,9 @@ def cell_thickness_range(mesh: Mesh, thickness) -> tuple[np.ndarray, np.ndarray]
             return vals.copy(), vals.copy()
         hv = vals[mesh.t]
         return hv.min(axis=0), hv.max(axis=0)
+    if thickness.cell_range is not None:
+        lo, hi = thickness.cell_range(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2))
+        return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     pts, _, lam = cell_quadrature(mesh)
     hq = thickness_at_cells(mesh, thickness, pts, lam)
     verts = mesh.p[:, mesh.t]  # (dim, nv, m)

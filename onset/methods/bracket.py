@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass
 
 from onset.bounds.bracket import BracketRun, bracket_factor, relative_gap
-from onset.bounds.static import StaticResult, default_weight, solve_static
+from onset.bounds.static import StaticResult, default_weight, solve_static_with_fallback
 from onset.conic import SolverError
 from onset.fem import discretise
 
@@ -40,12 +40,18 @@ class BracketOptions:
     def weight(self, disc) -> str:
         """S = pbar(h) Q under refinement (it reached every measured target gap on fewer cells) and
         for a cohesionless law; else the law's default (``onset.bounds.static.default_weight``). A
-        uniform layer gets the polynomial S: with pbar constant it is the same field, cheaper."""
+        uniform layer gets the polynomial S: with pbar constant it is the same field, cheaper. So
+        does a thickness interpolating survey data (with cohesion): S = pbar(h) Q models grad h by a
+        polynomial per cell, which fails on the cells that a kink of the data crosses, and those
+        cells cap lambda (the site example: 0.34 <= lambda <= 0.70 on 2 x 10^4 cells in 11 min,
+        against 0.692 <= lambda <= 0.702 on 6303 cells in 16 s with the polynomial S)."""
         if self.static_weight != "auto":
             return self.static_weight
         h = disc.layer.h_nodes
         uniform = h.size > 0 and float(h.max() - h.min()) <= 1e-12 * float(h.max())
-        return "pressure" if self.refine is not None and not uniform else default_weight(disc.law)
+        data = getattr(disc.thickness, "interpolates_data", False)
+        smooth_field = self.refine is not None and not uniform and not data
+        return "pressure" if smooth_field else default_weight(disc.law)
 
 
 def static_details(st: StaticResult) -> dict:
@@ -60,7 +66,7 @@ def static_details(st: StaticResult) -> dict:
 
 
 def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFactor:
-    st = solve_static(
+    st = solve_static_with_fallback(
         disc.mesh,
         disc.thickness,
         disc.law,

@@ -218,6 +218,11 @@ def _interpolator(pts: PointData):
     return LinearNDInterpolator(pts.xy, pts.h, fill_value=np.nan)
 
 
+def delaunay(pts: PointData):
+    """The Delaunay triangulation (scipy.spatial.Delaunay) that ``scattered_linear`` interpolates on."""
+    return _interpolator(pts).tri
+
+
 def scattered_linear(pts: PointData, xq, yq) -> tuple[np.ndarray, np.ndarray]:
     """(values, missing) at points (xq, yq): the piecewise-linear interpolant on the Delaunay
     triangulation of the samples; ``missing`` marks points outside their convex hull."""

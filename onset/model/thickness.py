@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .enclosure import dome_range, grid_range, points_range
 from .errors import ProblemError
 from .expression import compile_expression
 from .problem import SURVEY_KINDS, Thickness
@@ -28,10 +29,16 @@ MAX_THICKNESS_FILE_BYTES = 64 * 4_000_000
 
 @dataclass(frozen=True)
 class ThicknessFunction:
-    """h(x) as a vectorised function of points of shape (..., dim)."""
+    """h(x) as a vectorised function of points of shape (..., dim), and, where the formula allows,
+    ``cell_range``: vertices (m, nv, dim) of convex cells -> (h_min, h_max) (m,) each, a proved
+    enclosure of h on every cell (``onset.model.enclosure``); None: only samples are known.
+    ``interpolates_data``: h interpolates survey data (a raster, scattered points), so its gradient
+    jumps along every data cell or triangle edge."""
 
     func: Callable[[np.ndarray, np.ndarray], np.ndarray]
     description: str = ""
+    cell_range: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    interpolates_data: bool = False
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         points = np.asarray(points, dtype=float)
@@ -72,7 +79,10 @@ class MeshThickness:
 
 
 def uniform(value: float) -> ThicknessFunction:
-    return ThicknessFunction(lambda x, y: np.full(np.broadcast(x, y).shape, float(value)), f"uniform {value} m")
+    def cells(verts):
+        return np.full(len(verts), float(value)), np.full(len(verts), float(value))
+
+    return ThicknessFunction(lambda x, y: np.full(np.broadcast(x, y).shape, float(value)), f"uniform {value} m", cells)
 
 
 def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunction:
@@ -83,7 +93,10 @@ def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunctio
         r2 = (x - cx) ** 2 + ((y - cy) ** 2 if dim == 2 else 0.0)
         return height * np.maximum(0.0, 1.0 - r2 / radius**2)
 
-    return ThicknessFunction(f, f"dome (height {height} m, radius {radius} m)")
+    def cells(verts):
+        return dome_range(verts, (cx, cy), radius, height)
+
+    return ThicknessFunction(f, f"dome (height {height} m, radius {radius} m)", cells)
 
 
 def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
@@ -167,7 +180,15 @@ def survey_thickness(spec: Thickness, resolve=None) -> ThicknessFunction:
             _raise_outside(path, q[missing], missing.size, frame is not None)
         return factor * val
 
-    return ThicknessFunction(h, f"{spec.kind} {Path(path).name}")
+    def cells(verts):
+        v = np.asarray(verts, dtype=float)
+        if v.shape[-1] == 1:  # an interval: y = 0
+            v = np.concatenate([v, np.zeros_like(v)], axis=-1)
+        q = frame.to_map(v) if frame is not None else v
+        lo, hi = (grid_range if spec.kind == "raster" else points_range)(data, q[..., 0], q[..., 1])
+        return factor * lo, factor * hi
+
+    return ThicknessFunction(h, f"{spec.kind} {Path(path).name}", cells, interpolates_data=True)
 
 
 def _check_survey_values(path, values, crs, frame) -> None:

@@ -25,6 +25,14 @@ Modules, in the order of the computation:
 """
 
 from .field import StaticResult, StressField
-from .solve import WEIGHTS, default_weight, solve_static
+from .solve import WEIGHTS, default_weight, fallback_fields, solve_static, solve_static_with_fallback
 
-__all__ = ["solve_static", "StaticResult", "StressField", "WEIGHTS", "default_weight"]
+__all__ = [
+    "solve_static",
+    "solve_static_with_fallback",
+    "fallback_fields",
+    "StaticResult",
+    "StressField",
+    "WEIGHTS",
+    "default_weight",
+]

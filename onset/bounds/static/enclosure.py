@@ -10,8 +10,9 @@ cell's graph {(x, h(x))}. Three enclosures, per cell (m cells):
 * quadratic net: h = h_Q + r, h_Q the quadratic interpolant (vertices and edge midpoints), r in
   [r_min, r_max] (``quadratic_net``; the Bernstein coefficients of h_Q are its control net).
 
-Mesh values are exact (P0: constant per cell, P1: linear); for a thickness function the ranges are
-sampled at the vertices, edge midpoints and the order-6 quadrature points of every cell.
+Mesh values are exact (P0: constant per cell, P1: linear); the product range of a function that
+knows its ``cell_range`` (uniform, dome, raster, points) is proved; every other range of a function
+is sampled at the vertices, edge midpoints and the order-6 quadrature points of every cell.
 """
 
 from __future__ import annotations

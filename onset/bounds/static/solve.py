@@ -115,3 +115,36 @@ def solve_static(
         equality_residual=cert.equality_residual,
         h_range=(hlo, hhi),
     )
+
+
+def fallback_fields(degree: int, weight: str) -> list[tuple[int, str]]:
+    """The stress fields to try, in order, from the asked one (a resolved weight): the asked degree,
+    then the linear element of the same field, then the linear element of the other field."""
+    other = "none" if weight == "pressure" else "pressure"
+    return list(dict.fromkeys([(degree, weight), (1, weight), (1, other)]))
+
+
+def solve_static_with_fallback(mesh: Mesh, thickness, law: ShallowLaw, walls=(), solver_options=None, **kw):
+    """``solve_static`` with the asked field, or, if its conic solve gives no usable answer, with
+    the next of ``fallback_fields`` that does: every one is a rigorous lower bound of the same
+    lambda_c, so a failure of one field need not lose the bound. The status note says which field
+    was used and why. The SolverError of the asked field is raised if every field fails."""
+    from onset.conic import SolverError
+
+    degree, weight = kw.pop("degree", 1), kw.pop("weight", "none")
+    _check(degree, weight)
+    weight = default_weight(law) if weight == "auto" else weight
+    first, failed = None, []
+    for d, w in fallback_fields(degree, weight):
+        try:
+            res = solve_static(mesh, thickness, law, walls, solver_options, degree=d, weight=w, **kw)
+        except SolverError as exc:
+            first = first or exc
+            failed.append(f"degree {d}, weight {w}")
+            continue
+        if failed and res.status is not None:
+            tried = ", ".join(failed)
+            note = f"{res.status.note}; the field of {tried} failed in the solver, this is degree {d}, weight {w}"
+            res = dataclasses.replace(res, status=dataclasses.replace(res.status, note=note))
+        return res
+    raise first
