@@ -14,7 +14,8 @@
 Because kbar, pbar, tf >= 0 and the dissipation is convex in the velocity,
 vertex quadrature with these weights bounds the exact dissipation of a P1
 field from above (docs/model.md, section 3), so the kinematic factors stay upper
-bounds for any h(x). With h given per cell (P0, as in the dynamics), h is
+bounds for any h(x) whose integrals the rule gets right (cells a rim crosses get a composite rule,
+``rim_cells``; docs/onset.md). With h given per cell (P0, as in the dynamics), h is
 constant in each cell and on a facet it is the mean of the two cells.
 """
 
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from onset.mesh.geometry import Facets, Mesh, cell_measures, mesh_facets
+from onset.model import ThicknessFunction
 from onset.model.constitutive import ShallowLaw
 
 from .quadrature import QUADRATURE_ORDER, cell_quadrature, facet_quadrature
@@ -47,19 +49,32 @@ class LayerIntegrals:
     facets: Facets
 
 
+# subdivisions of the composite rule on rim cells and their facets: 4^4 triangles, 2^8 intervals
+RIM_LEVELS = {1: 8, 2: 4}
+
+
 def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRATURE_ORDER) -> LayerIntegrals:
-    """All thickness-weighted integrals of the layer on this mesh (see module docstring)."""
+    """All thickness-weighted integrals of the layer on this mesh (see module docstring). On the
+    cells that a rim of a thickness function crosses (``rim_cells``), and on their facets, the
+    integrals use the composite rule of ``RIM_LEVELS`` subdivisions (a kink of h inside a cell
+    spoils one rule: the cell's friction and gravity then disagree with its facets' pressure)."""
     pts, w, lam = cell_quadrature(mesh, order)
     hq = thickness_at_cells(mesh, thickness, pts, lam)  # (m, nq)
-    K = np.sum(w * law.shallow_yield_limit(hq), axis=1)
-    P = np.sum(w * law.depth_integrated_pressure(hq), axis=1)
-    G = np.einsum("mq,qv->mv", w * law.driving_force(hq), lam)
-    F = np.einsum("mq,qv->mv", w * law.basal_friction_threshold(hq), lam)
+    K, P, G, F, hw = _cell_integrals(law, w, hq, lam)
     fac = mesh_facets(mesh)
     fp, fw, flam = facet_quadrature(mesh, fac, order)
     hf = thickness_at_facets(mesh, thickness, fac, fp, flam)
-    Ke = np.einsum("fq,qa->fa", fw * law.shallow_yield_limit(hf), flam)
-    Pe = np.einsum("fq,qa->fa", fw * law.depth_integrated_pressure(hf), flam)
+    Ke, Pe = _facet_integrals(law, fw, hf, flam)
+    rim = rim_cells(mesh, thickness, hq)
+    if rim.size:
+        levels = RIM_LEVELS[mesh.p.shape[0]]
+        rp, rw, rlam = cell_quadrature(mesh, order, rim, levels)
+        K[rim], P[rim], G[rim], F[rim], hw[rim] = _cell_integrals(law, rw, thickness(rp), rlam)
+        on_rim = np.zeros(mesh.t.shape[1], bool)
+        on_rim[rim] = True
+        rf = np.flatnonzero(on_rim[fac.cells[:, 0]] | ((fac.cells[:, 1] >= 0) & on_rim[np.maximum(fac.cells[:, 1], 0)]))
+        fp, fw, flam = facet_quadrature(mesh, fac, order, rf, levels)
+        Ke[rf], Pe[rf] = _facet_integrals(law, fw, thickness(fp), flam)
     area = cell_measures(mesh)
     return LayerIntegrals(
         K=K,
@@ -68,11 +83,40 @@ def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRAT
         F=F,
         Ke=Ke,
         Pe=Pe,
-        h_mean=np.sum(w * hq, axis=1) / area,
+        h_mean=hw / area,
         h_nodes=thickness_at_nodes(mesh, thickness),
         area=area,
         facets=fac,
     )
+
+
+def _cell_integrals(law: ShallowLaw, w, hq, lam):
+    """(K, P, G, F, int_T h) of the cells from quadrature values hq (m, nq), weights w (m, nq)."""
+    K = np.sum(w * law.shallow_yield_limit(hq), axis=1)
+    P = np.sum(w * law.depth_integrated_pressure(hq), axis=1)
+    G = np.einsum("mq,qv->mv", w * law.driving_force(hq), lam)
+    F = np.einsum("mq,qv->mv", w * law.basal_friction_threshold(hq), lam)
+    return K, P, G, F, np.sum(w * hq, axis=1)
+
+
+def _facet_integrals(law: ShallowLaw, fw, hf, flam):
+    Ke = np.einsum("fq,qa->fa", fw * law.shallow_yield_limit(hf), flam)
+    Pe = np.einsum("fq,qa->fa", fw * law.depth_integrated_pressure(hf), flam)
+    return Ke, Pe
+
+
+def rim_cells(mesh: Mesh, thickness, hq: np.ndarray) -> np.ndarray:
+    """Indices of the cells where a thickness function is 0 somewhere and positive somewhere (its
+    gradient jumps there): from the proved ``cell_range`` where the function has one, else from
+    the values at the vertices and quadrature points hq (m, nq). None for mesh values."""
+    if not isinstance(thickness, ThicknessFunction):
+        return np.zeros(0, dtype=int)
+    if thickness.cell_range is not None:
+        lo, hi = thickness.cell_range(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2))
+    else:
+        hv = thickness(mesh.p.T)[mesh.t].T  # (m, nv)
+        lo, hi = np.minimum(hq.min(axis=1), hv.min(axis=1)), np.maximum(hq.max(axis=1), hv.max(axis=1))
+    return np.flatnonzero((np.asarray(lo) <= 0.0) & (np.asarray(hi) > 0.0))
 
 
 def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw):

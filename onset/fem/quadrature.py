@@ -11,33 +11,54 @@ from onset.mesh.geometry import Facets, Mesh, cell_measures
 QUADRATURE_ORDER = 6
 
 
-def cell_quadrature(mesh: Mesh, order: int = QUADRATURE_ORDER):
-    """Quadrature points (m, nq, dim), weights (m, nq) and basis values (nq, nv) on every cell."""
-    dim = mesh.p.shape[0]
-    ref = RefLine if dim == 1 else RefTri
-    X, W = get_quadrature(ref, order)
-    if dim == 1:
-        lam = np.stack([1 - X[0], X[0]], axis=1)  # (nq, 2)
-    else:
-        lam = np.stack([1 - X[0] - X[1], X[0], X[1]], axis=1)  # (nq, 3)
-    verts = mesh.p[:, mesh.t]  # (dim, nv, m)
-    pts = np.einsum("qv,dvm->mqd", lam, verts)
-    meas = cell_measures(mesh)
-    w = meas[:, None] * (W / W.sum())[None, :]
-    return pts, w, lam
+def reference_rule(dim: int, order: int = QUADRATURE_ORDER, levels: int = 0):
+    """Barycentric points (nq, dim + 1) and weights (nq,) summing to 1 of the order-``order`` rule
+    on the reference cell, or of the composite rule on its uniform subdivision into 2^levels
+    intervals (dim 1) or 4^levels triangles (dim 2): exact for the same polynomials, and accurate
+    for a thickness whose gradient jumps inside the cell (a rim), where one rule is not."""
+    X, W = get_quadrature(RefLine if dim == 1 else RefTri, order)
+    lam = np.stack([1 - X[0], X[0]] if dim == 1 else [1 - X[0] - X[1], X[0], X[1]], axis=1)
+    w = W / W.sum()
+    cells = np.eye(dim + 1)[None]  # sub-cells as barycentric vertices (n, nv, nv)
+    for _ in range(levels):
+        cells = _subdivide(cells)
+    pts = np.einsum("qv,nvk->nqk", lam, cells).reshape(-1, dim + 1)
+    return pts, np.tile(w, len(cells)) / len(cells)
 
 
-def facet_quadrature(mesh: Mesh, fac: Facets, order: int = QUADRATURE_ORDER):
-    """Points (nf, nq, dim), weights (nf, nq) and basis values (nq, 2) on every facet."""
+def _subdivide(cells: np.ndarray) -> np.ndarray:
+    """Halve intervals / split triangles into 4 by their edge midpoints (barycentric vertices)."""
+    if cells.shape[1] == 2:
+        a, b = cells[:, 0], cells[:, 1]
+        m = 0.5 * (a + b)
+        return np.concatenate([np.stack([a, m], 1), np.stack([m, b], 1)])
+    a, b, c = cells[:, 0], cells[:, 1], cells[:, 2]
+    ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
+    return np.concatenate([np.stack(t, 1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+
+
+def cell_quadrature(mesh: Mesh, order: int = QUADRATURE_ORDER, cells=None, levels: int = 0):
+    """Quadrature points (m, nq, dim), weights (m, nq) and basis values (nq, nv) on every cell
+    (or on ``cells``, an index array), with the composite rule of ``levels`` subdivisions."""
+    lam, W = reference_rule(mesh.p.shape[0], order, levels)
+    t = mesh.t if cells is None else mesh.t[:, cells]
+    pts = np.einsum("qv,dvm->mqd", lam, mesh.p[:, t])
+    meas = cell_measures(mesh) if cells is None else cell_measures(mesh)[cells]
+    return pts, meas[:, None] * W[None, :], lam
+
+
+def facet_quadrature(mesh: Mesh, fac: Facets, order: int = QUADRATURE_ORDER, facets=None, levels: int = 0):
+    """Points (nf, nq, dim), weights (nf, nq) and basis values (nq, 2) on every facet (or on
+    ``facets``, an index array), with the composite rule of ``levels`` subdivisions."""
+    nodes = fac.nodes if facets is None else fac.nodes[facets]
     if mesh.p.shape[0] == 1:
-        pts = mesh.p[:, fac.nodes[:, 0]].T[:, None, :]
-        return pts, np.ones((len(fac.nodes), 1)), np.ones((1, 1))
-    X, W = get_quadrature(RefLine, order)
-    lam = np.stack([1 - X[0], X[0]], axis=1)
-    a, b = mesh.p[:, fac.nodes[:, 0]].T, mesh.p[:, fac.nodes[:, 1]].T
+        pts = mesh.p[:, nodes[:, 0]].T[:, None, :]
+        return pts, np.ones((len(nodes), 1)), np.ones((1, 1))
+    lam, W = reference_rule(1, order, levels)
+    a, b = mesh.p[:, nodes[:, 0]].T, mesh.p[:, nodes[:, 1]].T
     pts = lam[None, :, 0, None] * a[:, None, :] + lam[None, :, 1, None] * b[:, None, :]
-    w = fac.measure[:, None] * (W / W.sum())[None, :]
-    return pts, w, lam
+    measure = fac.measure if facets is None else fac.measure[facets]
+    return pts, measure[:, None] * W[None, :], lam
 
 
 def barycentric_coordinates(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
