@@ -10,6 +10,7 @@
 Every case runs in a child process (same conditions for both trees).
 
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py [--mesh-size 0.12] [--baseline-ref main] [--skip-baseline]
+    OMP_NUM_THREADS=1 python benchmarks/dynamics.py --acceleration    # ALG2's acceleration on / off
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ import numpy as np
 from onset.model import parse_problem, load_problem
 from dynamics.simulate import simulate
 spec = json.loads(sys.argv[1])
+import dynamics.alg2
+dynamics.alg2.ACCELERATE = spec.get("accelerate", True)  # an attribute the baseline may not read
 pb = load_problem(spec["file"]) if "file" in spec else parse_problem(spec["problem"])
 if "tolerance" in spec:
     import dataclasses as dc
@@ -142,12 +145,30 @@ def compare_factorisations(mesh_size: float, reps: int = 20) -> dict:
     return out
 
 
+def acceleration_table(mesh_size: float) -> dict:
+    """The 10^4 dome and the dome example at tolerances 1e-3 and 1e-4, ALG2 accelerated or not."""
+    example = str(ROOT / "examples" / "dome_spreading.toml")
+    out = {}
+    for tol in (1e-3, 1e-4):
+        for on in (False, True):
+            key = f"tol {tol:g}, acceleration {'on' if on else 'off'}"
+            out[f"dome_10k, {key}"] = run_child(
+                ROOT, {"problem": dome_problem(mesh_size, tolerance=tol), "accelerate": on}
+            )
+            out[f"dome_example, {key}"] = run_child(ROOT, {"file": example, "tolerance": tol, "accelerate": on})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mesh-size", type=float, default=0.12)
     ap.add_argument("--baseline-ref", default="main")
     ap.add_argument("--skip-baseline", action="store_true")
+    ap.add_argument("--acceleration", action="store_true", help="only: this tree with ALG2's acceleration on and off")
     args = ap.parse_args(argv)
+    if args.acceleration:
+        print(json.dumps(acceleration_table(args.mesh_size), indent=2))
+        return 0
     report = {}
     dome = {"problem": dome_problem(args.mesh_size)}
     report["dome_10k_this_tree"] = run_child(ROOT, dome)

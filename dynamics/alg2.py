@@ -53,6 +53,10 @@ meshes, 1.8 times the promise measured on 0.05 m; docs/dynamics_scheme.md, secti
 does not converge in max_iterations raises ``Alg2NotConverged``; it is never returned as a result.
 The multipliers are warm-started from the previous step.
 
+Acceleration (``ACCELERATE``): the v-step uses Nesterov extrapolations of (q, z, sigma, tau) with
+restart (``_Acceleration``; Goldstein et al. 2014); the residual force of the estimate is measured
+against the extrapolated q, z the v-step used, and the returned iterate is the plain one.
+
 Penalties (unless the user fixes r): r = f_q rho l^2 / dt, r_f = f_f rho / dt, the factors
 carried from step to step and adapted by residual balancing within a step (strain and friction
 separately, at iterations 8, 16, 32, ..., at most MAX_REFACTORISATIONS changes a step): the
@@ -87,6 +91,7 @@ from .viscosity import plastic_shrink, power_law_shrink
 # initial penalties r = f_q rho l^2 / dt (Pa s), r_f = f_f rho / dt (kg/(m3 s)): the augmented terms
 # are then f times the inertia term M/dt of the matrix; residual balancing adapts f_q, f_f
 DEFAULT_PENALTY_FACTOR = 10.0
+ACCELERATE = True
 BALANCE_RATIO = 10.0  # a penalty changes when its primal and dual residuals differ by more
 PENALTY_STEP = 4.0  # ... by this factor
 PENALTY_FACTOR_RANGE = (1e-3, 1e5)
@@ -558,6 +563,7 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     ST = system.S.T.tocsr()
     lift = system.coupling @ v_fixed if v_fixed is not None else None
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
+    acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if ACCELERATE else None
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
         rhs = (
             rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (system.b * (system.r_f * x.z - x.tau)).ravel()
@@ -571,18 +577,49 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
         V = x.v.reshape(dim, na)
         q_new, z_new = _shrinks(system, e, V, x, viscosity)
         res = _residuals(system, ST, e, V, q_new, z_new, x, wa, wb)
-        x.sig += system.r * (e - q_new)
-        x.tau += system.r_f * (V - z_new)
-        x.q, x.z = q_new, z_new
-        if res.primal + res.dual <= tol_abs or system.lu is None:
+        new = (q_new, z_new, x.sig + system.r * (e - q_new), x.tau + system.r_f * (V - z_new))
+        if res.primal + res.dual <= tol_abs or system.lu is None or it == max_iterations:
+            x.q, x.z, x.sig, x.tau = new
             break
+        x.q, x.z, x.sig, x.tau = acc.next(new, (x.q, x.z, x.sig, x.tau), system) if acc else new
         if system.adaptive and refac < MAX_REFACTORISATIONS and _is_check(it):
             changed = _balanced_penalties(system, res, 0.1 * tol_abs)
             if changed is not None:
                 system = with_penalty(system, *changed, previous=system)
                 lift = system.coupling @ v_fixed if v_fixed is not None else None
                 refac += 1
+                if acc:
+                    x.q, x.z, x.sig, x.tau = new
+                    acc = _Acceleration(new)
     return system, it, res, refac
+
+
+class _Acceleration:
+    """Nesterov extrapolation of ALG2's (q, z, sigma, tau) with restart (Goldstein, O'Donoghue,
+    Setzer and Baraniuk 2014, fast ADMM for weakly convex problems, algorithm 8): the next v-step
+    uses  hat_k+1 = x_k + (alpha_k - 1) / alpha_k+1 (x_k - x_k-1)  while the combined residual
+    c_k = |sigma_k - hat sigma_k|^2 / r + r |q_k - hat q_k|^2 (weighted, plus the friction pair)
+    falls by the factor ETA, and restarts from x_k-1 (alpha = 1) when it does not."""
+
+    ETA = 0.999
+
+    def __init__(self, start):
+        self.prev, self.alpha, self.c = start, 1.0, np.inf
+
+    def next(self, new, hat, system):
+        q, z, sig, tau = new
+        c = float(np.sum(system.a * ((sig - hat[2]) ** 2 / system.r + system.r * (q - hat[0]) ** 2))) + float(
+            np.sum(system.b * ((tau - hat[3]) ** 2 / system.r_f + system.r_f * (z - hat[1]) ** 2))
+        )
+        if c < self.ETA * self.c:
+            alpha = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * self.alpha**2))
+            beta = (self.alpha - 1.0) / alpha
+            out = tuple(n + beta * (n - p) for n, p in zip(new, self.prev))
+            self.alpha, self.c = alpha, c
+        else:
+            out, self.alpha, self.c = self.prev, 1.0, self.c / self.ETA
+        self.prev = new
+        return out
 
 
 def _shrinks(system, e, V, x: _Iterate, viscosity):
