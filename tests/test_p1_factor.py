@@ -218,3 +218,28 @@ def test_thin_edges_second_solver_agrees():
     b = scs.safety_factor
     assert a == pytest.approx(b, rel=2e-4)
     assert a <= b * (1 + 1e-6)  # the interior point optimum is not beaten by SCS
+
+
+def test_dry_rim_factor_does_not_depend_on_the_solver_settings():
+    """A cohesionless sheet thinning linearly to a dry end (h = 1 - (2x/l - 1)^2) on 1600 cells: the
+    optimum moves the rim node like a zero-length block, its integrals vanish like dx^2, and the
+    unscaled program gave 1.07349 / 1.07346 / 1.07602 with default settings / tight tolerances / no
+    equilibration, each with a reported gap below 1e-5. With the dofs scaled (``dof_scaling``) the
+    answers agree to 1e-7, and the error against the exact sheet value falls at rate 1 (1600 -> 6400)."""
+    p = make_problem(
+        length=10.0,
+        mu=0.4,
+        yield_stress=0.0,
+        basal=0.5,
+        thickness=Thickness("expression", expression="1 - (2*x/10 - 1)**2"),
+    )
+    exact = safety_factor(p, "sheet").safety_factor
+    mesh = structured_interval(10.0, 1600)
+    values = [
+        safety_factor(p, "p1", mesh=mesh, solver_settings=s).safety_factor
+        for s in ({}, {"tol_gap_rel": 1e-12, "tol_gap_abs": 1e-12, "tol_feas": 1e-12}, {"equilibrate_enable": False})
+    ]
+    values.append(safety_factor(p, "p1-discontinuous", mesh=mesh).safety_factor)
+    assert max(values) - min(values) <= 1e-7 * exact
+    fine = safety_factor(p, "p1", mesh=structured_interval(10.0, 6400)).safety_factor
+    assert (values[0] - exact) / (fine - exact) == pytest.approx(4.0, rel=0.01)

@@ -10,8 +10,10 @@ solver) or discontinuous P1 velocities with jump terms on interior and wall face
     subject to t_T >= 2 K_T ||D_T||_s,  s_i >= F_i |v_i|,
                r_{e,a} >= Ke_{e,a} sqrt(4 (w.n)^2 + (w.t)^2),  L(v) = 1
 
-(each cone scaled by its own weight so that the solver sees the local dissipation, and the whole
-problem by the total load so that the optimum is lambda itself and v is of order one). The
+(each cone scaled by its own weight so that the solver sees the local dissipation, the whole
+problem by the total load so that the optimum is lambda itself, and every dof by ``dof_scaling``
+so that the solver's unknowns are of order one even where a dry rim's node moves 1e6 times
+faster than the rest). The
 returned factor is j(v) / L(v) recomputed in double precision from the returned velocity: a
 rigorous upper bound whatever the solver's accuracy (``certified``). The dual objective (the
 multiplier of L(v) = 1) certifies how close it is to the discrete optimum: the solve is
@@ -217,7 +219,8 @@ class KinematicProgram:
     def __init__(self, ops: KinematicOperators, parametric: bool = False):
         self.parametric = parametric
         self.ndof = ops.expand.shape[1]
-        self.x = cp.Variable(self.ndof)
+        self.y = cp.Variable(self.ndof)  # scaled dofs: x = D y (``dof_scaling``)
+        self.D = sp.diags(dof_scaling(ops))
         self.groups = []  # (rows kept, weight parameter or None) per group of cones
         scale = _load_scale(ops)
         cons, obj = [], []
@@ -228,15 +231,15 @@ class KinematicProgram:
             if len(keep) == 0:
                 continue
             if parametric:
-                X = cp.vstack([cp.multiply(w, M[keep] @ self.x) for M in mats])
+                X = cp.vstack([cp.multiply(w, (M[keep] @ self.D) @ self.y) for M in mats])
             else:
                 W = sp.diags(weight[keep] / scale)
-                X = cp.vstack([(W @ M[keep]) @ self.x for M in mats])
+                X = cp.vstack([(W @ M[keep] @ self.D) @ self.y for M in mats])
             t = cp.Variable(len(keep))
             cons.append(cp.SOC(t, X, axis=0))
             obj.append(cp.sum(t))
         self.load = cp.Parameter(self.ndof) if parametric else None
-        self.eq = (self.load if parametric else ops.load / scale) @ self.x == 1.0
+        self.eq = (self.load if parametric else self.D @ ops.load / scale) @ self.y == 1.0
         self.problem = cp.Problem(cp.Minimize(sum(obj) if obj else 0.0), cons + [self.eq])
         self.ops = ops
         if parametric:
@@ -259,8 +262,13 @@ class KinematicProgram:
         for (_, weight), (keep, w) in zip(_weighted(ops), self.groups):
             if w is not None:
                 w.value = weight[keep] / scale
-        self.load.value = ops.load / scale
+        self.load.value = self.D @ ops.load / scale
         self.ops = ops
+
+    @property
+    def x(self) -> np.ndarray | None:
+        """The free dofs of the solver's answer, x = D y (None before a solve)."""
+        return None if self.y.value is None else self.D @ np.asarray(self.y.value, dtype=float)
 
     def solve(self, settings: dict | None = None) -> KinematicResult:
         """The recomputed upper bound j(v)/L(v) of the best answer (module docstring)."""
@@ -280,9 +288,9 @@ class KinematicProgram:
         return _result(ops, xv, factor, status)
 
     def _evaluate(self, status: SolveStatus) -> Candidate | None:
-        if self.x.value is None:
+        xv = self.x
+        if xv is None:
             return None
-        xv = np.asarray(self.x.value, dtype=float)
         L = float(self.ops.load @ xv)
         if not L > 0:
             return None
@@ -291,6 +299,31 @@ class KinematicProgram:
         gap = abs(factor - dual) / factor if dual is not None and factor > 0 else float("inf")
         done = status.outcome is Outcome.OPTIMAL and gap <= GAP_TOLERANCE
         return Candidate(value=(factor, xv, gap), done=done, score=-factor)
+
+
+def dof_scaling(ops: KinematicOperators) -> np.ndarray:
+    """Diagonal D of the change of variables x = D y that the solver sees: d_j = g / g_j, g_j the
+    gross size of dof j (its load |l_j| plus the weighted absolute column sums of every cone map),
+    g their mean (clipped to 1e-6 <= d_j <= 1e6; 1 for a dof that appears nowhere). Exact (the
+    program is the same); it matters at a dry rim, where the integrals of a node vanish like a
+    power of the cell size and the optimum moves it far faster than the rest (a zero-length block):
+    unscaled, its velocity is 1e6 times the others' at 1600 cells, and the answer depends on the
+    solver's settings by 2e-3 with every reported gap below 1e-5."""
+    return _scaling(ops, [w for _, w in _weighted(ops)], ops.load_gross)
+
+
+def _scaling(ops: KinematicOperators, weights, gross_load) -> np.ndarray:
+    """``dof_scaling`` for the maps of ``ops`` with the given weights per group and gross load."""
+    g = np.abs(np.asarray(gross_load, dtype=float))
+    for (mats, _), weight in zip(_weighted(ops), weights):
+        for M in mats:
+            g = g + np.abs(sp.diags(weight) @ M).sum(axis=0).A1 if len(weight) else g
+    pos = g > 0
+    if not pos.any():
+        return np.ones(len(g))
+    d = np.ones(len(g))
+    d[pos] = np.clip(float(np.mean(g[pos])) / g[pos], 1e-6, 1e6)
+    return d
 
 
 def _weighted(ops: KinematicOperators):
@@ -364,6 +397,14 @@ def dissipation_parts(ops: KinematicOperators, x: np.ndarray):
 BASIS_TOLERANCE = 1e-10  # relative residual below which a weight vector lies in the span of a basis
 
 
+def basis_scaling(basis) -> np.ndarray:
+    """``dof_scaling`` of the basis' canonical member (every coefficient 1, in absolute value): the
+    same D whichever member built the program, so that a sweep gives the same numbers on one
+    process and on many."""
+    weights = [np.abs(B).sum(axis=1) if B.size else np.zeros(B.shape[0]) for B in basis.weights]
+    return _scaling(basis.ops, weights, np.abs(basis.loads).sum(axis=1))
+
+
 @dataclass(frozen=True)
 class OperatorBasis:
     """Operators whose weights and load are combinations of a few fixed vectors.
@@ -414,7 +455,8 @@ class BasisKinematicProgram(KinematicProgram):
         self.parametric = True
         self.basis = basis
         self.ndof = basis.ops.expand.shape[1]
-        self.x = cp.Variable(self.ndof)
+        self.y = cp.Variable(self.ndof)  # scaled dofs: x = D y, D from the basis alone (``basis_scaling``)
+        self.D = sp.diags(basis_scaling(basis))
         self.groups = []  # (rows kept, coefficient parameter or None) per group of cones
         cons, obj = [], []
         for (mats, _), (_, weight), B in zip(_weighted(basis.ops), _weighted(ops), basis.weights):
@@ -424,12 +466,12 @@ class BasisKinematicProgram(KinematicProgram):
             if c is None:
                 continue
             w = B[keep] @ c
-            X = cp.vstack([cp.multiply(w, M[keep] @ self.x) for M in mats])
+            X = cp.vstack([cp.multiply(w, (M[keep] @ self.D) @ self.y) for M in mats])
             t = cp.Variable(len(keep))
             cons.append(cp.SOC(t, X, axis=0))
             obj.append(cp.sum(t))
         self.load = cp.Parameter(basis.loads.shape[1])
-        self.eq = (basis.loads @ self.load) @ self.x == 1.0
+        self.eq = (self.D @ basis.loads @ self.load) @ self.y == 1.0
         self.problem = cp.Problem(cp.Minimize(sum(obj) if obj else 0.0), cons + [self.eq])
         self.ops = ops
         self.set_data(ops)
