@@ -1,6 +1,6 @@
 """Example 6: a site study from survey files, end to end, in map coordinates.
 
-    python examples/site_study.py --out out/site_study            # ~2 min (mesh 2 m, adaptive bracket, 6 s of flow)
+    python examples/site_study.py --out out/site_study            # ~15 s (mesh 2 m, adaptive bracket, 6 s of flow)
     python examples/site_study.py --quick --out out/site_quick     # a few s (mesh 5 m, one bracket, 1 s of flow)
 
 The problem is examples/site_study.toml: an irregular deposit of mud surveyed on a 2.5 m grid
