@@ -15,8 +15,8 @@ Files in the output folder::
                          step, snapshot, the history records since the previous output and one
                          row per step (front, wall forces, outflow; ``dynamics.recorder``)
     envelopes.vtu        the envelopes of the whole run (written at the end)
-    wall_forces.csv      every step: per wall normal / tangential / x1 / x2 force (N), and the
-                         momentum balance (N); only with walls
+    wall_forces.csv      every step: per wall (wall1_... is the first [[walls]]) normal / tangential
+                         / x1 / x2 force (N), and the momentum balance (N); only with walls
     front.csv            every step: front position (m), whether it is on the boundary, outflow (kg)
     summary.json         the run summary, written atomically: "status" ("incomplete" while the
                          run goes on or after a kill, "complete", "failed", "stopped"), the reason,
@@ -343,7 +343,7 @@ def write_tables(out_dir, rows: list[dict], n_walls: int) -> list[Path]:
         w = csv.writer(buf)
         head = ["t_s", "step"]
         for k in range(n_walls):
-            head += [f"wall{k}_normal_N", f"wall{k}_tangential_N", f"wall{k}_x1_N", f"wall{k}_x2_N"]
+            head += [f"wall{k + 1}_normal_N", f"wall{k + 1}_tangential_N", f"wall{k + 1}_x1_N", f"wall{k + 1}_x2_N"]
         w.writerow(head + ["balance_x1_N", "balance_x2_N"])
         for r in rows:
             if "wall_normal_N" not in r:

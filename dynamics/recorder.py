@@ -142,7 +142,7 @@ def wall_report(walls, frame, rows: list[dict]) -> dict:
     per = []
     for k, w in enumerate(walls):
         entry = {
-            "wall": k,
+            "wall": k + 1,  # its number in the problem file (1: the first [[walls]]), as in the onset report
             "start": list(w.start),
             "end": list(w.end),
             "normal": frame.normal[k].tolist(),

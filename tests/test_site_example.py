@@ -144,3 +144,19 @@ def test_default_report_brackets_the_site_to_its_target(tmp_path, capsys):
     assert 0.6 < lower <= upper < 1.0
     assert (upper - lower) / upper <= 0.02 and rep["details"]["reached_target"]
     assert rep["details"]["static"]["weight"] == "none"
+    # the wall and the moving region on the map: the file's wall segment, and the region's centre
+    # mapped back into the slope frame is the centre of its extent
+    toml = (EXAMPLES / "site_study.toml").read_text()
+    segment = json.loads(toml.split("segment = ")[1].split("\n")[0])
+    np.testing.assert_allclose(rep["walls"]["walls"][0]["map_ends"], segment, atol=1e-6)
+    mech = rep["mechanism"]
+    east, north = (float(v) for v in mech["map_location"].split("E ")[1].split(" m on")[0].split(" m, N "))
+    frame = site_study.build_problem(quick=False).site
+    x1, x2 = np.linalg.lstsq(
+        np.column_stack(
+            [frame.to_map([1.0, 0.0]) - frame.to_map([0.0, 0.0]), frame.to_map([0.0, 1.0]) - frame.to_map([0.0, 0.0])]
+        ),
+        np.array([east, north]) - frame.to_map([0.0, 0.0]),
+        rcond=None,
+    )[0]
+    assert x1 == pytest.approx(np.mean(mech["x1"]), abs=0.1) and x2 == pytest.approx(np.mean(mech["x2"]), abs=0.1)

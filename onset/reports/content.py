@@ -12,6 +12,8 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from onset.bounds.kinematic import OnsetMechanism
 from onset.fem.thickness import sheet_thickness
 from onset.methods import SafetyFactor, safety_factor
@@ -36,6 +38,7 @@ class ReportContent:
     walls: WallComparison | None
     pieces: tuple[PieceSummary, ...]
     size: str  # cells and unknowns, in words
+    map_location: str = ""  # on a site: where the moving region lies on the map, in words
 
 
 def report_content(
@@ -59,7 +62,21 @@ def report_content(
             problem, result, contacts, rerun or same_method_rerun(result, options), _base_method(result)
         )
     pieces = tuple(piece_summaries(result)) if result.method == "dvds" else ()
-    return ReportContent(region, note, limits, contacts, walls, pieces, size_words(result))
+    return ReportContent(
+        region, note, limits, contacts, walls, pieces, size_words(result), map_location(problem, region)
+    )
+
+
+def map_location(problem: Problem, region: MovingRegion | None) -> str:
+    """On a site (a problem with a map frame): the centre of the moving region's extent in map
+    coordinates, "centred at E ..., N ... on the map (CRS)"; "" otherwise."""
+    frame = problem.site
+    if frame is None or region is None or region.x2 is None:
+        return ""
+    centre = np.array([0.5 * (region.x1[0] + region.x1[1]), 0.5 * (region.x2[0] + region.x2[1])])
+    east, north = frame.to_map(centre)
+    crs = f" ({frame.crs})" if frame.crs else ""
+    return f"centred at E {east:.1f} m, N {north:.1f} m on the map{crs}"
 
 
 def _region(result: SafetyFactor, problem: Problem) -> tuple[MovingRegion | None, str]:
@@ -86,7 +103,7 @@ def _contacts(result, problem, region) -> tuple[WallContact, ...]:
         return ()
     disc = result.discretisation
     if disc is not None:
-        return mesh_contacts(disc, problem.walls, None if region is None else region.cell_fraction)
+        return mesh_contacts(disc, problem.walls, None if region is None else region.cell_fraction, problem.site)
     if problem.domain.dim == 1:
         block = region.x1 if region is not None and region.exact else None
         return sheet_contacts(sheet_thickness(problem), problem.walls, block, problem.domain.length)
@@ -173,6 +190,8 @@ def mechanism_words(c: ReportContent) -> str:
         return c.region_note
     reached = [str(x.index) for x in c.contacts if x.reached]
     text = describe_region(c.region)
+    if c.map_location:
+        text += f"; {c.map_location}"
     if reached:
         text += f"; it reaches wall{'s' if len(reached) > 1 else ''} {', '.join(reached)}"
     return text

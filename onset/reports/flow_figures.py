@@ -250,9 +250,11 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     for k, w in enumerate(walls_report["per_wall"]):
         col = f"C{k}"
         fn = np.array(s["normal_N"][k]) / 1e3
-        ax.plot(t, fn, color=col, label=f"wall {k}: normal")
+        ax.plot(t, fn, color=col, label=f"wall {k + 1}: normal")
         if dim == 2:
-            ax.plot(t, np.array(s["tangential_N"][k]) / 1e3, color=col, ls="--", lw=0.8, label=f"wall {k}: tangential")
+            ax.plot(
+                t, np.array(s["tangential_N"][k]) / 1e3, color=col, ls="--", lw=0.8, label=f"wall {k + 1}: tangential"
+            )
         if "peak_normal_N" in w:
             ax.plot([w["peak_normal_time_s"]], [w["peak_normal_N"] / 1e3], "v", color=col)
             ax.annotate(

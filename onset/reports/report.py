@@ -65,7 +65,7 @@ def report_dict(result: SafetyFactor, problem: Problem, content: ReportContent |
 def _content_dict(c: ReportContent, result: SafetyFactor) -> dict:
     return {
         "size": c.size,
-        "mechanism": None if c.region is None else c.region.to_dict(),
+        "mechanism": None if c.region is None else {**c.region.to_dict(), "map_location": c.map_location or None},
         "mechanism_note": c.region_note,
         "limits": None if c.limits is None else c.limits.to_dict(),
         "closed_form_verdict": None if c.limits is None else closed_form_verdict(c.limits, result),

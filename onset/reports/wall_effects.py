@@ -35,6 +35,7 @@ class WallContact:
     length: float | None  # the wall's length (m; None in 1D)
     reached: bool | None  # the moving region reaches a cell beside the wall (None: not known)
     factor_without: float | None = None  # this wall removed, the others kept (when computed)
+    map_ends: tuple | None = None  # on a site: the wall's ends (E, N) on the map (m)
 
     def describe(self) -> str:
         where = (
@@ -42,6 +43,9 @@ class WallContact:
             if self.length is None
             else f"({self.start[0]:.4g}, {self.start[1]:.4g})-({self.end[0]:.4g}, {self.end[1]:.4g}) m"
         )
+        if self.map_ends is not None:
+            (e0, n0), (e1, n1) = self.map_ends
+            where += f" (E, N ({e0:.1f}, {n0:.1f})-({e1:.1f}, {n1:.1f}) m on the map)"
         if not self.touches:
             return f"wall {self.index} at {where}: on dry ground, no material touches it"
         text = f"wall {self.index} at {where}: the material touches it (h up to {self.max_thickness:.3g} m beside it"
@@ -102,8 +106,9 @@ def _finite(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None) -> tuple[WallContact, ...]:
-    """Contacts of every wall on a discretisation; ``cell_fraction``: the moving fraction per cell."""
+def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None, frame=None) -> tuple[WallContact, ...]:
+    """Contacts of every wall on a discretisation; ``cell_fraction``: the moving fraction per cell;
+    ``frame``: the site's map frame (the walls' ends are then given on the map too)."""
     mesh, layer = disc.mesh, disc.layer
     fac = layer.facets
     out = []
@@ -127,9 +132,18 @@ def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None) -> tuple[WallCo
                 wetted_length=float(fac.measure[wet_f].sum()) if two_d else None,
                 length=float(math.dist(w.start, w.end)) if two_d else None,
                 reached=None if cell_fraction is None else bool(np.any(cell_fraction[beside] > 0)),
+                map_ends=_map_ends(frame, w) if two_d else None,
             )
         )
     return tuple(out)
+
+
+def _map_ends(frame, wall):
+    """The wall's ends on the map ((E, N), (E, N)) on a site, else None."""
+    if frame is None:
+        return None
+    ends = frame.to_map(np.array([wall.start, wall.end], dtype=float))
+    return tuple(tuple(float(c) for c in p) for p in ends)
 
 
 def sheet_contacts(h, walls, block: tuple[float, float] | None, length: float) -> tuple[WallContact, ...]:
