@@ -5,7 +5,15 @@ import numpy as np
 import pytest
 from conftest import make_problem
 
-from onset.model.enclosure import dome_range, grid_range, points_range
+from onset.model.enclosure import (
+    dome_range,
+    dome_remainder_range,
+    grid_range,
+    grid_remainder_range,
+    linear_interpolant,
+    points_range,
+    points_remainder_range,
+)
 from onset.model.survey import GridData, PointData, bilinear, scattered_linear
 
 
@@ -80,20 +88,19 @@ def test_grid_range_encloses_the_bilinear_raster():
     assert_encloses(lo, hi, samples)
 
 
-def test_grid_range_is_the_range_on_the_bounding_box_and_shrinks_with_the_cell():
-    """Exact on the cell's bounding box (dense samples of the box reach it), and of width O(size)."""
+def test_grid_range_is_exact_on_the_cell_and_shrinks_with_it():
+    """Exact on the triangle (a fine lattice of it comes within its resolution of both ends, where
+    the cell's bounding box would not), and of width O(size)."""
     rng = np.random.default_rng(2)
     grid = raster(rng, nodata=0.0)
     x0, x1, y0, y1 = grid.footprint
     verts = random_triangles(rng, 200, x0 + 4, y1 - 4, 3.0)
     lo, hi = grid_range(grid, verts[..., 0], verts[..., 1])
-    u = np.linspace(0.0, 1.0, 161)
-    bx = verts[..., 0].min(1)[:, None] + u[None, :] * np.ptp(verts[..., 0], axis=1)[:, None]
-    by = verts[..., 1].min(1)[:, None] + u[None, :] * np.ptp(verts[..., 1], axis=1)[:, None]
-    box, _ = bilinear(grid, bx[:, :, None], by[:, None, :])
-    step = 3.0 * np.max(np.abs(np.diff(grid.values, axis=0))) / 2.0 * (12.0 / 160)  # |grad h| x lattice step
-    assert np.all(lo <= box.min(axis=(1, 2)) + 1e-12) and np.all(hi >= box.max(axis=(1, 2)) - 1e-12)
-    assert np.all(box.min(axis=(1, 2)) - lo <= step) and np.all(hi - box.max(axis=(1, 2)) <= step)
+    q = lattice(verts, 200)
+    fine, _ = bilinear(grid, q[..., 0], q[..., 1])
+    assert_encloses(lo, hi, fine)
+    step = 2 * np.max(np.abs(np.diff(grid.values, axis=0))) / 2.0 * (6.0 / 200)  # |grad h| x lattice step
+    assert np.max(np.maximum(fine.min(axis=1) - lo, hi - fine.max(axis=1))) <= step
     centre = np.array([x0 + 11.3, y0 + 9.7])
     widths = []
     for size in (1.0, 0.1, 0.01):
@@ -101,6 +108,43 @@ def test_grid_range_is_the_range_on_the_bounding_box_and_shrinks_with_the_cell()
         lo, hi = grid_range(grid, tri[..., 0], tri[..., 1])
         widths.append(hi[0] - lo[0])
     assert widths[1] <= 0.11 * widths[0] + 1e-12 and widths[2] <= 0.11 * widths[1] + 1e-12
+
+
+def remainder_samples(values, verts, q, hv):
+    """h - h_I at lattice points q (m, k, 2) of the cells."""
+    return values - linear_interpolant(verts, hv, q[..., 0], q[..., 1])
+
+
+def test_remainder_ranges_are_exact_on_the_cells():
+    """e = h - h_I (h_I the affine interpolant of the vertex values): the proved ranges of the
+    raster and of the scattered points enclose dense samples and are reached within the lattice's
+    resolution; cells partly off the data (e = -h_I there) included."""
+    rng = np.random.default_rng(4)
+    grid = raster(rng)
+    x0, x1, y0, y1 = grid.footprint
+    verts = np.concatenate(
+        [random_triangles(rng, 200, x0 + 2, y1 - 2, 2.5), random_triangles(rng, 40, x0 - 2, x1 + 2, 6.0)]
+    )
+    hv = bilinear(grid, verts[..., 0], verts[..., 1])[0]
+    lo, hi = grid_remainder_range(grid, verts, hv)
+    q = lattice(verts, 160)
+    e = remainder_samples(bilinear(grid, q[..., 0], q[..., 1])[0], verts, q, hv)
+    assert_encloses(lo, hi, e, tol=1e-10)
+    inner = np.all(
+        (verts[..., 0] >= x0) & (verts[..., 0] <= x1) & (verts[..., 1] >= y0) & (verts[..., 1] <= y1), axis=1
+    )
+    assert inner.sum() > 100
+    assert np.max(np.maximum(e[inner].min(axis=1) - lo[inner], hi[inner] - e[inner].max(axis=1))) < 0.05
+    xy = rng.uniform(0.0, 50.0, (300, 2))
+    pts = PointData("test.csv", xy, rng.uniform(0.0, 4.0, 300))
+    verts = np.concatenate([random_triangles(rng, 200, 3.0, 47.0, 3.0), random_triangles(rng, 40, -5.0, 55.0, 12.0)])
+    hv = scattered_linear(pts, verts[..., 0], verts[..., 1])[0]
+    lo, hi = points_remainder_range(pts, verts, hv)
+    q = lattice(verts, 160)
+    e = remainder_samples(scattered_linear(pts, q[..., 0], q[..., 1])[0], verts, q, hv)
+    assert_encloses(lo, hi, e, tol=1e-10)
+    inner = ~np.any(scattered_linear(pts, verts[..., 0], verts[..., 1])[1], axis=1)
+    assert np.max(np.maximum(e[inner].min(axis=1) - lo[inner], hi[inner] - e[inner].max(axis=1))) < 0.05
 
 
 def test_points_range_encloses_the_delaunay_interpolant():
@@ -145,3 +189,66 @@ def test_static_bound_falls_back_to_a_field_that_solves(monkeypatch):
     monkeypatch.setattr(solve_module, "solve_static", lambda *a, **k: (_ for _ in ()).throw(SolverError("x")))
     with pytest.raises(SolverError):
         solve_module.solve_static_with_fallback(disc.mesh, disc.thickness, disc.law, degree=2, weight="none")
+
+
+def test_dome_remainder_range_is_exact():
+    """e = h - h_I on cells inside, across and beyond a dome's rim: the closed-form range encloses
+    dense samples, and reaches them within the lattice's resolution where the cell is wet."""
+    rng = np.random.default_rng(5)
+    centre, radius, height = np.array([0.3, -0.2]), 1.0, 2.0
+    verts = random_triangles(rng, 400, -1.3, 1.3, 0.4)
+    hv = dome_values(verts, centre, radius, height)
+    lo, hi = dome_remainder_range(verts, centre, radius, height, hv)
+    q = lattice(verts, 120)
+    e = remainder_samples(dome_values(q, centre, radius, height), verts, q, hv)
+    assert_encloses(lo, hi, e, tol=1e-12)
+    wet = dome_range(verts, centre, radius, height)[0] > 0
+    assert wet.sum() > 50
+    gap = np.maximum(e.min(axis=1) - lo, hi - e.max(axis=1))[wet]
+    assert np.max(gap) < 1e-3
+    one_d = np.array([[[-0.5], [0.25]], [[0.5], [0.9]], [[0.8], [1.5]]])
+    hv1 = dome_values(one_d, centre[:1], radius, height)
+    lo1, hi1 = dome_remainder_range(one_d, centre[:1], radius, height, hv1)
+    x = np.linspace(0, 1, 2001)[None, :, None] * (one_d[:, 1:] - one_d[:, :1]) + one_d[:, :1]
+    e1 = dome_values(x, centre[:1], radius, height) - linear_interpolant(
+        np.concatenate([one_d, np.zeros_like(one_d)], axis=2), hv1, x[..., 0], 0 * x[..., 0]
+    )
+    assert_encloses(lo1, hi1, e1, tol=1e-12)
+    np.testing.assert_allclose(hi1[:2], e1.max(axis=1)[:2], atol=1e-6)
+
+
+def test_dome_quadratic_remainder_is_zero_where_wet_and_encloses_the_rim():
+    """r = h - h_Q (h_Q the quadratic interpolant at vertices and edge midpoints): 0 on wet cells
+    (the paraboloid is its own interpolant), an enclosure of dense samples on rim cells."""
+    from onset.model.enclosure import dome_quadratic_remainder_range
+
+    rng = np.random.default_rng(6)
+    centre, radius, height = np.array([0.3, -0.2]), 1.0, 2.0
+    verts = random_triangles(rng, 400, -1.3, 1.3, 0.4)
+    hv = dome_values(verts, centre, radius, height)
+    pairs = [(0, 1), (1, 2), (0, 2)]
+    h_mid = np.stack([dome_values(0.5 * (verts[:, i] + verts[:, j]), centre, radius, height) for i, j in pairs], axis=1)
+    lo, hi = dome_quadratic_remainder_range(verts, centre, radius, height, hv, h_mid)
+    n = 60
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
+    keep = i + j <= n
+    lam = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n  # (q, 3)
+    quad = np.stack(
+        [
+            lam[:, 0] ** 2,
+            lam[:, 1] ** 2,
+            lam[:, 2] ** 2,
+            2 * lam[:, 0] * lam[:, 1],
+            2 * lam[:, 1] * lam[:, 2],
+            2 * lam[:, 0] * lam[:, 2],
+        ],
+        axis=1,
+    )
+    mean = np.stack([0.5 * (hv[:, a] + hv[:, b]) for a, b in pairs], axis=1)
+    eta = np.concatenate([hv, 2 * h_mid - mean], axis=1)
+    q = np.einsum("qv,mvd->mqd", lam, verts)
+    r = dome_values(q, centre, radius, height) - eta @ quad.T
+    assert_encloses(lo, hi, r, tol=1e-12)
+    wet = dome_range(verts, centre, radius, height)[0] > 0
+    assert wet.sum() > 50 and np.max(np.abs(lo[wet])) < 1e-12 and np.max(np.abs(hi[wet])) < 1e-12
+    assert np.any(hi[~wet] - lo[~wet] > 1e-3)  # the rim cells carry a real remainder

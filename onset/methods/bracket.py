@@ -44,7 +44,7 @@ class BracketOptions:
         does a thickness interpolating survey data (with cohesion): S = pbar(h) Q models grad h by a
         polynomial per cell, which fails on the cells that a kink of the data crosses, and those
         cells cap lambda (the site example: 0.34 <= lambda <= 0.70 on 2 x 10^4 cells in 11 min,
-        against 0.692 <= lambda <= 0.702 on 6303 cells in 16 s with the polynomial S)."""
+        against 0.690 <= lambda <= 0.703 on 5295 cells in 10 s with the polynomial S)."""
         if self.static_weight != "auto":
             return self.static_weight
         h = disc.layer.h_nodes

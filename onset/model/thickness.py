@@ -15,7 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .enclosure import dome_range, grid_range, points_range
+from .enclosure import (
+    dome_quadratic_remainder_range,
+    dome_range,
+    dome_remainder_range,
+    grid_range,
+    grid_remainder_range,
+    points_range,
+    points_remainder_range,
+)
 from .errors import ProblemError
 from .expression import compile_expression
 from .problem import SURVEY_KINDS, Thickness
@@ -32,12 +40,18 @@ class ThicknessFunction:
     """h(x) as a vectorised function of points of shape (..., dim), and, where the formula allows,
     ``cell_range``: vertices (m, nv, dim) of convex cells -> (h_min, h_max) (m,) each, a proved
     enclosure of h on every cell (``onset.model.enclosure``); None: only samples are known.
+    ``remainder_range``: (vertices, vertex values hv (m, nv)) -> a proved (e_min, e_max) of
+    e = h - h_I on every cell, h_I the affine interpolant of hv; None: only samples are known.
+    ``quadratic_remainder_range``: (vertices, hv, h at the edge midpoints) -> a proved range of
+    r = h - h_Q, h_Q the quadratic interpolant; None: bounded from ``remainder_range`` if any.
     ``interpolates_data``: h interpolates survey data (a raster, scattered points), so its gradient
     jumps along every data cell or triangle edge."""
 
     func: Callable[[np.ndarray, np.ndarray], np.ndarray]
     description: str = ""
     cell_range: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    remainder_range: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    quadratic_remainder_range: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
     interpolates_data: bool = False
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
@@ -82,7 +96,16 @@ def uniform(value: float) -> ThicknessFunction:
     def cells(verts):
         return np.full(len(verts), float(value)), np.full(len(verts), float(value))
 
-    return ThicknessFunction(lambda x, y: np.full(np.broadcast(x, y).shape, float(value)), f"uniform {value} m", cells)
+    def remainders(verts, hv, h_mid=None):  # h = h_I = h_Q exactly
+        return np.zeros(len(verts)), np.zeros(len(verts))
+
+    return ThicknessFunction(
+        lambda x, y: np.full(np.broadcast(x, y).shape, float(value)),
+        f"uniform {value} m",
+        cells,
+        remainders,
+        remainders,
+    )
 
 
 def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunction:
@@ -96,7 +119,13 @@ def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunctio
     def cells(verts):
         return dome_range(verts, (cx, cy), radius, height)
 
-    return ThicknessFunction(f, f"dome (height {height} m, radius {radius} m)", cells)
+    def remainders(verts, hv):
+        return dome_remainder_range(verts, (cx, cy), radius, height, hv)
+
+    def quadratic_remainders(verts, hv, h_mid):
+        return dome_quadratic_remainder_range(verts, (cx, cy), radius, height, hv, h_mid)
+
+    return ThicknessFunction(f, f"dome (height {height} m, radius {radius} m)", cells, remainders, quadratic_remainders)
 
 
 def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
@@ -181,14 +210,24 @@ def survey_thickness(spec: Thickness, resolve=None) -> ThicknessFunction:
         return factor * val
 
     def cells(verts):
-        v = np.asarray(verts, dtype=float)
-        if v.shape[-1] == 1:  # an interval: y = 0
-            v = np.concatenate([v, np.zeros_like(v)], axis=-1)
-        q = frame.to_map(v) if frame is not None else v
+        q = _map_cells(verts, frame)
         lo, hi = (grid_range if spec.kind == "raster" else points_range)(data, q[..., 0], q[..., 1])
         return factor * lo, factor * hi
 
-    return ThicknessFunction(h, f"{spec.kind} {Path(path).name}", cells, interpolates_data=True)
+    def remainders(verts, hv):
+        q = _map_cells(verts, frame)
+        lo, hi = (grid_remainder_range if spec.kind == "raster" else points_remainder_range)(data, q, hv / factor)
+        return factor * lo, factor * hi
+
+    return ThicknessFunction(h, f"{spec.kind} {Path(path).name}", cells, remainders, None, interpolates_data=True)
+
+
+def _map_cells(verts, frame) -> np.ndarray:
+    """Cell vertices (m, nv, dim) of the slope frame as map points (m, nv, 2) (an interval: y = 0)."""
+    v = np.asarray(verts, dtype=float)
+    if v.shape[-1] == 1:
+        v = np.concatenate([v, np.zeros_like(v)], axis=-1)
+    return frame.to_map(v) if frame is not None else v
 
 
 def _check_survey_values(path, values, crs, frame) -> None:

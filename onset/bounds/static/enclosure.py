@@ -10,9 +10,10 @@ cell's graph {(x, h(x))}. Three enclosures, per cell (m cells):
 * quadratic net: h = h_Q + r, h_Q the quadratic interpolant (vertices and edge midpoints), r in
   [r_min, r_max] (``quadratic_net``; the Bernstein coefficients of h_Q are its control net).
 
-Mesh values are exact (P0: constant per cell, P1: linear); the product range of a function that
-knows its ``cell_range`` (uniform, dome, raster, points) is proved; every other range of a function
-is sampled at the vertices, edge midpoints and the order-6 quadrature points of every cell.
+Mesh values are exact (P0: constant per cell, P1: linear). A function that knows its ranges
+(``cell_range``, ``remainder_range``, ``quadratic_remainder_range``: uniform, dome, raster, points;
+``onset.model.enclosure``) gets proved enclosures; any other function (an expression) is sampled at
+the vertices, edge midpoints and the order-6 quadrature points of every cell.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from onset.fem.quadrature import cell_quadrature
-from onset.fem.thickness import thickness_at_cells
+from onset.fem.thickness import cell_thickness_range, thickness_at_cells
 from onset.mesh import Mesh
 from onset.model import MeshThickness
 
@@ -45,7 +46,17 @@ def quadratic_net(mesh: Mesh, thickness, hv: np.ndarray):
     if isinstance(thickness, MeshThickness):
         z = np.zeros(m)
         return np.concatenate([hv, mean], axis=1), z, z
-    eta = np.concatenate([hv, 2.0 * thickness(points_in_cells(mesh, mid)) - mean], axis=1)
+    h_mid = thickness(points_in_cells(mesh, mid))
+    eta = np.concatenate([hv, 2.0 * h_mid - mean], axis=1)
+    if thickness.quadratic_remainder_range is not None:
+        r_lo, r_hi = thickness.quadratic_remainder_range(_vertices(mesh), hv, h_mid)
+        return eta, np.minimum(r_lo, 0.0), np.maximum(r_hi, 0.0)
+    if thickness.remainder_range is not None:
+        # r = (h - h_I) - (h_Q - h_I), h_Q - h_I = sum over edges of c_e 4 lam_i lam_j, 4 lam_i lam_j in [0, 1]
+        e_lo, e_hi = thickness.remainder_range(_vertices(mesh), hv)
+        c = h_mid - mean
+        r_lo, r_hi = e_lo - np.maximum(c, 0.0).sum(axis=1), e_hi - np.minimum(c, 0.0).sum(axis=1)
+        return eta, np.minimum(r_lo, 0.0), np.maximum(r_hi, 0.0)
     pts, _, lam = cell_quadrature(mesh)
     r = thickness_at_cells(mesh, thickness, pts, lam) - eta @ bernstein.basis(nv, 2, lam).T
     return eta, np.minimum(r.min(axis=1), 0.0), np.maximum(r.max(axis=1), 0.0)
@@ -58,6 +69,8 @@ def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray):
     if isinstance(thickness, MeshThickness):
         z = np.zeros(m)
         return z, z, z, z
+    if thickness.remainder_range is not None:
+        return _proved_remainders(mesh, thickness, hv)
     pts, _, lam = cell_quadrature(mesh)
     mid = EDGE_MIDPOINTS[nv]
     h = np.concatenate([thickness_at_cells(mesh, thickness, pts, lam), thickness(points_in_cells(mesh, mid))], axis=1)
@@ -68,4 +81,25 @@ def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray):
         np.maximum(r.max(axis=1), 0.0),
         np.minimum(rho.min(axis=1), 0.0),
         np.maximum(rho.max(axis=1), 0.0),
+    )
+
+
+def _vertices(mesh: Mesh) -> np.ndarray:
+    """The cells' vertices (m, nv, dim)."""
+    return np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
+
+
+def _proved_remainders(mesh: Mesh, thickness, hv: np.ndarray):
+    """``interpolation_remainders`` from the thickness's proved ``remainder_range`` of e = h - h_I:
+    rho = e (h + h_I) with h + h_I in [h_min + min hv, h_max + max hv] (>= 0), an interval product."""
+    e_lo, e_hi = thickness.remainder_range(_vertices(mesh), hv)
+    h_lo, h_hi = cell_thickness_range(mesh, thickness)
+    s_lo, s_hi = h_lo + hv.min(axis=1), h_hi + hv.max(axis=1)
+    rho_lo = np.minimum(e_lo * s_lo, e_lo * s_hi)
+    rho_hi = np.maximum(e_hi * s_lo, e_hi * s_hi)
+    return (
+        np.minimum(e_lo, 0.0),
+        np.maximum(e_hi, 0.0),
+        np.minimum(rho_lo, 0.0),
+        np.maximum(rho_hi, 0.0),
     )
