@@ -252,3 +252,30 @@ def test_dome_quadratic_remainder_is_zero_where_wet_and_encloses_the_rim():
     wet = dome_range(verts, centre, radius, height)[0] > 0
     assert wet.sum() > 50 and np.max(np.abs(lo[wet])) < 1e-12 and np.max(np.abs(hi[wet])) < 1e-12
     assert np.any(hi[~wet] - lo[~wet] > 1e-3)  # the rim cells carry a real remainder
+
+
+def test_dome_wet_model_is_exact():
+    """The pressure-weighted element's model of a dome: q reproduces h on the wet part of every cell
+    (r = e = 0 are then true), h_up bounds h above on dense lattices, h_max is h's maximum."""
+    from onset.bounds.static import bernstein
+    from onset.bounds.static.wet import wet_model
+    from onset.fem.p1 import barycentric_gradients
+    from onset.mesh import structured_rectangle
+    from onset.model.thickness import dome
+
+    mesh = structured_rectangle(10.0, 5.0, 0.6)
+    th = dome((5.0, 2.5), 2.0, 1.0)
+    model = wet_model(mesh, th, barycentric_gradients(mesh))
+    n = 30
+    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
+    keep = i + j <= n
+    lam = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n
+    verts = np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
+    x = np.einsum("qv,mvd->mqd", lam, verts)
+    h = th(x)
+    q = model.q_net @ bernstein.basis(3, 2, lam).T
+    wet = h > 0
+    assert np.max(np.abs(np.where(wet, h - q, 0.0))) < 1e-12
+    assert np.all(h <= model.h_up @ lam.T + 1e-12)
+    assert np.all(h.max(axis=1) <= model.h_max + 1e-12) and np.all(model.h_max - h.max(axis=1) < 0.05)
+    assert np.array_equal(model.wet, model.h_max > 0) and model.wet.sum() > wet.any(axis=1).sum() - 1

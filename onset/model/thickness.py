@@ -44,6 +44,8 @@ class ThicknessFunction:
     e = h - h_I on every cell, h_I the affine interpolant of hv; None: only samples are known.
     ``quadratic_remainder_range``: (vertices, hv, h at the edge midpoints) -> a proved range of
     r = h - h_Q, h_Q the quadratic interpolant; None: bounded from ``remainder_range`` if any.
+    ``positive_part_of``: where h = max(q, 0) with q one quadratic polynomial (a dome): vertices
+    (m, nv, dim) -> q at the vertices (m, nv) and at the edge midpoints (m, ne); None otherwise.
     ``interpolates_data``: h interpolates survey data (a raster, scattered points), so its gradient
     jumps along every data cell or triangle edge."""
 
@@ -52,6 +54,7 @@ class ThicknessFunction:
     cell_range: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     remainder_range: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     quadratic_remainder_range: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+    positive_part_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     interpolates_data: bool = False
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
@@ -125,7 +128,15 @@ def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunctio
     def quadratic_remainders(verts, hv, h_mid):
         return dome_quadratic_remainder_range(verts, (cx, cy), radius, height, hv, h_mid)
 
-    return ThicknessFunction(f, f"dome (height {height} m, radius {radius} m)", cells, remainders, quadratic_remainders)
+    def paraboloid(verts):  # h = max(q, 0), q = H (1 - |x - c|^2 / R^2)
+        c = np.array([cx, cy])[: verts.shape[2]]
+        pairs = [(0, 1)] if verts.shape[1] == 2 else [(0, 1), (1, 2), (0, 2)]
+        mids = np.stack([0.5 * (verts[:, i] + verts[:, j]) for i, j in pairs], axis=1)
+        return tuple(height * (1.0 - ((x - c) ** 2).sum(axis=-1) / radius**2) for x in (verts, mids))
+
+    return ThicknessFunction(
+        f, f"dome (height {height} m, radius {radius} m)", cells, remainders, quadratic_remainders, paraboloid
+    )
 
 
 def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):

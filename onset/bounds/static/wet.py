@@ -11,7 +11,9 @@ affine gradient). Mesh values are exact: P1 node values are linear (q = h, r = e
 values constant. A thickness function is fitted by least squares on the wet points of a
 barycentric lattice of every cell (exact when h is a quadratic on W_T, as for a dome), and the
 errors are sampled on that lattice, with grad h by finite differences of the function (one-sided
-next to a dry point): sampled, like the enclosures of the polynomial elements, not proved.
+next to a dry point): sampled, not proved. A dome (h = max(q, 0), q a quadratic) gets its exact
+model instead: q itself, r = e = 0, and proved h_max and h_up (``_positive_part_model``). Whether a
+facet carries traction rows comes from the proved range of h on it where the thickness has one.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from onset.mesh.geometry import cell_measures
 from onset.model import MeshThickness
 
 from . import bernstein
-from .enclosure import points_in_cells
+from .enclosure import EDGE_MIDPOINTS, points_in_cells
 
 LATTICE_ORDER = {2: 16, 3: 8}  # samples per cell: 17 on an interval, 45 on a triangle
 FD_STEP = 1e-6  # finite-difference step, relative to the cell size
@@ -72,7 +74,26 @@ def wet_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
         z = np.zeros(len(hv))
         h_max = hv.max(axis=1)
         return WetModel(h_max > 0, hv, q_net, model_gradient(q_net, grads), z, z, z, h_max, hv)
+    if thickness.positive_part_of is not None and thickness.remainder_range is not None:
+        return _positive_part_model(mesh, thickness, grads)
     return _function_model(mesh, thickness, grads)
+
+
+def _positive_part_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
+    """The exact model of h = max(q, 0), q a quadratic (a dome): q itself on every cell (r = e = 0
+    on the wet part, where h = q), h_max and the wet cells from the proved range of h, and
+    h_up = h_I + max(h - h_I) from the proved range of h - h_I (``onset.model.enclosure``)."""
+    verts = np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
+    hv = local_vertex_thickness(mesh, thickness)
+    qv, qm = thickness.positive_part_of(verts)
+    pairs = [np.flatnonzero(row) for row in EDGE_MIDPOINTS[hv.shape[1]]]
+    mean = np.stack([0.5 * (qv[:, i] + qv[:, j]) for i, j in pairs], axis=1)
+    q_net = np.concatenate([qv, 2.0 * qm - mean], axis=1)
+    _, h_max = thickness.cell_range(verts)
+    _, e_hi = thickness.remainder_range(verts, hv)
+    z = np.zeros(len(hv))
+    h_up = hv + np.maximum(e_hi, 0.0)[:, None]
+    return WetModel(h_max > 0, hv, q_net, model_gradient(q_net, grads), z, z, z, h_max, h_up)
 
 
 def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
@@ -190,6 +211,9 @@ def facet_side_weights(mesh: Mesh, thickness, law) -> tuple[np.ndarray, np.ndarr
         return keep, p0 / safe, p1 / safe
     if isinstance(thickness, MeshThickness):
         keep = mesh_values(mesh, thickness)[1][fac.nodes].max(axis=1) > 0
+    elif thickness.cell_range is not None and mesh.p.shape[0] == 2:  # proved: h > 0 somewhere on the facet
+        ends = np.stack([mesh.p[:, fac.nodes[:, k]].T for k in range(2)], axis=1)
+        keep = thickness.cell_range(ends)[1] > 0
     else:
         n = LATTICE_ORDER[mesh.t.shape[0]]
         t = np.linspace(0.0, 1.0, n + 1)[None, :, None]
