@@ -1,10 +1,12 @@
 """An a-posteriori check of the certified field at the true thickness on a fine lattice of every cell.
 
 For values attached to the mesh the enclosures of ``enclosure`` and ``wet`` are exact and the
-certificate is a proof. For a thickness function they are sampled, so the returned field is checked
-again, independently of how the cones were placed: at the points of a barycentric lattice of
-order VERIFY_ORDER in every cell, with h(x) evaluated there (and grad h by finite differences for
-S = pbar(h) Q),
+certificate is a proof; so they are for a thickness that knows its ranges (uniform, dome, raster,
+points with the polynomial fields; uniform and dome with S = pbar(h) Q). For any other thickness
+function they are sampled, so the returned field is checked again (for every function, as a
+second line of defence), independently of how the cones were placed: at the points of a
+barycentric lattice of order VERIFY_ORDER in every cell, with h(x) evaluated there (and grad h by
+finite differences for S = pbar(h) Q),
 
     |M (S + lambda pbar(h) I)| <= kbar(h),     |div S + lambda rho g sin(theta) h e1| <= tf(h).
 
