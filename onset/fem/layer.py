@@ -30,7 +30,7 @@ from onset.model import ThicknessFunction
 from onset.model.constitutive import ShallowLaw
 
 from .quadrature import QUADRATURE_ORDER, cell_quadrature, facet_quadrature
-from .thickness import thickness_at_cells, thickness_at_facets, thickness_at_nodes
+from .thickness import cell_thickness_range, thickness_at_cells, thickness_at_facets, thickness_at_nodes
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRAT
     fp, fw, flam = facet_quadrature(mesh, fac, order)
     hf = thickness_at_facets(mesh, thickness, fac, fp, flam)
     Ke, Pe = _facet_integrals(law, fw, hf, flam)
-    rim = rim_cells(mesh, thickness, hq)
+    rim = rim_cells(mesh, thickness)
     if rim.size:
         levels = RIM_LEVELS[mesh.p.shape[0]]
         rp, rw, rlam = cell_quadrature(mesh, order, rim, levels)
@@ -105,18 +105,14 @@ def _facet_integrals(law: ShallowLaw, fw, hf, flam):
     return Ke, Pe
 
 
-def rim_cells(mesh: Mesh, thickness, hq: np.ndarray) -> np.ndarray:
+def rim_cells(mesh: Mesh, thickness) -> np.ndarray:
     """Indices of the cells where a thickness function is 0 somewhere and positive somewhere (its
-    gradient jumps there): from the proved ``cell_range`` where the function has one, else from
-    the values at the vertices and quadrature points hq (m, nq). None for mesh values."""
+    gradient jumps there), from ``cell_thickness_range`` (proved where the function knows its
+    range, sampled otherwise). None for mesh values (polynomial on every cell)."""
     if not isinstance(thickness, ThicknessFunction):
         return np.zeros(0, dtype=int)
-    if thickness.cell_range is not None:
-        lo, hi = thickness.cell_range(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2))
-    else:
-        hv = thickness(mesh.p.T)[mesh.t].T  # (m, nv)
-        lo, hi = np.minimum(hq.min(axis=1), hv.min(axis=1)), np.maximum(hq.max(axis=1), hv.max(axis=1))
-    return np.flatnonzero((np.asarray(lo) <= 0.0) & (np.asarray(hi) > 0.0))
+    lo, hi = cell_thickness_range(mesh, thickness)
+    return np.flatnonzero((lo <= 0.0) & (hi > 0.0))
 
 
 def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw):

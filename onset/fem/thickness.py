@@ -11,7 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from onset.mesh.generate import build_mesh
-from onset.mesh.geometry import Facets, Mesh, cell_measures
+from onset.mesh.geometry import Facets, Mesh, cell_measures, cell_vertices
 from onset.model import ProblemError
 from onset.model.thickness import MeshThickness, ThicknessFunction, thickness_from_spec
 
@@ -109,7 +109,7 @@ def cell_thickness_range(mesh: Mesh, thickness) -> tuple[np.ndarray, np.ndarray]
         hv = vals[mesh.t]
         return hv.min(axis=0), hv.max(axis=0)
     if thickness.cell_range is not None:
-        lo, hi = thickness.cell_range(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2))
+        lo, hi = thickness.cell_range(cell_vertices(mesh))
         return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     pts, _, lam = cell_quadrature(mesh)
     hq = thickness_at_cells(mesh, thickness, pts, lam)
@@ -131,4 +131,4 @@ def local_vertex_thickness(mesh: Mesh, thickness) -> np.ndarray:
         if loc == "cell":
             return np.repeat(vals[:, None], mesh.t.shape[0], axis=1)
         return vals[mesh.t].T
-    return np.asarray(thickness(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)), dtype=float)
+    return np.asarray(thickness(cell_vertices(mesh)), dtype=float)

@@ -11,7 +11,7 @@ from .generate import (
     structured_rectangle,
     triangulate,
 )
-from .geometry import Facets, Mesh, cell_measures, max_edge_length, mesh_facets, signed_measures
+from .geometry import Facets, Mesh, cell_measures, cell_vertices, max_edge_length, mesh_facets, signed_measures
 from .walls import wall_facets, wall_nodes, wall_resolved
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "Facets",
     "Mesh",
     "cell_measures",
+    "cell_vertices",
     "max_edge_length",
     "mesh_facets",
     "signed_measures",

@@ -14,6 +14,11 @@ import skfem
 Mesh = skfem.Mesh
 
 
+def cell_vertices(mesh: Mesh) -> np.ndarray:
+    """The vertices of every cell, (m, nv, dim) (m)."""
+    return np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
+
+
 def cell_measures(mesh: Mesh) -> np.ndarray:
     """Area (2D) or length (1D) of every cell (> 0)."""
     return np.abs(signed_measures(mesh))

@@ -56,14 +56,7 @@ def distance_squared_to_cells(point: np.ndarray, verts: np.ndarray) -> np.ndarra
     d2 = np.min([_distance_squared_to_segment(c, verts[:, i], verts[:, (i + 1) % nv]) for i in range(nv)], axis=0)
     if nv == 2:
         return d2
-    # a point inside a triangle: every edge sees it on the same side
-    cross = [
-        (verts[:, j, 0] - verts[:, i, 0]) * (c[:, 1] - verts[:, i, 1])
-        - (verts[:, j, 1] - verts[:, i, 1]) * (c[:, 0] - verts[:, i, 0])
-        for i, j in ((0, 1), (1, 2), (2, 0))
-    ]
-    inside = np.all(np.array(cross) >= 0, axis=0) | np.all(np.array(cross) <= 0, axis=0)
-    return np.where(inside, 0.0, d2)
+    return np.where(_in_triangles(verts, c[:, 0:1], c[:, 1:2])[:, 0], 0.0, d2)
 
 
 def dome_range(verts: np.ndarray, center, radius: float, height: float) -> tuple[np.ndarray, np.ndarray]:
@@ -108,25 +101,34 @@ def dome_remainder_range(verts: np.ndarray, center, radius: float, height: float
     return lo, hi
 
 
+EDGE_PAIRS = {2: ((0, 1),), 3: ((0, 1), (1, 2), (0, 2))}  # the edges of the quadratic control nets
+
+
+def quadratic_control_net(vertex_values: np.ndarray, midpoint_values: np.ndarray) -> np.ndarray:
+    """Bernstein coefficients (m, nv + ne) of the quadratic interpolant of the values at the
+    vertices (m, nv) and the edge midpoints (m, ne, in ``EDGE_PAIRS`` order): the vertex values,
+    then 2 f(mid) - (f_i + f_j) / 2 per edge."""
+    pairs = EDGE_PAIRS[vertex_values.shape[1]]
+    mean = np.stack([0.5 * (vertex_values[:, i] + vertex_values[:, j]) for i, j in pairs], axis=1)
+    return np.concatenate([vertex_values, 2.0 * midpoint_values - mean], axis=1)
+
+
+def dome_paraboloid(verts: np.ndarray, center, radius: float, height: float):
+    """The paraboloid q = H (1 - |x - c|^2 / R^2) of a dome (h = max(q, 0)) at the cells' vertices
+    (m, nv) and edge midpoints (m, ne, in ``EDGE_PAIRS`` order)."""
+    c = np.asarray(center, dtype=float)[: verts.shape[2]]
+    mids = np.stack([0.5 * (verts[:, i] + verts[:, j]) for i, j in EDGE_PAIRS[verts.shape[1]]], axis=1)
+    return tuple(height * (1.0 - ((x - c) ** 2).sum(axis=-1) / radius**2) for x in (verts, mids))
+
+
 def dome_quadratic_remainder_range(verts: np.ndarray, center, radius: float, height: float, hv, h_mid):
     """(r_min, r_max) of r = h - h_Q on every cell, h the dome and h_Q the quadratic interpolant of
     h at the vertices (hv (m, nv)) and the edge midpoints (h_mid (m, ne), the edges (0, 1) of an
     interval, (0, 1), (1, 2), (0, 2) of a triangle). With q the paraboloid (h = max(q, 0)),
     r = max(q - h_Q, -h_Q): both are quadratics, enclosed by their Bernstein coefficients (q's
     interpolant is q itself, so on a wet cell q - h_Q = 0 and r = 0 exactly)."""
-    m, nv, dim = verts.shape
-    c = np.asarray(center, dtype=float)[:dim]
-    pairs = [(0, 1)] if nv == 2 else [(0, 1), (1, 2), (0, 2)]
-    mids = np.stack([0.5 * (verts[:, i] + verts[:, j]) for i, j in pairs], axis=1)
-
-    def q(x):
-        return height * (1.0 - ((x - c) ** 2).sum(axis=-1) / radius**2)
-
-    qv, qm = q(verts), q(mids)
-    mean_h = np.stack([0.5 * (hv[:, i] + hv[:, j]) for i, j in pairs], axis=1)
-    mean_q = np.stack([0.5 * (qv[:, i] + qv[:, j]) for i, j in pairs], axis=1)
-    eta = np.concatenate([hv, 2.0 * h_mid - mean_h], axis=1)  # Bernstein coefficients of h_Q
-    a = np.concatenate([qv, 2.0 * qm - mean_q], axis=1) - eta  # ... of q - h_Q
+    eta = quadratic_control_net(hv, h_mid)  # Bernstein coefficients of h_Q
+    a = quadratic_control_net(*dome_paraboloid(verts, center, radius, height)) - eta  # ... of q - h_Q
     return np.maximum(a.min(axis=1), -eta.max(axis=1)), np.maximum(a.max(axis=1), -eta.min(axis=1))
 
 
@@ -176,9 +178,8 @@ def linear_interpolant(verts: np.ndarray, hv: np.ndarray, x: np.ndarray, y: np.n
             :, 1
         ].reshape(shape)
         return hv[:, 0].reshape(shape) + t * (hv[:, 1] - hv[:, 0]).reshape(shape)
-    A = np.concatenate([verts, np.ones((m, 3, 1))], axis=2)  # rows (x_i, y_i, 1)
-    coef = np.linalg.solve(A, hv[:, :, None])[:, :, 0]  # h_I = a x + b y + c
-    return coef[:, 0].reshape(shape) * x + coef[:, 1].reshape(shape) * y + coef[:, 2].reshape(shape)
+    g, b = _affine_coefficients(verts, hv)  # h_I = g . x + b
+    return g[:, 0].reshape(shape) * x + g[:, 1].reshape(shape) * y + b.reshape(shape)
 
 
 def grid_remainder_range(grid: GridData, verts: np.ndarray, hv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,7 +206,7 @@ def _grid_extremes(grid: GridData, verts: np.ndarray, hv):
         sl = slice(c, c + step)
         for vals in (
             _edge_values(grid, verts[sl], None if hv is None else hv[sl]),
-            _node_values(grid, verts[sl], hv, sl),
+            _node_values(grid, verts[sl], None if hv is None else hv[sl]),
         ):
             lo[sl] = np.fmin(lo[sl], np.nanmin(vals, axis=1, initial=np.inf))
             hi[sl] = np.fmax(hi[sl], np.nanmax(vals, axis=1, initial=-np.inf))
@@ -283,7 +284,7 @@ def _values_on_segment(grid, verts, hv, a, b, t) -> np.ndarray:
     return f if hv is None else f - linear_interpolant(verts, hv, x, y)
 
 
-def _node_values(grid: GridData, verts: np.ndarray, hv_all, sl) -> np.ndarray:
+def _node_values(grid: GridData, verts: np.ndarray, hv) -> np.ndarray:
     """f at the grid nodes inside the triangles (NaN elsewhere; none for segments)."""
     if verts.shape[1] == 2:
         return np.full((len(verts), 1), np.nan)
@@ -297,13 +298,13 @@ def _node_values(grid: GridData, verts: np.ndarray, hv_all, sl) -> np.ndarray:
     X, Y = np.broadcast_arrays(X, Y)
     X, Y = X.reshape(len(verts), -1), Y.reshape(len(verts), -1)
     f = bilinear(grid, X, Y)[0]
-    if hv_all is not None:
-        f = f - linear_interpolant(verts, hv_all[sl], X, Y)
-    inside = _in_triangles_grid(verts, X, Y)
+    if hv is not None:
+        f = f - linear_interpolant(verts, hv, X, Y)
+    inside = _in_triangles(verts, X, Y)
     return np.where(inside, f, np.nan)
 
 
-def _in_triangles_grid(verts, X, Y) -> np.ndarray:
+def _in_triangles(verts, X, Y) -> np.ndarray:
     """Whether the points (X, Y) (m, k) lie in (or on) the triangles verts (m, 3, 2)."""
     cross = [
         (verts[:, j, 0, None] - verts[:, i, 0, None]) * (Y - verts[:, i, 1, None])
@@ -354,12 +355,7 @@ def _in_cells(x: np.ndarray, verts: np.ndarray) -> np.ndarray:
         a, b = verts[:, 0], verts[:, 1]
         d2 = _distance_squared_to_segment(x, a, b)
         return d2 <= (1e-12 * np.linalg.norm(b - a, axis=1)) ** 2
-    cross = [
-        (verts[:, j, 0] - verts[:, i, 0]) * (x[:, 1] - verts[:, i, 1])
-        - (verts[:, j, 1] - verts[:, i, 1]) * (x[:, 0] - verts[:, i, 0])
-        for i, j in ((0, 1), (1, 2), (2, 0))
-    ]
-    return np.all(np.array(cross) >= 0, axis=0) | np.all(np.array(cross) <= 0, axis=0)
+    return _in_triangles(verts, x[:, 0:1], x[:, 1:2])[:, 0]
 
 
 def points_range(pts: PointData, xv: np.ndarray, yv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .enclosure import (
+    dome_paraboloid,
     dome_quadratic_remainder_range,
     dome_range,
     dome_remainder_range,
@@ -128,11 +129,8 @@ def dome(center, radius: float, height: float, dim: int = 2) -> ThicknessFunctio
     def quadratic_remainders(verts, hv, h_mid):
         return dome_quadratic_remainder_range(verts, (cx, cy), radius, height, hv, h_mid)
 
-    def paraboloid(verts):  # h = max(q, 0), q = H (1 - |x - c|^2 / R^2)
-        c = np.array([cx, cy])[: verts.shape[2]]
-        pairs = [(0, 1)] if verts.shape[1] == 2 else [(0, 1), (1, 2), (0, 2)]
-        mids = np.stack([0.5 * (verts[:, i] + verts[:, j]) for i, j in pairs], axis=1)
-        return tuple(height * (1.0 - ((x - c) ** 2).sum(axis=-1) / radius**2) for x in (verts, mids))
+    def paraboloid(verts):  # h = max(q, 0)
+        return dome_paraboloid(verts, (cx, cy), radius, height)
 
     return ThicknessFunction(
         f, f"dome (height {height} m, radius {radius} m)", cells, remainders, quadratic_remainders, paraboloid

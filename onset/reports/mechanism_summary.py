@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from onset.mesh import cell_vertices
+
 MOVING_THRESHOLD = 0.1  # a point moves at >= 10 % of the fastest material point
 MATERIAL_FRACTION = 1e-3  # cells thinner than this fraction of the thickest are not material
 WHOLE_LAYER = 0.99  # a region holding >= 99 % of the volume is the whole layer
@@ -134,7 +136,7 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
         return None
     s = speed / vmax
     frac = np.where(material, superlevel_fraction(s, threshold), 0.0)
-    x = np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)  # (m, nv, dim)
+    x = cell_vertices(mesh)
     moving = frac > 0
     pts = superlevel_points(x[moving], s[moving], threshold)
     weight = frac * volume_cells

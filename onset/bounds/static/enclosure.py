@@ -22,7 +22,7 @@ import numpy as np
 
 from onset.fem.quadrature import cell_quadrature
 from onset.fem.thickness import cell_thickness_range, thickness_at_cells
-from onset.mesh import Mesh
+from onset.mesh import Mesh, cell_vertices
 from onset.model import MeshThickness
 
 from . import bernstein
@@ -49,11 +49,11 @@ def quadratic_net(mesh: Mesh, thickness, hv: np.ndarray):
     h_mid = thickness(points_in_cells(mesh, mid))
     eta = np.concatenate([hv, 2.0 * h_mid - mean], axis=1)
     if thickness.quadratic_remainder_range is not None:
-        r_lo, r_hi = thickness.quadratic_remainder_range(_vertices(mesh), hv, h_mid)
+        r_lo, r_hi = thickness.quadratic_remainder_range(cell_vertices(mesh), hv, h_mid)
         return eta, np.minimum(r_lo, 0.0), np.maximum(r_hi, 0.0)
     if thickness.remainder_range is not None:
         # r = (h - h_I) - (h_Q - h_I), h_Q - h_I = sum over edges of c_e 4 lam_i lam_j, 4 lam_i lam_j in [0, 1]
-        e_lo, e_hi = thickness.remainder_range(_vertices(mesh), hv)
+        e_lo, e_hi = thickness.remainder_range(cell_vertices(mesh), hv)
         c = h_mid - mean
         r_lo, r_hi = e_lo - np.maximum(c, 0.0).sum(axis=1), e_hi - np.minimum(c, 0.0).sum(axis=1)
         return eta, np.minimum(r_lo, 0.0), np.maximum(r_hi, 0.0)
@@ -84,15 +84,10 @@ def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray):
     )
 
 
-def _vertices(mesh: Mesh) -> np.ndarray:
-    """The cells' vertices (m, nv, dim)."""
-    return np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
-
-
 def _proved_remainders(mesh: Mesh, thickness, hv: np.ndarray):
     """``interpolation_remainders`` from the thickness's proved ``remainder_range`` of e = h - h_I:
     rho = e (h + h_I) with h + h_I in [h_min + min hv, h_max + max hv] (>= 0), an interval product."""
-    e_lo, e_hi = thickness.remainder_range(_vertices(mesh), hv)
+    e_lo, e_hi = thickness.remainder_range(cell_vertices(mesh), hv)
     h_lo, h_hi = cell_thickness_range(mesh, thickness)
     s_lo, s_hi = h_lo + hv.min(axis=1), h_hi + hv.max(axis=1)
     rho_lo = np.minimum(e_lo * s_lo, e_lo * s_hi)

@@ -25,12 +25,13 @@ import scipy.sparse as sp
 
 from onset.fem.quadrature import barycentric_coordinates
 from onset.fem.thickness import local_vertex_thickness, mesh_values
-from onset.mesh import Mesh, mesh_facets
+from onset.mesh import Mesh, cell_vertices, mesh_facets
 from onset.mesh.geometry import cell_measures
 from onset.model import MeshThickness
+from onset.model.enclosure import quadratic_control_net
 
 from . import bernstein
-from .enclosure import EDGE_MIDPOINTS, points_in_cells
+from .enclosure import points_in_cells
 
 LATTICE_ORDER = {2: 16, 3: 8}  # samples per cell: 17 on an interval, 45 on a triangle
 FD_STEP = 1e-6  # finite-difference step, relative to the cell size
@@ -83,12 +84,9 @@ def _positive_part_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
     """The exact model of h = max(q, 0), q a quadratic (a dome): q itself on every cell (r = e = 0
     on the wet part, where h = q), h_max and the wet cells from the proved range of h, and
     h_up = h_I + max(h - h_I) from the proved range of h - h_I (``onset.model.enclosure``)."""
-    verts = np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)
+    verts = cell_vertices(mesh)
     hv = local_vertex_thickness(mesh, thickness)
-    qv, qm = thickness.positive_part_of(verts)
-    pairs = [np.flatnonzero(row) for row in EDGE_MIDPOINTS[hv.shape[1]]]
-    mean = np.stack([0.5 * (qv[:, i] + qv[:, j]) for i, j in pairs], axis=1)
-    q_net = np.concatenate([qv, 2.0 * qm - mean], axis=1)
+    q_net = quadratic_control_net(*thickness.positive_part_of(verts))
     _, h_max = thickness.cell_range(verts)
     _, e_hi = thickness.remainder_range(verts, hv)
     z = np.zeros(len(hv))
@@ -160,7 +158,7 @@ def _patch_fit(mesh: Mesh, bary, pts, h, wet, cells: np.ndarray) -> np.ndarray:
     pairs = (inc[cells] @ inc.T).tocoo()  # (local index of the cell, neighbour)
     T, N = cells[pairs.row], pairs.col
     ns = bary.shape[0]
-    verts = np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2)  # (m, nv, dim)
+    verts = cell_vertices(mesh)
     lam = barycentric_coordinates(np.repeat(verts[T], ns, axis=0), pts[N].reshape(-1, pts.shape[2]))
     B = bernstein.basis(nv, 2, lam).reshape(len(T), ns, -1)  # (pairs, ns, nq)
     w = wet[N].astype(float)
