@@ -316,8 +316,9 @@ def _scaling(ops: KinematicOperators, weights, gross_load) -> np.ndarray:
     """``dof_scaling`` for the maps of ``ops`` with the given weights per group and gross load."""
     g = np.abs(np.asarray(gross_load, dtype=float))
     for (mats, _), weight in zip(_weighted(ops), weights):
+        W = sp.diags(np.asarray(weight, dtype=float))
         for M in mats:
-            g = g + np.abs(sp.diags(weight) @ M).sum(axis=0).A1 if len(weight) else g
+            g = g + np.abs(W @ M).sum(axis=0).A1
     pos = g > 0
     if not pos.any():
         return np.ones(len(g))

@@ -62,15 +62,17 @@ def quadratic_net(mesh: Mesh, thickness, hv: np.ndarray):
     return eta, np.minimum(r.min(axis=1), 0.0), np.maximum(r.max(axis=1), 0.0)
 
 
-def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray):
+def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray, h_range=None):
     """Ranges per cell of r = h - h_I and rho = h^2 - h_I^2 (h_I the cell's linear interpolant of hv):
-    zero for mesh values, sampled (edge midpoints, quadrature points) for a function."""
+    zero for mesh values, proved for a function with a ``remainder_range`` (with ``h_range``, the
+    cells' (h_min, h_max), when the caller has it), sampled (edge midpoints, quadrature points) for
+    any other function."""
     m, nv = hv.shape
     if isinstance(thickness, MeshThickness):
         z = np.zeros(m)
         return z, z, z, z
     if thickness.remainder_range is not None:
-        return _proved_remainders(mesh, thickness, hv)
+        return _proved_remainders(mesh, thickness, hv, h_range or cell_thickness_range(mesh, thickness))
     pts, _, lam = cell_quadrature(mesh)
     mid = EDGE_MIDPOINTS[nv]
     h = np.concatenate([thickness_at_cells(mesh, thickness, pts, lam), thickness(points_in_cells(mesh, mid))], axis=1)
@@ -84,11 +86,11 @@ def interpolation_remainders(mesh: Mesh, thickness, hv: np.ndarray):
     )
 
 
-def _proved_remainders(mesh: Mesh, thickness, hv: np.ndarray):
+def _proved_remainders(mesh: Mesh, thickness, hv: np.ndarray, h_range):
     """``interpolation_remainders`` from the thickness's proved ``remainder_range`` of e = h - h_I:
     rho = e (h + h_I) with h + h_I in [h_min + min hv, h_max + max hv] (>= 0), an interval product."""
     e_lo, e_hi = thickness.remainder_range(cell_vertices(mesh), hv)
-    h_lo, h_hi = cell_thickness_range(mesh, thickness)
+    h_lo, h_hi = h_range
     s_lo, s_hi = h_lo + hv.min(axis=1), h_hi + hv.max(axis=1)
     rho_lo = np.minimum(e_lo * s_lo, e_lo * s_hi)
     rho_hi = np.maximum(e_hi * s_lo, e_hi * s_hi)

@@ -65,7 +65,7 @@ def yield_points(mesh, thickness, hv, h_range, degree: int) -> CellPoints:
     every, varies = np.arange(m), np.flatnonzero(_varies(hlo, hhi))
     if degree == 1:
         return CellPoints.join(_two_sided(every, varies, nc, _cols(hlo, nc), _cols(hhi, nc)))
-    _, _, rho_lo, rho_hi = interpolation_remainders(mesh, thickness, hv)
+    _, _, rho_lo, rho_hi = interpolation_remainders(mesh, thickness, hv, h_range)
     idx = np.array(bernstein.multi_indices(nv, 2))
     sigma = np.prod(hv[:, None, :] ** idx[None], axis=2)  # Bernstein coefficients of h_I^2
     tol = 1e-12 * max(float(hhi.max(initial=0.0)), 1e-300) ** 2

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from onset.conic import SolverError
 from onset.fem.p1 import barycentric_gradients
 from onset.fem.thickness import cell_thickness_range, local_vertex_thickness
 from onset.mesh import Mesh
@@ -129,8 +130,6 @@ def solve_static_with_fallback(mesh: Mesh, thickness, law: ShallowLaw, walls=(),
     the next of ``fallback_fields`` that does: every one is a rigorous lower bound of the same
     lambda_c, so a failure of one field need not lose the bound. The status note says which field
     was used and why. The SolverError of the asked field is raised if every field fails."""
-    from onset.conic import SolverError
-
     degree, weight = kw.pop("degree", 1), kw.pop("weight", "none")
     _check(degree, weight)
     weight = default_weight(law) if weight == "auto" else weight
