@@ -278,4 +278,4 @@ def test_dome_wet_model_is_exact():
     assert np.max(np.abs(np.where(wet, h - q, 0.0))) < 1e-12
     assert np.all(h <= model.h_up @ lam.T + 1e-12)
     assert np.all(h.max(axis=1) <= model.h_max + 1e-12) and np.all(model.h_max - h.max(axis=1) < 0.05)
-    assert np.array_equal(model.wet, model.h_max > 0) and model.wet.sum() > wet.any(axis=1).sum() - 1
+    assert np.array_equal(model.wet, model.h_max > 0) and np.all(model.wet[wet.any(axis=1)])
