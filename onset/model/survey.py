@@ -229,7 +229,10 @@ def scattered_linear(pts: PointData, xq, yq) -> tuple[np.ndarray, np.ndarray]:
     xq, yq = np.broadcast_arrays(np.asarray(xq, dtype=float), np.asarray(yq, dtype=float))
     val = _interpolator(pts)(xq, yq)
     missing = ~np.isfinite(val)
-    return np.where(missing, 0.0, val), missing
+    # a convex combination of samples >= 0 is >= 0: a negative value is the barycentric weights'
+    # round-off (seen: -5e-17 m on a thinning rim), so it is the interpolant's value 0
+    floor = 0.0 if np.all(pts.h >= 0) else -np.inf
+    return np.where(missing, 0.0, np.maximum(val, floor)), missing
 
 
 @functools.lru_cache(maxsize=64)
