@@ -1,6 +1,6 @@
-"""Speed of the flow solver against a baseline checkout (issue 13, targets as ratios in one run):
+"""Speed of the flow solver against a baseline checkout (targets as ratios in one run):
 
-- the 10^4-triangle Drucker-Prager dome (mesh 0.12 m, the case of issue 4) run to arrest, with
+- the 10^4-triangle Drucker-Prager dome (mesh 0.12 m) run to arrest, with
   this tree and with the baseline tree (default: main, unpacked with ``git archive`` into a
   temporary folder): wall seconds, steps, median ALG2 iterations per step, arrest time;
 - the median ALG2 iterations per step of the dome example (examples/dome_spreading.toml) and of
@@ -32,12 +32,20 @@ import numpy as np
 from onset.model import parse_problem, load_problem
 from dynamics.simulate import simulate
 spec = json.loads(sys.argv[1])
-import dynamics.alg2
-dynamics.alg2.ACCELERATE = spec.get("accelerate", True)  # an attribute the baseline may not read
+import dataclasses as dc
 pb = load_problem(spec["file"]) if "file" in spec else parse_problem(spec["problem"])
-if "tolerance" in spec:
-    import dataclasses as dc
-    pb = dc.replace(pb, dynamics=dc.replace(pb.dynamics, alg2=dc.replace(pb.dynamics.alg2, tolerance=spec["tolerance"])))
+d = pb.dynamics
+if hasattr(d, "velocity"):  # the solver's settings as data ([dynamics.velocity])
+    v = d.velocity
+    if "accelerate" in spec:
+        v = dc.replace(v, options=tuple(sorted({**dict(v.options), "accelerate": spec["accelerate"]}.items())))
+    v = dc.replace(v, tolerance=spec.get("tolerance", v.tolerance))
+    pb = dc.replace(pb, dynamics=dc.replace(d, velocity=v))
+else:  # a tree from before it: ALG2's settings and its module switch
+    import dynamics.alg2
+    dynamics.alg2.ACCELERATE = spec.get("accelerate", True)
+    if "tolerance" in spec:
+        pb = dc.replace(pb, dynamics=dc.replace(d, alg2=dc.replace(d.alg2, tolerance=spec["tolerance"])))
 its = []
 t0 = time.perf_counter()
 r = simulate(pb, final_factor=False, on_step=lambda st, s: its.append(s.iterations))
@@ -112,14 +120,12 @@ def compare_factorisations(mesh_size: float, reps: int = 20) -> dict:
     import scipy.sparse.linalg as spla
 
     import dynamics.alg2 as alg2
-    from dynamics.simulate import setup_flow
+    from dynamics.simulate import setup_flow, step_on
     from onset.model import parse_problem
 
     pb = parse_problem(dome_problem(mesh_size))
     setup = setup_flow(pb)
-    system = alg2.build_step(
-        setup.ops, setup.mesh, np.full(setup.ops.n_cells, 0.5), 0.01, setup.law, pb.material.viscosity_law, 1e-3
-    )
+    system, _ = alg2.Alg2Solver().system(step_on(setup, np.full(setup.ops.n_cells, 0.5), 0.01), None)
     H = system.matrix
     rhs = np.random.default_rng(0).standard_normal(H.shape[0])
     options = {

@@ -1,10 +1,12 @@
 """Accuracy figures of the flow solver: exact blocking near lambda = 1, rigid sliding / stopping
 against the closed forms of docs/model.md section 5, a Bingham release to arrest, a symmetric dome
-on level ground (issue 4), and the dam-break convergence tables of docs/dynamics_scheme.md
-(issue 13: Ritter and Mangeney at t = 2 s, orders 1 and 2; the 2D cylinder collapse against the
-radial reference of tests/test_radial_dam_break.py).
+on level ground, and the dam-break convergence tables of docs/dynamics_scheme.md (Ritter and
+Mangeney at t = 2 s, orders 1 and 2; the 2D cylinder collapse against the radial reference of
+tests/test_radial_dam_break.py).
 
-    OMP_NUM_THREADS=1 python benchmarks/dynamics_accuracy.py [--only dam-breaks|radial|issue-4]
+    OMP_NUM_THREADS=1 python benchmarks/dynamics_accuracy.py [--only dam-breaks|radial|cases]
+
+(``cases``, the default: blocking, sliding, stopping, the Bingham release and the level dome.)
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np  # noqa: E402
 from dynamics.simulate import initial_state, setup_flow, simulate  # noqa: E402
 from onset import Base, Domain, Material, Problem, Slope, Thickness, Wall  # noqa: E402
 from onset.methods import safety_factor  # noqa: E402
-from onset.model import Alg2Settings, DynamicsSettings  # noqa: E402
+from onset.model import DynamicsSettings, VelocitySettings  # noqa: E402
 from onset.model.thickness import MeshThickness  # noqa: E402
 
 SHEET = Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)")
@@ -49,7 +51,7 @@ def layer(
         Base(basal),
         Domain(shape, mesh_size, length=length, width=width),
         thickness,
-        dynamics=DynamicsSettings(alg2=Alg2Settings(tolerance=tol, max_iterations=20000), **dyn),
+        dynamics=DynamicsSettings(velocity=VelocitySettings(tolerance=tol, max_iterations=20000), **dyn),
     )
 
 
@@ -145,7 +147,7 @@ def main(argv=None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["dam-breaks", "radial", "issue-4"], default=None)
+    ap.add_argument("--only", choices=["dam-breaks", "radial", "cases"], default="cases")
     args = ap.parse_args(argv)
     if args.only == "dam-breaks":
         print(json.dumps(dam_break_tables(), indent=2))

@@ -1,33 +1,18 @@
-"""The velocity step of the shallow flow (docs/model.md, section 5, step 1), solved by ALG2.
+"""The ALG2 velocity solver (``solver = "alg2"``): the step of ``onset.fem.velocity_step`` by
+decomposition-coordination (augmented Lagrangian), behind the protocol of ``dynamics.velocity``.
 
-u^{n+1} minimises, over continuous P1 velocities v vanishing on the walls,
-
-    Phi(v) = sum_i M_i |v_i - u*_i|^2 / (2 dt)                  inertia (lumped mass M_i, kg)
-           + sum_T |T| h_T psi(|e_T(v)|)                        viscosity (constant: in the matrix)
-           + sum_T 2 K_T |e_T(v)| + sum_i F_i |v_i|              j_h(v): plastic + lumped friction (W)
-           - l . v                                               L_h(v) = sum_i G_i v_i1 + sum_T P_T div_T v
-
-with e_T(v) = E d_T(v) the strain rate in norm coordinates (|e| = ||D||_s; the strain blocks,
-divergence, lumping and load vector of ``onset.fem.p1``), h = h^{n+1} P0 per cell, and
-
-    K_T = int_T kbar(h),  P_T = int_T pbar(h),  G_i = sum_T int_T rho g sin(theta) h phi_i,
-    F_i = sum_T int_T tf(h) phi_i                 (``onset.fem.layer_integrals`` of the wet cells)
-    M_i = rho sum_T h_T |T| / nv                  (the lumped mass the transport carries)
-
-K, P, G, F are the P1 safety factor's on the same mesh, so from rest (u* = 0) v = 0 is the
-minimiser iff j_h(v) >= L_h(v) for every v: iff the P1 factor of the wet layer is >= 1 (exact
-blocking; M does not enter that statement).
-
-ALG2 (decomposition-coordination, augmented Lagrangian): q_T = e_T(v), z_i = v_i with
-multipliers sigma_T, tau_i and penalty weights a_T = h_T |T| (r, Pa s) and b_i = sum_T h_T |T| / nv over the wet cells
-(r_f, kg/(m3 s)):
+With q_T = e_T(v), z_i = v_i, multipliers sigma_T, tau_i and penalty weights a_T = hw_T |T|
+(r, Pa s) and b_i = (lumping @ hw)_i (r_f, kg/(m3 s)):
 
     v-step:  [M/dt + S^T diag(4 etabar |T| + r a) S + r_f diag(b)] v
                 = M u*/dt + l - S^T (a sigma) + r S^T (a q) - b tau + r_f b z
-             (S: the strain map e = S v; LDL^T by QDLDL, ``factorise``)
+             (S: the strain map e = S v on the active dofs; LDL^T by QDLDL, ``factorise``)
     q-step:  y = e(v) + sigma / r,   q = y max(0, 1 - 2 K_T / (a_T r |y|))   (or the power-law solve)
     z-step:  w = v + tau / r_f,      z = w max(0, 1 - F_i / (b_i r_f |w|))
     update:  sigma += r (e(v) - q),  tau += r_f (v - z)
+
+The physical result: the membrane stress n_T = hw_T sigma_T + 4 etabar e_T(v) (the viscous part
+for a constant viscosity; a power-law one is inside sigma) and the basal shear b_i tau_i.
 
 Stopping test: an estimate of the velocity error the step lets into the flow, in m/s,
 
@@ -35,39 +20,35 @@ Stopping test: an estimate of the velocity error the step lets into the flow, in
     R_q = r S^T a (q - q_old),  R_z = r_f b (z - z_old)   (N)
 
 (|.| mass-weighted RMS over the wet cells / active nodes; l the mean cell size). The last two
-terms are exactly the velocity change the residual force R = R_q + R_z of the v-step optimality
-causes through the inertia (v solves Phi's optimality system up to R, with sigma, tau admissible
+terms are the velocity change the residual force R = R_q + R_z of the v-step optimality causes
+through the inertia (v solves Phi's optimality system up to R, with sigma, tau admissible
 multipliers after the shrinks); the first two are the primal infeasibilities in velocity units;
-the factor 4 (ERROR_SAFETY) covers the measured ratio of the true error to the sum in flowing
-states (up to 3.1; docs/dynamics_scheme.md, section 6, where the one harder case is quoted: the
-first step from rest just below onset, ALG2 converging sublinearly, true error 2.4 times the
-tolerance). The rigorous bound |dt R / M| + sqrt(dt (sum 4 K |e - q| + 2 F |v - z|) / sum M) was
-measured 100 times above the true error there: as a stopping test it would cost far more
-iterations than it buys.
-The step is converged when err <= tolerance * U with U = g dt, the speed gravity gives in one
-step: the error is then a fixed fraction of what one step does, so over a run of duration T it
-adds up to at most tolerance * g * T, whatever the time step (the number of steps does not
-enter), and mass-weighted means do not grow with the number of cells. (The strain term converts
-with the cell size l: a strain residual coherent over a rigid zone is underestimated on fine
-meshes, 1.8 times the promise measured on 0.05 m; docs/dynamics_scheme.md, section 6.) A step that
-does not converge in max_iterations raises ``Alg2NotConverged``; it is never returned as a result.
-The multipliers are warm-started from the previous step.
+the factor 4 (ERROR_SAFETY) covers the ratio of the true error to the sum measured in flowing
+states (docs/dynamics_scheme.md, section 6, with the one case it does not cover and why the
+rigorous bound is not the test). The step is converged when err <= tolerance * U with U = g dt:
+the error is then a fixed fraction of what one step does, so over a run of duration T it adds up
+to at most tolerance * g * T whatever the time step. A step that does not converge in
+max_iterations raises ``Alg2NotConverged``; it is never returned as a result.
 
-Acceleration (``ACCELERATE``): the v-step uses Nesterov extrapolations of (q, z, sigma, tau) with
-restart (``_Acceleration``; Goldstein et al. 2014); the residual force of the estimate is measured
-against the extrapolated q, z the v-step used, and the returned iterate is the plain one.
+Acceleration (option ``accelerate``, default on): the v-step uses Nesterov extrapolations of
+(q, z, sigma, tau) with restart (``_Acceleration``; Goldstein et al. 2014); the residual force of
+the estimate is measured against the extrapolated q, z the v-step used, and the returned iterate
+is the plain one.
 
-Penalties (unless the user fixes r): r = f_q rho l^2 / dt, r_f = f_f rho / dt, the factors
-carried from step to step and adapted by residual balancing within a step (strain and friction
-separately, at iterations 8, 16, 32, ..., at most MAX_REFACTORISATIONS changes a step): the
-minimiser does not depend on r, only the number of iterations does.
+Penalties (unless the option ``penalty`` fixes r, Pa s, and r_f = r / l^2): r = f_q rho l^2 / dt,
+r_f = f_f rho / dt, the factors carried from step to step in the warm state and adapted by
+residual balancing within a step (strain and friction separately, at iterations 8, 16, 32, ...,
+at most MAX_REFACTORISATIONS changes a step): the minimiser does not depend on r, only the number
+of iterations does. The factorisation is kept in the warm state and reused while h, dt, the
+prescribed nodes and the penalties do not change (a layer at rest); a new matrix of the same
+pattern is refactorised numerically only (the symbolic analysis kept).
 
-Prescribed velocities (inflow edges, ``dynamics.fv.inflow_velocity``): on the nodes D of an
-active inflow, v = v_D is an inhomogeneous Dirichlet condition. The v-step matrix H over the
-active dofs is split into free (F) and prescribed (D) blocks and only H_FF is factorised (SPD);
-every iteration solves H_FF v_F = rhs_F - H_FD v_D and sets v_D. The q-step and z-step act on
-the whole field (v_F, v_D): the strain of a cell touching D contains v_D, and the z-step on D
-converges in two iterations to z_D = v_D (tau_D = the friction the prescribed nodes carry).
+Prescribed velocities (inflow edges): on the prescribed nodes D, v = v_D is an inhomogeneous
+Dirichlet condition. The v-step matrix H over the active dofs is split into free (F) and
+prescribed (D) blocks and only H_FF is factorised (SPD); every iteration solves
+H_FF v_F = rhs_F - H_FD v_D and sets v_D. The q-step and z-step act on the whole field: the strain
+of a cell touching D contains v_D, and the z-step on D converges in two iterations to z_D = v_D
+(b tau_D = the friction the prescribed nodes carry).
 """
 
 from __future__ import annotations
@@ -79,240 +60,113 @@ import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from onset.conic import SolverError
-from onset.fem import cell_layer_integrals
-from onset.fem.p1 import divergence_matrix, gradient_matrices, lumping_matrix, nodal_sum, strain_blocks
-from onset.fem.p1 import load_vector as p1_load_vector
-from onset.mesh import Mesh, cell_measures, wall_nodes
-from onset.model import ShallowLaw, ViscosityLaw, Wall
+from onset.fem.velocity_step import P1Operators, VelocityStep
+from onset.model import ProblemError, VelocitySettings
 
+from .velocity import VelocityNotConverged, VelocityResult, VelocityStatus
 from .viscosity import plastic_shrink, power_law_shrink
 
 # initial penalties r = f_q rho l^2 / dt (Pa s), r_f = f_f rho / dt (kg/(m3 s)): the augmented terms
 # are then f times the inertia term M/dt of the matrix; residual balancing adapts f_q, f_f
 DEFAULT_PENALTY_FACTOR = 10.0
-ACCELERATE = True
 BALANCE_RATIO = 10.0  # a penalty changes when its primal and dual residuals differ by more
 PENALTY_STEP = 4.0  # ... by this factor
 PENALTY_FACTOR_RANGE = (1e-3, 1e5)
 MAX_REFACTORISATIONS = 4  # penalty changes (refactorisations) within one step
 FIRST_BALANCE_CHECK = 8  # balancing at iterations 8, 16, 32, ...
-ERROR_SAFETY = 4.0  # err = ERROR_SAFETY * (sum of the four parts): the true error measured up to 3.1 times the sum
+ERROR_SAFETY = 4.0  # err = ERROR_SAFETY * (sum of the four parts)
+OPTIONS = ("penalty", "accelerate")  # [dynamics.velocity.alg2]
 
 
-class Alg2NotConverged(SolverError):
+class Alg2NotConverged(VelocityNotConverged):
     """ALG2 reached max_iterations with the error estimate above tolerance."""
 
-    def __init__(self, message, status):
-        super().__init__(message)
-        self.status = status
+
+def penalties(factors, density: float, cell_size: float, dt: float) -> tuple[float, float]:
+    """(r, r_f) = (f_q rho l^2 / dt, f_f rho / dt) of the penalty factors (f_q, f_f)."""
+    return factors[0] * density * cell_size * cell_size / dt, factors[1] * density / dt
 
 
-@dataclass(frozen=True)
-class MeshOperators:
-    """Mesh-only linear maps (fixed for a run); velocities are component-major (dim * n_nodes)."""
+class _Factor:
+    """A QDLDL factorisation and the matrix whose values it holds (updated in place: a system
+    whose matrix is not ``matrix`` must refactorise before it solves)."""
 
-    dim: int
-    n_nodes: int
-    n_cells: int
-    n_strain: int  # 1 (1D) or 3 (2D) norm coordinates
-    area: np.ndarray  # (m,) cell measures (m2, or m in 1D)
-    strain: sp.csr_matrix  # (n_strain * m, dim * n): e = E d, row c * m + T
-    divergence: sp.csr_matrix  # (m, dim * n): div v per cell (1/s)
-    lumping: sp.csr_matrix  # (n, m): |T| / nv for the vertices of T
-    wall: np.ndarray  # (n,) bool
-    cell_size: float  # mean cell size l (m) for the residual scales
-    cell_nodes: np.ndarray  # (nv, m) = mesh.t
-    element_dofs: np.ndarray | None = None  # (m, nv dim) the dofs of every cell (component-major)
-    element_strain: np.ndarray | None = None  # (m, n_strain, nv dim) the rows of ``strain`` on them
-    element_gram: np.ndarray | None = None  # (m, nv dim, nv dim) sum_c s_c s_c^T per cell
-
-
-def element_blocks(strain: sp.csr_matrix, cell_nodes: np.ndarray, n_nodes: int, dim: int):
-    """The cell-local pieces of the shared strain map: dofs (m, nv dim), strain rows
-    (m, ns, nv dim) read off ``strain`` (no second derivation of it) and their Gram matrices."""
-    nv, m = cell_nodes.shape
-    dofs = np.concatenate([cell_nodes.T + k * n_nodes for k in range(dim)], axis=1)  # (m, nv dim)
-    ns = strain.shape[0] // m
-    rows = np.arange(m)
-    local = np.stack(
-        [
-            np.stack([np.asarray(strain[c * m + rows, dofs[:, k]]).ravel() for k in range(dofs.shape[1])], -1)
-            for c in range(ns)
-        ],
-        axis=1,
-    )
-    return dofs, local, np.einsum("mci,mcj->mij", local, local)
-
-
-def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> MeshOperators:
-    """The shared P1 operators of ``onset.fem.p1`` (strain blocks of the constitutive norm map,
-    divergence, lumping) on the nodes of the mesh."""
-    dim = mesh.p.shape[0]
-    grads = gradient_matrices(mesh)
-    strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
-    area = cell_measures(mesh)
-    size = float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0))
-    edofs, estrain, egram = element_blocks(strain, mesh.t, mesh.p.shape[1], dim)
-    return MeshOperators(
-        dim=dim,
-        n_nodes=mesh.p.shape[1],
-        n_cells=mesh.t.shape[1],
-        n_strain=strain.shape[0] // mesh.t.shape[1],
-        area=area,
-        strain=strain,
-        divergence=divergence_matrix(mesh, grads=grads),
-        lumping=lumping_matrix(mesh),
-        wall=wall_nodes(mesh, walls),
-        cell_size=size,
-        cell_nodes=mesh.t,
-        element_dofs=edofs,
-        element_strain=estrain,
-        element_gram=egram,
-    )
-
-
-@dataclass(frozen=True)
-class Alg2Status:
-    """What ALG2 did on one step (residuals and the error estimate divided by U)."""
-
-    converged: bool
-    iterations: int
-    primal_residual: float  # (l |e(v) - q| + |v - z|) / U
-    dual_residual: float  # (velocity change the last multiplier update causes) / U
-    tolerance: float
-    velocity_scale: float  # U = g dt (m/s): the speed gravity gives in one step
-    max_speed: float  # max |v_i| over the active nodes (m/s)
-    factorised: bool  # False when the previous factorisation was reused
-    factor_seconds: float
-    solve_seconds: float  # whole iteration loop
-    penalty: float  # r at the end of the step (Pa s)
-    friction_penalty: float  # r_f at the end of the step (kg/(m3 s))
-    error_estimate: float = 0.0  # ERROR_SAFETY (primal + dual) / U: the velocity error of the step over g dt
-    refactorisations: int = 0  # penalty changes within the step
-    penalty_factors: tuple = (DEFAULT_PENALTY_FACTOR, DEFAULT_PENALTY_FACTOR)  # (r dt/(rho l^2), r_f dt/rho)
-
-    def to_dict(self) -> dict:
-        return dict(self.__dict__)
+    def __init__(self, lu, matrix):
+        self.lu, self.matrix = lu, matrix
 
 
 @dataclass(frozen=True)
 class StepSystem:
-    """The factorised v-step of one time step (h and dt fixed), restricted to the active dofs."""
+    """ALG2's v-step of one velocity step (h, dt, penalties fixed), restricted to the active dofs."""
 
     h: np.ndarray  # (m,) thickness used (m)
     dt: float
-    wet: np.ndarray  # (m,) bool: cells in the velocity problem (h > dry threshold)
-    active: np.ndarray  # (n,) bool: nodes of wet cells, not on walls
+    wet: np.ndarray  # (m,) bool
+    active: np.ndarray  # (n,) bool
+    prescribed: np.ndarray  # (n,) bool
     dofs: np.ndarray  # active dof indices into the component-major full vector
     S: sp.csr_matrix  # (ns * m_wet, n_dofs) strain map on the active set
-    mass: np.ndarray  # (n_active,) lumped mass M_i of the whole thickness (kg)
-    b: np.ndarray  # (n_active,) lumped volume of the wet cells (m3): the friction penalty weights
-    a: np.ndarray  # (m_wet,) h_T |T| (m3)
+    mass: np.ndarray  # (n_active,) M_i (kg)
+    b: np.ndarray  # (n_active,) lumped wet volume (m3): the friction penalty weights
+    a: np.ndarray  # (m_wet,) hw_T |T| (m3)
     plastic: np.ndarray  # (m_wet,) 2 K_T (N m)
     friction: np.ndarray  # (n_active,) F_i (N)
     load: np.ndarray  # (n_dofs,) l (N)
-    h_wet: np.ndarray  # (m_wet,)
-    r: float
-    r_f: float
-    matrix: sp.csc_matrix  # the v-step matrix (SPD), free block
-    lu: object  # factorisation of ``matrix`` (``factorise``), None without unknowns
-    factor_seconds: float
-    prescribed: np.ndarray | None = None  # (n,) bool: nodes with a prescribed velocity (active)
+    viscous: np.ndarray  # (m_wet,) 4 etabar |T|
+    element_gram: np.ndarray  # (m_wet, ld, ld) Gram matrices of the wet cells
+    element_index: np.ndarray  # (m_wet, ld) their dofs in the active numbering, -1 on walls
+    adaptive: bool  # False when the user fixed the penalty
+    cell_size: float
+    density: float
+    r: float = 0.0
+    r_f: float = 0.0
+    matrix: sp.csc_matrix | None = None  # the v-step matrix (SPD), free block
+    factor: _Factor | None = None  # its factorisation (None without unknowns)
+    factor_seconds: float = 0.0
     free_dofs: np.ndarray | None = None  # indices into dofs of the unknowns (None: all)
     fixed_dofs: np.ndarray | None = None  # indices into dofs of the prescribed values
     coupling: sp.csr_matrix | None = None  # H_FD (n_free, n_fixed)
-    viscous: np.ndarray | None = None  # (m_wet,) 4 etabar |T| (the viscous weight of the matrix)
-    element_gram: np.ndarray | None = None  # (m_wet, ld, ld) Gram matrices of the wet cells
-    element_index: np.ndarray | None = None  # (m_wet, ld) their dofs in the active numbering, -1 on walls
-    adaptive: bool = True  # False when the user fixed the penalty
-    cell_size: float = 1.0
-    density: float = 1.0
+
+    @property
+    def lu(self):
+        """The factorisation, holding this system's matrix."""
+        if self.factor is None:
+            return None
+        if self.factor.matrix is not self.matrix:
+            self.factor.lu.update(self.matrix)
+            self.factor.matrix = self.matrix
+        return self.factor.lu
 
 
-def layer_weights(ops: MeshOperators, mesh: Mesh, h: np.ndarray, law: ShallowLaw):
-    """K (m,), P (m,), G (n,), F (n,) of the P0 thickness h: ``onset.fem.cell_layer_integrals``
-    (the closed form of ``layer_integrals`` for cell values), summed at the nodes."""
-    K, P, G, F = cell_layer_integrals(mesh, h, law)
-    return K, P, nodal_sum(mesh, G), nodal_sum(mesh, F)
-
-
-def load_vector(ops: MeshOperators, G: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """l = [G, 0] + div^T P (N, component-major dim * n): L_h(v) = l . v (docs/model.md, section 2)."""
-    return p1_load_vector(G, P, ops.divergence, ops.dim)
-
-
-def build_step(
-    ops: MeshOperators,
-    mesh: Mesh,
-    h: np.ndarray,
-    dt: float,
-    law: ShallowLaw,
-    viscosity: ViscosityLaw,
-    dry_threshold: float,
-    penalty: float | None = None,
-    prescribed: np.ndarray | None = None,
-    penalty_factors: tuple | None = None,
-    previous: StepSystem | None = None,
-) -> StepSystem:
-    """Assemble and factorise the v-step matrix for thickness h (cells) and step dt (``previous``:
-    a system whose factorisation may be updated in place if the pattern is the same).
-
-    The plastic, friction, gravity and pressure terms are those of the wet cells (h > dry
-    threshold: the P1 safety factor of the wet layer); the inertia uses the lumped mass of the
-    whole thickness, M = rho lumping @ h, the mass the transport carries. Active nodes: the nodes
-    of wet cells that are not on a wall. prescribed (n,) bool: nodes whose velocity is given
-    (inflow; walls take precedence): active, but not unknowns (module docstring).
-    penalty: a fixed r (Pa s, r_f = r / l^2); otherwise penalty_factors (f_q, f_f) give
-    r = f_q rho l^2 / dt, r_f = f_f rho / dt (default DEFAULT_PENALTY_FACTOR both)."""
+def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None) -> StepSystem:
+    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``)."""
     t0 = time.perf_counter()
-    h = np.asarray(h, dtype=float)
-    wet = h > dry_threshold
-    hw = np.where(wet, h, 0.0)
-    K, P, G, F = layer_weights(ops, mesh, hw, law)
+    ops = step.ops
     n, dim = ops.n_nodes, ops.dim
-    b_full = ops.lumping @ hw  # the penalty weights: the wet layer's (dynamics.wall_force relies on it)
-    m_full = law.density * (ops.lumping @ np.maximum(h, 0.0))  # the inertia: all the mass
-    presc = np.zeros(n, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
-    active = (((ops.lumping @ wet.astype(float)) > 0) | presc) & ~ops.wall
-    act = np.flatnonzero(active)
+    act = np.flatnonzero(step.active)
     dofs = np.concatenate([act + k * n for k in range(dim)])
-    wcells = np.flatnonzero(wet)
-    rho, ell = law.density, ops.cell_size
-    if penalty is not None:
-        r, r_f = float(penalty), float(penalty) / (ell * ell)
-    else:
-        fq, ff = penalty_factors or (DEFAULT_PENALTY_FACTOR, DEFAULT_PENALTY_FACTOR)
-        r, r_f = fq * rho * ell * ell / dt, ff * rho / dt
-    visc = np.zeros(len(wcells))
-    if viscosity.kind == "constant":
-        visc = 4.0 * law.shallow_viscosity(hw[wcells]) * ops.area[wcells]  # 4 etabar |T|
+    wcells = np.flatnonzero(step.wet)
+    edofs, _, egram = ops.element_blocks
     system = StepSystem(
-        h=h.copy(),
-        dt=float(dt),
-        wet=wet,
-        active=active,
+        h=step.h,
+        dt=step.dt,
+        wet=step.wet,
+        active=step.active,
+        prescribed=step.prescribed,
         dofs=dofs,
         S=_active_strain(ops, wcells, dofs),
-        mass=m_full[act],
-        b=b_full[act],
-        a=hw[wcells] * ops.area[wcells],
-        plastic=2.0 * K[wcells],
-        friction=F[act],
-        load=load_vector(ops, G, P)[dofs],
-        h_wet=hw[wcells],
-        r=r,
-        r_f=r_f,
-        matrix=None,
-        lu=None,
-        factor_seconds=0.0,
-        prescribed=presc & active,
-        viscous=visc,
-        element_gram=ops.element_gram[wcells],
-        element_index=_active_index(ops, dofs)[ops.element_dofs[wcells]],
-        adaptive=penalty is None,
-        cell_size=ell,
-        density=rho,
+        mass=step.mass[act],
+        b=step.volume[act],
+        a=step.h_wet[wcells] * ops.area[wcells],
+        plastic=step.plastic[wcells],
+        friction=step.friction[act],
+        load=step.load[dofs],
+        viscous=step.viscous[wcells],
+        element_gram=egram[wcells],
+        element_index=_active_index(ops, dofs)[edofs[wcells]],
+        adaptive=adaptive,
+        cell_size=ops.cell_size,
+        density=step.density,
     )
     return with_penalty(system, r, r_f, t0, previous)
 
@@ -323,7 +177,7 @@ def with_penalty(
     """The system with penalties r, r_f: H = S^T diag(4 etabar |T| + r a) S + diag(M/dt + r_f b)
     over the free dofs (the prescribed ones lifted: H_FD), factorised. When ``previous`` has a
     matrix of the same sparsity pattern, its factorisation is updated in place (QDLDL's numeric
-    refactorisation: the ordering and the symbolic analysis are kept; ``previous`` is then stale)."""
+    refactorisation: the ordering and the symbolic analysis are kept)."""
     t0 = time.perf_counter() if t0 is None else t0
     dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
     H = _assemble(system, r, r_f, dim)
@@ -335,18 +189,19 @@ def with_penalty(
         coupling = Hr[:, fixed_dofs].tocsr()
         H = Hr[:, free_dofs].tocsc()
     if H.shape[0] == 0:
-        lu = None
-    elif previous is not None and previous.lu is not None and _same_pattern(previous.matrix, H):
-        lu = previous.lu
-        lu.update(H)
+        factor = None
+    elif previous is not None and previous.factor is not None and _same_pattern(previous.matrix, H):
+        factor = previous.factor
+        factor.lu.update(H)
+        factor.matrix = H
     else:
-        lu = factorise(H)
+        factor = _Factor(factorise(H), H)
     return replace(
         system,
         r=float(r),
         r_f=float(r_f),
         matrix=H,
-        lu=lu,
+        factor=factor,
         free_dofs=free_dofs,
         fixed_dofs=fixed_dofs,
         coupling=coupling,
@@ -364,22 +219,23 @@ def _same_pattern(A: sp.csc_matrix | None, B: sp.csc_matrix) -> bool:
     )
 
 
-def _active_index(ops: MeshOperators, dofs: np.ndarray) -> np.ndarray:
+def _active_index(ops: P1Operators, dofs: np.ndarray) -> np.ndarray:
     """Full dof index -> position among the active dofs (-1 for the others)."""
     index = -np.ones(ops.dim * ops.n_nodes, dtype=int)
     index[dofs] = np.arange(len(dofs))
     return index
 
 
-def _active_strain(ops: MeshOperators, wcells: np.ndarray, dofs: np.ndarray) -> sp.csr_matrix:
+def _active_strain(ops: P1Operators, wcells: np.ndarray, dofs: np.ndarray) -> sp.csr_matrix:
     """Rows c * m_wet + k (wet cell k) of the strain map on the active dofs (walls dropped)."""
     mw, ns = len(wcells), ops.n_strain
-    cols = _active_index(ops, dofs)[ops.element_dofs[wcells]]  # (mw, ld)
+    edofs, estrain, _ = ops.element_blocks
+    cols = _active_index(ops, dofs)[edofs[wcells]]  # (mw, ld)
     rows = np.arange(mw)[:, None, None] + mw * np.arange(ns)[None, :, None]  # (mw, ns, 1)
     rows = np.broadcast_to(rows, (mw, ns, cols.shape[1]))
     cc = np.broadcast_to(cols[:, None, :], rows.shape)
     keep = cc >= 0
-    vals = ops.element_strain[wcells][keep]
+    vals = estrain[wcells][keep]
     return sp.csr_matrix((vals, (rows[keep], cc[keep])), shape=(ns * mw, len(dofs)))
 
 
@@ -407,17 +263,6 @@ def factorise(H: sp.csc_matrix):
     factorisation, already a dependency of cvxpy): 1.5 times SuperLU's factorisation time but a
     faster solve, and the solve is what every ALG2 iteration pays (benchmarks/dynamics.py)."""
     return qdldl.Solver(sp.csc_matrix(H))
-
-
-@dataclass(frozen=True)
-class Alg2Result:
-    velocity: np.ndarray  # (n, dim) u^{n+1} (zero off the active nodes)
-    sigma: np.ndarray  # (ns, m) multiplier (zero off the wet cells)
-    tau: np.ndarray  # (dim, n)
-    q: np.ndarray  # (ns, m)
-    z: np.ndarray  # (dim, n)
-    status: Alg2Status
-    system: StepSystem | None = None  # the v-step system at the end (penalties as adapted)
 
 
 @dataclass
@@ -451,68 +296,161 @@ class _Residuals:
         return self.strain_dual + self.slip_dual
 
 
-def solve_velocity(
-    system: StepSystem,
-    ops: MeshOperators,
-    u_star: np.ndarray,
-    law: ShallowLaw,
-    viscosity: ViscosityLaw,
-    tolerance: float,
-    max_iterations: int,
-    sigma0=None,
-    tau0=None,
-    q0=None,
-    z0=None,
-    factorised=True,
-    prescribed_velocity: np.ndarray | None = None,
-) -> Alg2Result:
-    """ALG2 iterations for one step (see the module docstring). Raises Alg2NotConverged.
+@dataclass(frozen=True)
+class Alg2Warm:
+    """What ALG2 carries from step to step (full-size arrays, zero off the wet cells / active
+    nodes): the multipliers and auxiliary fields, the penalty factors, and the last system with its
+    factorisation (not saved: a restart factorises again)."""
 
-    prescribed_velocity (n, dim): v_D on ``system.prescribed`` (required when it has any node);
-    u* is taken equal to it there."""
-    t0 = time.perf_counter()
-    act, wc = np.flatnonzero(system.active), np.flatnonzero(system.wet)
-    us, v_fixed = _inertia_target(system, u_star, act, prescribed_velocity)
-    x = _warm_start(system, ops, us, act, wc, sigma0, tau0, q0, z0)
-    U = law.gravity * system.dt
-    system, it, res, refac = _iterate(system, us, v_fixed, x, viscosity, tolerance * U / ERROR_SAFETY, max_iterations)
-    error = ERROR_SAFETY * (res.primal + res.dual) / U
-    na = len(act)
-    V = x.v.reshape(ops.dim, na)
-    status = Alg2Status(
-        converged=bool(error <= tolerance),
-        iterations=it,
-        primal_residual=float(res.primal / U),
-        dual_residual=float(res.dual / U),
-        tolerance=float(tolerance),
-        velocity_scale=U,
-        max_speed=float(np.sqrt(np.max(np.einsum("ij,ij->j", V, V)))) if na else 0.0,
-        factorised=bool(factorised or refac > 0),
-        factor_seconds=system.factor_seconds if (factorised or refac > 0) else 0.0,
-        solve_seconds=time.perf_counter() - t0,
-        penalty=system.r,
-        friction_penalty=system.r_f,
-        error_estimate=float(error),
-        refactorisations=refac,
-        penalty_factors=penalty_factors(system),
-    )
-    if not status.converged:
-        raise Alg2NotConverged(
-            f"ALG2 did not converge in {it} iterations (velocity error estimate {error:.3g} g dt, "
-            f"tolerance {tolerance:g})",
-            status,
+    sigma: np.ndarray  # (ns, m)
+    tau: np.ndarray  # (dim, n)
+    q: np.ndarray  # (ns, m)
+    z: np.ndarray  # (dim, n)
+    penalty_factors: np.ndarray  # (2,) (r dt / (rho l^2), r_f dt / rho)
+    system: StepSystem | None = None
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+
+
+@dataclass(frozen=True)
+class Alg2Solver:
+    """ALG2 with the tolerance (on the error estimate over g dt), the iteration limit and its
+    options: ``penalty`` (a fixed r, Pa s; default: adaptive) and ``accelerate`` (Nesterov)."""
+
+    tolerance: float = 1e-6
+    max_iterations: int = 5000
+    penalty: float | None = None
+    accelerate: bool = True
+    name: str = "alg2"
+
+    @classmethod
+    def from_settings(cls, settings: VelocitySettings) -> Alg2Solver:
+        opts = dict(settings.options)
+        for k in opts:
+            if k not in OPTIONS:
+                raise ProblemError(f"dynamics.velocity.alg2.{k}: unknown key (allowed: {', '.join(OPTIONS)})")
+        penalty = opts.get("penalty")
+        if penalty is not None and (isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or penalty <= 0):
+            raise ProblemError(f"dynamics.velocity.alg2.penalty: must be a number > 0 (Pa s), got {penalty!r}")
+        accelerate = opts.get("accelerate", True)
+        if not isinstance(accelerate, bool):
+            raise ProblemError(f"dynamics.velocity.alg2.accelerate: must be true or false, got {accelerate!r}")
+        return cls(settings.tolerance, settings.max_iterations, None if penalty is None else float(penalty), accelerate)
+
+    def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
+        return Alg2Warm(
+            sigma=np.zeros((ops.n_strain, ops.n_cells)),
+            tau=np.zeros((ops.dim, ops.n_nodes)),
+            q=np.zeros((ops.n_strain, ops.n_cells)),
+            z=np.asarray(velocity, dtype=float).T.copy(),
+            penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
         )
+
+    def at_rest(self, warm: Alg2Warm | None) -> Alg2Warm | None:
+        """The multipliers of ``warm``, z = 0, the default penalties and no system."""
+        if warm is None:
+            return None
+        return replace(warm, z=np.zeros_like(warm.z), penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR), system=None)
+
+    def warm_from_arrays(self, arrays: dict) -> Alg2Warm:
+        return Alg2Warm(
+            **{k: np.asarray(arrays[k], dtype=float) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+        )
+
+    def system(self, step: VelocityStep, warm: Alg2Warm | None) -> tuple[StepSystem, bool]:
+        """(system, reused): the warm state's system when h, dt, the prescribed nodes and the
+        penalties are those of the step (a layer at rest), else a new one (refactorising the old
+        factorisation in place when the pattern is the same)."""
+        factors = tuple(float(f) for f in (warm.penalty_factors if warm is not None else (DEFAULT_PENALTY_FACTOR,) * 2))
+        rho, ell = step.density, step.ops.cell_size
+        if self.penalty is not None:
+            r, r_f = self.penalty, self.penalty / (ell * ell)
+        else:
+            r, r_f = penalties(factors, rho, ell, step.dt)
+        old = warm.system if warm is not None else None
+        if (
+            old is not None
+            and old.dt == step.dt
+            and np.array_equal(old.h, step.h)
+            and np.array_equal(old.prescribed, step.prescribed)
+            and (self.penalty is not None or (old.r, old.r_f) == (r, r_f))
+        ):
+            return old, True
+        return step_system(step, r, r_f, self.penalty is None, previous=old), False
+
+    def solve(self, step: VelocityStep, warm: Alg2Warm | None = None) -> VelocityResult:
+        """ALG2 iterations for one step (module docstring). Raises Alg2NotConverged."""
+        t0 = time.perf_counter()
+        system, reused = self.system(step, warm)
+        act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
+        us = step.u_star[act].T.copy()
+        v_fixed = None
+        if system.fixed_dofs is not None:
+            v_fixed = us.reshape(-1)[system.fixed_dofs].copy()
+        x = _warm_start(system, step.ops, us, act, wc, warm)
+        U = step.velocity_scale
+        tol_abs = self.tolerance * U / ERROR_SAFETY
+        system, it, res, refac = _iterate(
+            system, us, v_fixed, x, step.viscosity, tol_abs, self.max_iterations, self.accelerate
+        )
+        status = self._status(step, system, x, it, res, refac, reused, time.perf_counter() - t0)
+        if not status.converged:
+            raise Alg2NotConverged(
+                f"ALG2 did not converge in {it} iterations (velocity error estimate {status.error_estimate:.3g} g dt, "
+                f"tolerance {self.tolerance:g})",
+                status,
+            )
+        return _result(step, system, x, status)
+
+    def _status(self, step, system, x, it, res, refac, reused, seconds) -> VelocityStatus:
+        U = step.velocity_scale
+        error = ERROR_SAFETY * (res.primal + res.dual) / U
+        na = int(step.active.sum())
+        V = x.v.reshape(step.ops.dim, na)
+        n_factor = (0 if reused else 1) + refac
+        return VelocityStatus(
+            converged=bool(error <= self.tolerance),
+            iterations=it,
+            error_estimate=float(error),
+            tolerance=float(self.tolerance),
+            velocity_scale=U,
+            max_speed=float(np.sqrt(np.max(np.einsum("ij,ij->j", V, V)))) if na else 0.0,
+            factorisations=n_factor,
+            factor_seconds=system.factor_seconds if n_factor else 0.0,
+            solve_seconds=seconds,
+            details={
+                "primal_residual": float(res.primal / U),
+                "dual_residual": float(res.dual / U),
+                "penalty": system.r,
+                "friction_penalty": system.r_f,
+                "refactorisations": refac,
+                "penalty_factors": penalty_factors(system),
+            },
+        )
+
+
+def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus) -> VelocityResult:
+    """The physical result (membrane stress, basal shear) and the warm state of the last iterate."""
+    ops = step.ops
+    act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
-    vel[act] = V.T
-    return Alg2Result(
-        velocity=vel,
+    vel[act] = x.v.reshape(dim, len(act)).T
+    warm = Alg2Warm(
         sigma=_scatter(x.sig, ns, wc, m),
         tau=_scatter(x.tau, dim, act, n),
         q=_scatter(x.q, ns, wc, m),
         z=_scatter(x.z, dim, act, n),
-        status=status,
+        penalty_factors=np.array(penalty_factors(system), dtype=float),
         system=system,
+    )
+    membrane = step.h_wet[None, :] * warm.sigma
+    if np.any(step.viscous):
+        e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
+        membrane = membrane + (step.viscous / ops.area)[None, :] * e
+    return VelocityResult(
+        velocity=vel, membrane=membrane, basal=warm.tau * step.volume[None, :], status=status, warm=warm
     )
 
 
@@ -522,36 +460,20 @@ def penalty_factors(system: StepSystem) -> tuple:
     return (system.r * dt / (rho * ell * ell), system.r_f * dt / rho)
 
 
-def _inertia_target(system: StepSystem, u_star, act, prescribed_velocity):
-    """u* on the active nodes (dim, n_active), with the prescribed values on the Dirichlet dofs."""
-    us = np.asarray(u_star, dtype=float)[act].T.copy()
-    dim = us.shape[0]
-    if system.fixed_dofs is None:
-        return us, None
-    if prescribed_velocity is None:
-        raise ValueError("solve_velocity: the system has prescribed nodes but no prescribed_velocity")
-    v_fixed = np.asarray(prescribed_velocity, dtype=float)[act].T.ravel()[system.fixed_dofs]
-    flat = us.reshape(-1)
-    flat[system.fixed_dofs] = v_fixed
-    return flat.reshape(dim, len(act)), v_fixed
-
-
-def _warm_start(system, ops, us, act, wc, sigma0, tau0, q0, z0) -> _Iterate:
+def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2Warm | None) -> _Iterate:
     ns, dim = ops.n_strain, ops.dim
     mw, na = len(wc), len(act)
     v = np.zeros(dim * na)
     if system.fixed_dofs is not None:
         v[system.fixed_dofs] = us.reshape(-1)[system.fixed_dofs]
+    if warm is None:
+        return _Iterate(v=v, sig=np.zeros((ns, mw)), tau=np.zeros((dim, na)), q=np.zeros((ns, mw)), z=us.copy())
     return _Iterate(
-        v=v,
-        sig=np.zeros((ns, mw)) if sigma0 is None else np.asarray(sigma0)[:, wc].copy(),
-        tau=np.zeros((dim, na)) if tau0 is None else np.asarray(tau0)[:, act].copy(),
-        q=np.zeros((ns, mw)) if q0 is None else np.asarray(q0)[:, wc].copy(),
-        z=us.copy() if z0 is None else np.asarray(z0)[:, act].copy(),
+        v=v, sig=warm.sigma[:, wc].copy(), tau=warm.tau[:, act].copy(), q=warm.q[:, wc].copy(), z=warm.z[:, act].copy()
     )
 
 
-def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_iterations: int):
+def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_iterations: int, accelerate: bool):
     """The ALG2 loop with residual balancing of the penalties; returns (system, iterations,
     last residuals, refactorisations). x is updated in place."""
     dim, na = us.shape
@@ -563,7 +485,7 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     ST = system.S.T.tocsr()
     lift = system.coupling @ v_fixed if v_fixed is not None else None
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
-    acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if ACCELERATE else None
+    acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
         rhs = (
             rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (system.b * (system.r_f * x.z - x.tau)).ravel()

@@ -90,7 +90,7 @@ def dam_break_errors(result, front_level: float = 1e-3, rear_level: float = 0.99
     ones (m). Only x > (rear of the fan) - 4 m counts (the wall's disturbance stays behind)."""
     setup, st = result.setup, result.state
     law = setup.law
-    g_normal = law.gravity * math.cos(law.angle_radians)
+    g_normal = law.normal_gravity
     acc = g_normal * (math.tan(law.angle_radians) - setup.problem.base.friction)
     t = st.t
     dam = dam_position(setup.settings.t_end)

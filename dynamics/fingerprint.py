@@ -13,7 +13,7 @@ new t_end without an explicit interval is caught as a changed interval).
 
 Keys that may change on a restart (``RESTART_MAY_CHANGE``): ``dynamics.t_end`` (to continue a run
 further), ``dynamics.stop_at_arrest`` (to follow an arrested layer on) and
-``dynamics.alg2.max_iterations`` (to continue a run that failed for want of iterations: a
+``dynamics.velocity.max_iterations`` (to continue a run that failed for want of iterations: a
 converged step does not depend on it). Every other change (density, yield stress, output
 interval, dt_max, tolerance, mesh, ...) gives a different run; ``check_restart`` refuses it
 naming the first changed key.
@@ -28,7 +28,7 @@ import numpy as np
 
 from onset.model import Problem, ProblemError
 
-RESTART_MAY_CHANGE = ("dynamics.t_end", "dynamics.stop_at_arrest", "dynamics.alg2.max_iterations")
+RESTART_MAY_CHANGE = ("dynamics.t_end", "dynamics.stop_at_arrest", "dynamics.velocity.max_iterations")
 _RENAMED = {"slope.angle_degrees": "slope.angle"}
 _DROPPED = {"slope.angle_radians", "source"}
 _WHOLE = {"walls", "inflow"}  # lists kept as one key each

@@ -18,7 +18,7 @@ F_e = h_up (u_e . n) |e| (``dynamics.transport.facet_fluxes``). Facet kinds on t
   nothing enters where u.n < 0 (the ground outside is dry).
 
 While an inflow is active its nodes carry a prescribed velocity (``inflow_velocity``, an
-inhomogeneous Dirichlet condition of the ALG2 v-step, see ``dynamics.alg2``).
+inhomogeneous Dirichlet condition of the velocity step, see ``onset.fem.velocity_step``).
 
 The update is conservative (each interior flux is added to one cell and removed from the
 other), so sum |T| h_T changes only by inflow - outflow, to round-off; the step proposal

@@ -72,7 +72,7 @@ def inflow_speed_bound(inflow, gravity_normal: float) -> float:
 def initial_time_step(setup, state) -> float:
     """min(dt_max, dt_cfl) of the state (module docstring) (s; inf if nothing can move)."""
     s, law, mesh = setup.settings, setup.law, setup.mesh
-    g_n = law.gravity * math.cos(law.angle_radians)
+    g_n = law.normal_gravity
     ell = cfl_length(mesh)
     wet = state.h > s.dry_threshold
     speed = np.linalg.norm(state.u, axis=1)[mesh.t].max(axis=0)

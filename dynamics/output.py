@@ -9,7 +9,8 @@ Files in the output folder::
                          not reached); point data: u (m/s, z = 0), speed (m/s), h_nodal (m, the
                          interpolant whose contour is the front), dynamic_pressure rho |u|^2 (Pa),
                          max_speed (m/s), max_dynamic_pressure (Pa); envelopes so far
-    state_NNNN.npz       one FlowState (no history), the envelopes and outflow arrays, the run
+    state_NNNN.npz       one FlowState (no history), the velocity solver's warm state (its own
+                         arrays, stored as they are), the envelopes and outflow arrays, the run
                          fingerprint (``dynamics.fingerprint``): what a restart needs
     history.jsonl        the run log, one JSON line per output, appended: the output number, t,
                          step, snapshot, the history records since the previous output and one
@@ -50,7 +51,7 @@ from onset.model.jsonable import jsonable
 from .simulate import FlowSetup, FlowState, SimulationResult
 
 RUN_LOG = "history.jsonl"
-STATE_FORMAT = "onset-flow-state/2"
+STATE_FORMAT = "onset-flow-state/3"  # 3: the solver's state as its own arrays (2: ALG2's fields)
 STATE_GLOB = "state_[0-9][0-9][0-9][0-9].npz"
 SNAPSHOT_GLOB = "snapshot_[0-9][0-9][0-9][0-9].vtu"
 # every file a run writes (the plots are named by onset.reports.flow_figures.FIGURES)
@@ -204,15 +205,20 @@ def read_pvd(path: Path) -> list[tuple[float, str]]:
 
 
 def save_state(path: Path, state: FlowState, meta: dict | None = None, arrays: dict | None = None) -> None:
-    """One FlowState (without its history: that is in the run log), the metadata and the extra
-    arrays of the observers; written atomically."""
+    """One FlowState (without its history: that is in the run log; its solver state ``warm`` as the
+    arrays ``warm.arrays()``, not read here), the metadata and the extra arrays of the observers;
+    written atomically."""
     arr, scalars = {}, {}
     for f in fields(FlowState):
         v = getattr(state, f.name)
+        if f.name in ("history", "warm"):
+            continue
         if isinstance(v, np.ndarray):
             arr[f.name] = v
-        elif f.name != "history":
+        else:
             scalars[f.name] = v
+    warm = state.warm if isinstance(state.warm, dict) or state.warm is None else state.warm.arrays()
+    arr.update({f"w_{k}": v for k, v in (warm or {}).items()})
     scalars["runout"] = None if not math.isfinite(state.runout) else state.runout
     header = {"format": STATE_FORMAT, "state": scalars, "meta": meta or {}}
     extra = {f"x_{k}": v for k, v in (arrays or {}).items()}
@@ -225,22 +231,31 @@ def save_state(path: Path, state: FlowState, meta: dict | None = None, arrays: d
 
 
 def read_state(path: Path) -> tuple[FlowState, dict, dict]:
-    """(state with no history, metadata, observer arrays) of a state file; a truncated, empty or
+    """(state with no history, metadata, observer arrays) of a state file; its ``warm`` is the dict
+    of the solver's arrays (``simulate`` hands it to the solver). A truncated, empty, older or
     foreign file is a ProblemError naming it (one line)."""
     try:
         with np.load(path, allow_pickle=False) as d:
             header = json.loads(str(d["_header"]))
             names = {f.name for f in fields(FlowState)}
             arrays = {k: d[k] for k in d.files if k in names}
+            warm = {k[2:]: d[k] for k in d.files if k.startswith("w_")}
             extra = {k[2:]: d[k] for k in d.files if k.startswith("x_")}
+        if header.get("format") == "onset-flow-state/2":
+            raise ProblemError(
+                f"--restart: {path} was written by an older onset simulate (state format 2, before the "
+                "velocity solver's state had its own arrays); start a new run"
+            )
         if header.get("format") != STATE_FORMAT:
             raise KeyError("format")
         scalars = dict(header["state"])
         if scalars.get("runout") is None:
             scalars["runout"] = -math.inf
-        state = FlowState(**arrays, **scalars)
+        state = FlowState(**arrays, **scalars, warm=warm or None)
     except (zipfile.BadZipFile, EOFError) as exc:
         raise ProblemError(f"--restart: {path} is truncated or empty ({type(exc).__name__}); start a new run") from None
+    except ProblemError:
+        raise
     except (KeyError, TypeError, ValueError, OSError) as exc:
         raise ProblemError(
             f"--restart: {path} is not a flow state written by this version of onset simulate ({exc})"

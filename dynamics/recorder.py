@@ -24,7 +24,7 @@ import numpy as np
 from .envelopes import Envelopes
 from .front import front_contour, front_geometry, front_thickness
 from .outflow import OutflowTracker, open_edges
-from .wall_force import frame_components, momentum_balance, reaction_operators, wall_reaction
+from .wall_force import frame_components, momentum_balance
 
 
 class FlowRecorder:
@@ -38,7 +38,7 @@ class FlowRecorder:
         n_cells, n_nodes = setup.mesh.t.shape[1], setup.mesh.p.shape[1]
         self.envelopes = Envelopes.empty(n_cells, n_nodes, setup.law.density, self.level)
         walls = setup.problem.walls
-        self.walls = reaction_operators(setup.mesh, walls) if walls else None
+        self.walls = setup.reactions if walls else None
         self.edges = open_edges(setup.mesh, walls)
         self.outflow = OutflowTracker(self.edges, setup.law.density, s.dry_threshold)
         self._open = None
@@ -73,11 +73,7 @@ class FlowRecorder:
             "front_at_boundary": fr.at_boundary,
         }
         if self.walls is not None and dt > 0:
-            R = getattr(state, "wall_reaction", None)  # the scheme's own, every stage included
-            if R is not None:
-                F = np.asarray(self.walls.share_wall @ R.T)
-            else:
-                F = wall_reaction(self.setup, self.walls, state.h, state.sigma, state.u)
+            F = np.asarray(self.walls.share_wall @ state.wall_reaction.T)  # the scheme's own, every stage
             fn, ft = frame_components(self.walls.frame, F)
             bal = momentum_balance(self.setup, self.walls, prev.h, prev.u, state, dt, self._open)
             row["wall_force_N"] = F.tolist()

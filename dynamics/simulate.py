@@ -10,11 +10,12 @@ Step n -> n+1:
    nodes, and u* = (V u)* / V^{n+1} with V^{n+1} = lumping @ h^{n+1} (``transport = "none"``:
    u* = u^n). If h^{n+1} would be negative somewhere or u* not a convex combination of upwind
    velocities, the step is redone with dt / 2 (nothing has been solved yet: this is cheap).
-3. u^{n+1} by ALG2 (``dynamics.alg2``) on h^{n+1} with the lumped masses of h^{n+1}; the
-   factorisation is reused while h^{n+1}, dt and the prescribed nodes do not change (a layer at
-   rest). A non-converged step raises ``Alg2NotConverged`` (with the partial run as ``.result``).
-   ``order = 2``: two such stages (transport + ALG2) and their mean (Heun's method), with the
-   limited reconstruction of ``dynamics.reconstruction`` in the transport.
+3. u^{n+1} by the velocity solver (``dynamics.velocity``: ``[dynamics.velocity] solver``, ALG2 by
+   default) on the step ``onset.fem.velocity_step.velocity_step`` of h^{n+1} with the lumped
+   masses of h^{n+1}, warm-started from the solver's state of the previous step (opaque here).
+   A non-converged step raises ``VelocityNotConverged`` (with the partial run as ``.result``).
+   ``order = 2``: two such stages (transport + velocity step) and their mean (Heun's method), with
+   the limited reconstruction of ``dynamics.reconstruction`` in the transport.
 
 From rest (u^n = 0) nothing moves in step 2, so h^{n+1} = h^n and u* = 0: the layer stays
 exactly at rest iff the P1 safety factor of h^n is >= 1, and otherwise starts along the onset
@@ -25,7 +26,7 @@ entering volume ``fv.inflow_volumes`` (exact integral of the piecewise-linear se
 Then (a) that volume enters the adjacent cell (mass_inflow counts it) and is shared by the
 facet's nodes, carrying the momentum of the entering fluid (volume times u_D); (b) the nodes of
 those facets carry the prescribed velocity u_D = ``fv.inflow_velocity`` at mid-step t + dt/2 as
-a Dirichlet condition of the ALG2 v-step. The CFL step counts the fed cells as wet with the
+a Dirichlet condition of the velocity step. The CFL step counts the fed cells as wet with the
 wave speed of the entering fluid (``fv.inflow_wave_speed``). When the series reaches zero the
 inflow is off: its nodes are free unknowns again and its facets are open edges.
 
@@ -52,10 +53,10 @@ import numpy as np
 
 from onset.conic import SolverError
 from onset.fem import Discretisation, discretise
+from onset.fem.velocity_step import P1Operators, active_nodes, mesh_operators, velocity_step, wet_thickness
 from onset.mesh import Mesh
 from onset.model import DynamicsSettings, MeshThickness, Problem, ProblemError, ShallowLaw
 
-from .alg2 import DEFAULT_PENALTY_FACTOR, Alg2NotConverged, MeshOperators, build_step, mesh_operators, solve_velocity
 from .fv import (
     FVGeometry,
     cfl_time_step,
@@ -67,7 +68,9 @@ from .fv import (
     open_facets,
 )
 from .reconstruction import Reconstruction, reconstruction
+from .solvers import velocity_solver
 from .transport import DualCells, dual_cells, transport, transported_velocity
+from .velocity import VelocityNotConverged, VelocityResult, VelocitySolver
 from .wall_force import ReactionOperators, reaction_operators, step_wall_terms
 
 ARREST_FACTOR = 10.0  # arrested when max speed <= ARREST_FACTOR * tolerance * g dt
@@ -83,10 +86,7 @@ class FlowState:
     step: int
     h: np.ndarray  # (m,) thickness per cell (m)
     u: np.ndarray  # (n, dim) nodal velocity (m/s)
-    sigma: np.ndarray  # ALG2 multipliers and auxiliary fields (warm start)
-    tau: np.ndarray
-    q: np.ndarray
-    z: np.ndarray
+    warm: object = None  # the velocity solver's warm state (opaque; restarts: ``warm.arrays()``)
     mass_inflow: float = 0.0  # kg
     mass_outflow: float = 0.0  # kg
     alg2_iterations_total: int = 0
@@ -101,7 +101,6 @@ class FlowState:
     active: np.ndarray | None = None  # (n,) nodes whose u is a result (active in the last step)
     boundary_outflow: np.ndarray | None = None  # (nf,) mass (kg) out through each facet in the last step
     reached_boundary: bool = False  # wet cells have touched an open boundary facet
-    penalty_factors: np.ndarray | None = None  # (2,) ALG2 penalties relative to M/dt (carried over)
     # the last step's force on the wall nodes (dim, n_wall) (N): loads and stress of the velocity
     # step plus the momentum the transport brought to the wall nodes, which the walls stop (the mean
     # of Heun's two stages for order 2); and its weight along the slope minus basal friction (dim,)
@@ -117,8 +116,9 @@ class FlowSetup:
     settings: DynamicsSettings
     mesh: Mesh
     law: ShallowLaw
-    ops: MeshOperators
+    ops: P1Operators
     geom: FVGeometry
+    solver: VelocitySolver
     output_times: np.ndarray
     dual: DualCells | None = None
     discretisation: Discretisation | None = None
@@ -139,8 +139,9 @@ class SimulationResult:
 
 def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
     """The shared discretisation (``onset.fem.discretise``: mesh, law, layer integrals of h0), the
-    P1 operators, the finite-volume geometry and the dual cells of the transport."""
+    P1 operators, the velocity solver, the finite-volume geometry and the dual cells of the transport."""
     settings = problem.dynamics or DynamicsSettings()
+    solver = velocity_solver(settings.velocity)
     disc = discretise(problem, mesh)
     mesh = disc.mesh
     ops = mesh_operators(mesh, problem.walls)
@@ -159,12 +160,24 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
         law=disc.law,
         ops=ops,
         geom=geom,
+        solver=solver,
         output_times=_output_times(settings),
         dual=dual,
         discretisation=disc,
         reconstruction=reconstruction(mesh, geom, dual) if settings.order == 2 else None,
-        reactions=reaction_operators(mesh, problem.walls) if problem.walls else None,
+        reactions=reaction_operators(ops, mesh, problem.walls) if problem.walls else None,
     )
+
+
+def step_on(setup: FlowSetup, h, dt: float, u_star=None, viscosity=None, prescribed=None, prescribed_velocity=None):
+    """The velocity step of the run on thickness h over dt, with inertia target u* (default 0) and
+    the problem's viscosity law (or ``viscosity``): ``onset.fem.velocity_step.velocity_step``."""
+    visc = viscosity or setup.problem.material.viscosity_law
+    s = setup.settings
+    step = velocity_step(
+        setup.ops, setup.mesh, setup.law, visc, h, dt, s.dry_threshold, prescribed, prescribed_velocity
+    )
+    return step if u_star is None else step.with_target(u_star)
 
 
 def _output_times(settings: DynamicsSettings) -> np.ndarray:
@@ -183,27 +196,21 @@ def initial_state(setup: FlowSetup, h: np.ndarray | None = None) -> FlowState:
         disc = setup.discretisation or discretise(setup.problem, setup.mesh)
         h = disc.layer.h_mean
     h = np.asarray(h, dtype=float).copy()
-    wet = h > setup.settings.dry_threshold
-    on_wet = (ops.lumping @ wet.astype(float)) > 0
+    active = active_nodes(ops, h > setup.settings.dry_threshold)
     u = np.zeros((ops.n_nodes, ops.dim))
-    u0 = np.asarray(setup.settings.initial_velocity[: ops.dim], dtype=float)
-    u[on_wet & ~ops.wall] = u0
+    u[active] = np.asarray(setup.settings.initial_velocity[: ops.dim], dtype=float)
     st = FlowState(
         t=0.0,
         step=0,
         h=h,
         u=u,
-        sigma=np.zeros((ops.n_strain, ops.n_cells)),
-        tau=np.zeros((ops.dim, ops.n_nodes)),
-        q=np.zeros((ops.n_strain, ops.n_cells)),
-        z=u.T.copy(),
+        warm=setup.solver.initial_warm(ops, u),
         runout=_front(setup, h),
-        active=on_wet & ~ops.wall,
+        active=active,
         boundary_outflow=np.zeros(len(setup.geom.c0)),
         wall_reaction=None if setup.reactions is None else np.zeros((ops.dim, len(setup.reactions.wall))),
         external_force=None if setup.reactions is None else np.zeros(ops.dim),
         reached_boundary=_touches_open_boundary(setup, h),
-        penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
     )
     return replace(st, history=(_record(setup, st, 0.0),))
 
@@ -229,7 +236,7 @@ def _touches_open_boundary(setup: FlowSetup, h: np.ndarray) -> bool:
 
 def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
     ops = setup.ops
-    mass_nodes = setup.law.density * (ops.lumping @ np.where(st.h > setup.settings.dry_threshold, st.h, 0.0))
+    mass_nodes = setup.law.density * (ops.lumping @ wet_thickness(st.h, setup.settings.dry_threshold))
     speed = np.linalg.norm(st.u, axis=1)
     M = float(mass_nodes.sum())
     mean = (mass_nodes @ st.u) / M if M > 0 else np.zeros(ops.dim)
@@ -262,10 +269,10 @@ class _Stage:
     """One transport + velocity stage from (h, u)."""
 
     transport: object  # TransportStep
-    alg2: object  # Alg2Result
+    result: VelocityResult
     velocity: np.ndarray  # (n, dim) u^{n+1}, zero if arrested
     arrested: bool
-    reused: bool  # the v-step factorisation of the previous stage was reused
+    active: np.ndarray  # (n,) bool: the nodes of the velocity step
     wall_reaction: np.ndarray | None = None  # (dim, n_wall) force on the wall nodes (N)
     external_force: np.ndarray | None = None  # (dim,) weight along the slope minus basal friction (N)
 
@@ -274,11 +281,10 @@ class _Run:
     """Mutable bookkeeping of one simulate() call (not part of the state)."""
 
     def __init__(self, setup: FlowSetup, st: FlowState, mass_initial: float):
-        self.system = None
         self.t_wall = time.perf_counter()
         self.wall0 = st.wall_seconds
         self.mass_initial = mass_initial
-        self.g_normal = setup.law.gravity * math.cos(setup.law.angle_radians)
+        self.g_normal = setup.law.normal_gravity
         self.state = st
 
 
@@ -291,24 +297,30 @@ def simulate(
     on_output: Callable | None = None,
     final_factor: bool = True,
     max_steps: int | None = None,
+    fresh: bool | None = None,
 ) -> SimulationResult:
     """Run the problem's [dynamics] from t = 0 (or from ``state``) to t_end or arrest.
 
     on_step(state, status) is called after every step (progress bars); on_output(setup, state)
-    at every output time (snapshots). Raises Alg2NotConverged if a velocity step fails; the
-    exception's ``result`` is the run up to the last completed step (stop reason "failed")."""
+    at every output time (snapshots). Raises VelocityNotConverged if a velocity step fails; the
+    exception's ``result`` is the run up to the last completed step (stop reason "failed").
+    fresh: whether the run starts at ``state`` (its output is the first; default: no state given)
+    rather than continuing from it (a restart)."""
     setup = setup or setup_flow(problem, mesh)
+    fresh = state is None if fresh is None else fresh
     st = state or initial_state(setup)
-    if state is None:
+    if isinstance(st.warm, dict):  # a restart: the solver's state as saved
+        st = replace(st, warm=setup.solver.warm_from_arrays(st.warm))
+    if fresh:
         mass_initial = total_mass(setup, st.h)
     else:
         mass_initial = float(st.history[0]["mass"]) if st.history else total_mass(setup, st.h)
-    if state is None and on_output is not None:
+    if fresh and on_output is not None:
         on_output(setup, st)
     run = _Run(setup, st, mass_initial)
     try:
         reason = _time_loop(setup, run, on_step, on_output, max_steps)
-    except Alg2NotConverged as exc:
+    except VelocityNotConverged as exc:
         exc.result = _finish(setup, run, "failed", False)
         raise
     return _finish(setup, run, reason, final_factor)
@@ -383,124 +395,69 @@ def _inflow_on_step(setup: FlowSetup, st: FlowState, t_new: float, dt: float, g_
 
 def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     """One step (order 1: one stage; order 2: Heun's two), halving dt until the transport keeps
-    h >= 0 and u* a convex combination. Returns (new state, ALG2 status, landed on t_out)."""
+    h >= 0 and u* a convex combination. Returns (new state, velocity status, landed on t_out)."""
     st, pb = run.state, setup.problem
     pending = bool(pb.inflow) and inflow_pending(setup.geom, pb.inflow, st.t)
     for _ in range(MAX_HALVINGS):
         t_new = t_out if hit else st.t + dt
         inflow = _inflow_on_step(setup, st, t_new, dt, run.g_normal)
-        warm = (st.sigma, st.tau, st.q, st.z, st.penalty_factors)
-        stage = _stage(setup, run, st.h, st.u, warm, dt, inflow, pending)
+        stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending)
         if stage is not None and setup.settings.order == 2:
-            stage = _heun(setup, run, st, stage, dt, inflow, pending)
+            stage = _heun(setup, st, stage, dt, inflow, pending)
         if stage is not None:
             break
         dt, hit = 0.5 * dt, False
     else:
         raise SolverError(f"dynamics: no time step keeps h >= 0 ({MAX_HALVINGS} halvings of dt)")
-    return _next_state(setup, run, st, stage, t_new, dt), stage.alg2.status, hit
+    return _next_state(setup, run, st, stage, t_new, dt), stage.result.status, hit
 
 
-def _stage(setup: FlowSetup, run: _Run, h, u, warm, dt: float, inflow: _StepInflow, pending: bool):
-    """Transport from (h, u) over dt, then ALG2 on the new thickness; None if the transport
-    needs a shorter step."""
-    s, law = setup.settings, setup.law
+def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending: bool):
+    """Transport from (h, u) over dt, then the velocity step on the new thickness; None if the
+    transport needs a shorter step."""
+    s = setup.settings
     is_open = open_facets(setup.geom, inflow.feeding)
     tr = transport(setup.geom, setup.dual, h, u, dt, is_open, inflow.rates, inflow.velocity, setup.reconstruction)
     if tr.cell_ratio > 1.0 or tr.node_ratio > 1.0 + 1e-12:
         return None
-    system, reused = _velocity_system(setup, run, tr.h, dt, inflow.prescribed, warm[4])
-    if s.transport == "none":
-        ustar = np.where(system.active[:, None], u, 0.0)
-    else:
-        ustar = transported_velocity(tr, system.active)
-    if inflow.prescribed is not None:
-        ustar[system.prescribed] = inflow.velocity[system.prescribed]
-    res = solve_velocity(
-        system,
-        setup.ops,
-        ustar,
-        law,
-        setup.problem.material.viscosity_law,
-        s.alg2.tolerance,
-        s.alg2.max_iterations,
-        sigma0=warm[0],
-        tau0=warm[1],
-        q0=warm[2],
-        z0=warm[3],
-        factorised=not reused,
-        prescribed_velocity=inflow.velocity,
+    visc = setup.problem.material.viscosity_law
+    step = velocity_step(
+        setup.ops, setup.mesh, setup.law, visc, tr.h, dt, s.dry_threshold, inflow.prescribed, inflow.velocity
     )
-    run.system = res.system
-    limit = ARREST_FACTOR * s.alg2.tolerance * res.status.velocity_scale
-    arrested = not pending and bool(np.any(system.wet)) and res.status.max_speed <= limit
+    ustar = u if s.transport == "none" else transported_velocity(tr, step.active)
+    step = step.with_target(ustar)
+    res = setup.solver.solve(step, warm)
+    status = res.status
+    limit = ARREST_FACTOR * status.tolerance * status.velocity_scale
+    arrested = not pending and bool(np.any(step.wet)) and status.max_speed <= limit
     velocity = np.zeros_like(res.velocity) if arrested else res.velocity
     walls = None, None
     if setup.reactions is not None:
-        walls = step_wall_terms(
-            setup, setup.reactions, tr.h, res.sigma, res.tau, velocity, _wall_momentum(setup, tr), dt
-        )
+        walls = step_wall_terms(setup.reactions, step, res, _wall_momentum(setup, tr), dt)
     return _Stage(
         transport=tr,
-        alg2=res,
+        result=res,
         velocity=velocity,
         arrested=arrested,
-        reused=reused,
+        active=step.active,
         wall_reaction=walls[0],
         external_force=walls[1],
     )
 
 
-def _velocity_system(setup: FlowSetup, run: _Run, h, dt: float, prescribed, factors):
-    """The v-step system of (h, dt): the previous one when h, dt, the prescribed nodes and the
-    penalties are the same (a layer at rest), else a new assembly and factorisation."""
-    s = setup.settings
-    old = run.system
-    factors = tuple(float(f) for f in (factors if factors is not None else (DEFAULT_PENALTY_FACTOR,) * 2))
-    if (
-        old is not None
-        and old.dt == dt
-        and np.array_equal(old.h, h)
-        and _same_mask(old.prescribed, prescribed, setup.ops.wall)
-    ):
-        if s.alg2.penalty is not None or (old.r, old.r_f) == _penalties(setup, dt, factors):
-            return old, True
-    system = build_step(
-        setup.ops,
-        setup.mesh,
-        h,
-        dt,
-        setup.law,
-        setup.problem.material.viscosity_law,
-        s.dry_threshold,
-        s.alg2.penalty,
-        prescribed=prescribed,
-        penalty_factors=factors,
-        previous=old,
-    )
-    return system, False
-
-
-def _penalties(setup: FlowSetup, dt: float, factors) -> tuple:
-    """(r, r_f) that build_step makes of the penalty factors."""
-    rho, ell = setup.law.density, setup.ops.cell_size
-    return factors[0] * rho * ell * ell / dt, factors[1] * rho / dt
-
-
-def _heun(setup: FlowSetup, run: _Run, st: FlowState, first: _Stage, dt: float, inflow, pending):
+def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pending):
     """Order 2 in time: a second stage from the first one's (h1, u1), then the mean of
     (h^n, V^n u^n) and (h2, V2 u2) (Heun's method, strong-stability preserving: h stays >= 0 and
     the mass is conserved). A second stage that is arrested makes the step arrested."""
-    res1 = first.alg2
-    warm = (res1.sigma, res1.tau, res1.q, res1.z, np.array(res1.status.penalty_factors))
-    second = _stage(setup, run, first.transport.h, first.velocity, warm, dt, inflow, pending)
+    res1 = first.result
+    second = _stage(setup, first.transport.h, first.velocity, res1.warm, dt, inflow, pending)
     if second is None:
         return None
     tr1, tr2 = first.transport, second.transport
     h = 0.5 * (st.h + tr2.h)
     V0, V = setup.dual.lumping @ st.h, setup.dual.lumping @ h
     momentum = 0.5 * (V0[:, None] * st.u + (setup.dual.lumping @ tr2.h)[:, None] * second.velocity)
-    ok = second.alg2.system.active & (V > 0)
+    ok = second.active & (V > 0)
     u = np.zeros_like(st.u)
     if not second.arrested:
         u[ok] = momentum[ok] / V[ok, None]
@@ -513,8 +470,9 @@ def _heun(setup: FlowSetup, run: _Run, st: FlowState, first: _Stage, dt: float, 
         inflow=0.5 * (tr1.inflow + tr2.inflow),
         boundary_outflow=0.5 * (tr1.boundary_outflow + tr2.boundary_outflow),
     )
-    status = replace(second.alg2.status, iterations=res1.status.iterations + second.alg2.status.iterations)
-    alg2 = replace(second.alg2, status=status)
+    s1, s2 = res1.status, second.result.status
+    status = replace(s2, iterations=s1.iterations + s2.iterations, factorisations=s1.factorisations + s2.factorisations)
+    result = replace(second.result, status=status)
     # the step's momentum is the mean of the stages': so are its wall reactions and external forces
     walls = [
         None if a is None else 0.5 * (a + b)
@@ -522,17 +480,17 @@ def _heun(setup: FlowSetup, run: _Run, st: FlowState, first: _Stage, dt: float, 
     ]
     return _Stage(
         transport=tr,
-        alg2=alg2,
+        result=result,
         velocity=u,
         arrested=second.arrested,
-        reused=first.reused and second.reused,
+        active=second.active,
         wall_reaction=walls[0],
         external_force=walls[1],
     )
 
 
 def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new: float, dt: float) -> FlowState:
-    tr, res = stage.transport, stage.alg2
+    tr, res = stage.transport, stage.result
     rho = setup.law.density
     status = res.status
     arrest = t_new if stage.arrested and st.arrest_time is None else (st.arrest_time if stage.arrested else None)
@@ -543,25 +501,21 @@ def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new
         step=st.step + 1,
         h=tr.h,
         u=stage.velocity,
-        sigma=res.sigma,
-        tau=res.tau,
-        q=res.q,
-        z=res.z,
+        warm=res.warm,
         mass_inflow=st.mass_inflow + rho * tr.inflow,
         mass_outflow=st.mass_outflow + rho * tr.outflow,
         alg2_iterations_total=st.alg2_iterations_total + status.iterations,
-        factorisations=st.factorisations + (0 if stage.reused else 1) + status.refactorisations,
+        factorisations=st.factorisations + status.factorisations,
         runout=max(st.runout, _front(setup, tr.h)),
         arrest_time=arrest,
         last_alg2_iterations=status.iterations,
         last_dt=dt,
-        active=res.system.active,
+        active=stage.active,
         wall_seconds=run.wall0 + time.perf_counter() - run.t_wall,
         boundary_outflow=rho * tr.boundary_outflow,
         wall_reaction=stage.wall_reaction,
         external_force=stage.external_force,
         reached_boundary=bool(touched),
-        penalty_factors=np.array(status.penalty_factors, dtype=float),
     )
 
 
@@ -588,19 +542,11 @@ def _finish(setup: FlowSetup, run: _Run, reason: str, final_factor: bool) -> Sim
     return replace(result, summary=summary_dict(result))
 
 
-def _same_mask(previous: np.ndarray | None, prescribed: np.ndarray | None, wall: np.ndarray) -> bool:
-    """Whether the prescribed nodes of a new step (walls excluded, as in build_step) equal those
-    of the factorised system."""
-    old = previous if previous is not None else np.zeros(len(wall), dtype=bool)
-    new = np.zeros(len(wall), dtype=bool) if prescribed is None else prescribed & ~wall
-    return bool(np.array_equal(old, new))
-
-
 def final_safety_factor(setup: FlowSetup, h: np.ndarray) -> float:
     """P1 safety factor (onset.safety_factor, same mesh) of the wet layer h (dry cells set to 0)."""
     from onset.methods import safety_factor
 
-    hw = np.where(h > setup.settings.dry_threshold, h, 0.0)
+    hw = wet_thickness(h, setup.settings.dry_threshold)
     if not np.any(hw > 0):
         return math.inf
     res = safety_factor(setup.problem, "p1", mesh=setup.mesh, thickness=MeshThickness(hw, "cell"))

@@ -3,12 +3,12 @@
 Reaction of a wall (docs/flow_outputs.md, "Force on a wall"). The velocity step of a time step
 on the thickness h^n is, on every free node i (not on a wall), the discrete momentum balance
 
-    M_i (u_i^{n+1} - u*_i) / dt = l_i - (S^T s)_i - b_i tau_i,
-    s_T = a_T sigma_T + 4 etabar(h_T) |T| e_T(u^{n+1})          (depth-integrated stress x area)
+    M_i (u_i^{n+1} - u*_i) / dt = l_i - (S^T s)_i - b_i,
+    s_T = |T| n_T                                                 (depth-integrated stress x area)
     l = [G, 0] + div^T P                                          (gravity + pressure, N)
 
-(a_T = h_T |T|, b_i = M_i / rho; S the strain map in norm coordinates, e = S u; the viscous
-part is there for a constant viscosity, a power-law one is inside sigma). On a wall node the
+(n_T the membrane stress and b_i the basal shear of the solver's result, ``dynamics.velocity``;
+S the strain map in norm coordinates). On a wall node the
 velocity is held at 0, the equation is not imposed, and its residual is the force the layer
 exerts on the wall there:
 
@@ -17,8 +17,8 @@ exerts on the wall there:
 (a wall node has no inertia in the scheme: u = u* = 0 there; the friction under it is taken by
 the wall). The force on wall k is F_k = sum_i w_ki R_i over its nodes, w_ki = 1 / (number of
 walls through node i) (a corner node shared by two walls counts half on each). It is computed
-with the shared P1 operators (``onset.fem.p1``) and layer integrals from h^n and the state's
-multipliers after the step (``wall_reaction``), and reported in the wall's frame
+with the shared P1 operators and the step's load (``onset.fem.velocity_step``) and the
+physical result of the velocity step (``wall_reaction``), independent of the solver, and reported in the wall's frame
 (``wall_frames``): normal component F . n (N; > 0 pushes the wall along n) and tangential F . t,
 with t = (end - start) / |end - start| and n a unit normal: the outward normal of the domain for
 a wall on the boundary, otherwise the one pointing downslope (n1 > 0; n2 > 0 if n1 = 0). In 1D
@@ -26,37 +26,39 @@ the wall is a point, n = +-e1 (outward at an end, downslope inside), and there i
 
 Summing the balance over all nodes (S and div vanish on translations):
 
-    sum_k F_k = sum_i G_i e1 - sum_i b_i tau_i - sum_i M_i (u_i^{n+1} - u*_i) / dt,
+    sum_k F_k = sum_i G_i e1 - sum_i b_i - sum_i M_i (u_i^{n+1} - u*_i) / dt,
 
 the momentum balance of the whole layer. ``momentum_balance`` evaluates its right side
-independently of the wall nodes with the momentum P^n = rho sum_i b_i(h^n) u_i^n of the states
+independently of the wall nodes with the momentum P^n = rho sum_i V_i(h^n) u_i^n of the states (V = lumping @ hw)
 (and the momentum carried out through open edges): at rest it is the weight along the slope
 minus the basal friction the layer carries; during the flow it differs from sum_k F_k by the
 momentum the transport step loses or gains (P^n against sum_i M_i u*_i), which is what the check
 measures (docs/flow_outputs.md gives the figures).
 
-At rest (``wall_forces``) one extra ALG2 solve from rest (u* = 0, tolerance 1e-7, warm-started
-from the state's multipliers) gives accurate multipliers, and two estimates: the nodal reaction
-above (``WallForce.nodal``) and the facet tractions of the cells beside the wall,
--(N'_T - pbar_T I) n_T |e| with (N'_11, N'_22, 2 N'_12)_T = h_T E^T sigma_T, pbar_T = P_T / |T|
+At rest (``wall_forces``) one extra solve from rest (u* = 0, tolerance 1e-7, with the run's
+solver warm-started from the state) gives an accurate stress, and two estimates: the nodal
+reaction above (``WallForce.nodal``) and the facet tractions of the cells beside the wall,
+-(N'_T - pbar_T I) n_T |e| with (N'_11, N'_22, 2 N'_12)_T = E^T n_T, pbar_T = P_T / |T|
 (``WallForce.traction``; 1D: nodal = traction + G_wall). The two agree as the mesh is refined;
 the nodal one converges smoothly and is the figure reported. A layer at rest is statically
-indeterminate: the multipliers are the equilibrium field the flow selected.
+indeterminate: the stress is the equilibrium field the flow (and the solver) selected.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 
-from onset.fem import layer_integrals
-from onset.fem.p1 import divergence_matrix, lumping_matrix, nodal_sum, strain_blocks
-from onset.mesh import Mesh, cell_measures, mesh_facets, wall_nodes
-from onset.model import MeshThickness, Wall
+from onset.fem.velocity_step import P1Operators, VelocityStep, velocity_step, wet_thickness
+from onset.mesh import Mesh, mesh_facets, wall_nodes
+from onset.model import Wall
 from onset.model.constitutive import shallow_norm_map
+
+from .solvers import velocity_solver
+from .velocity import VelocityResult
 
 
 @dataclass(frozen=True)
@@ -71,18 +73,16 @@ class WallFrame:
 
 @dataclass(frozen=True)
 class ReactionOperators:
-    """The P1 maps the reaction needs, built once per mesh; ``*_wall`` rows: the wall nodes only."""
+    """What the reaction needs besides the shared P1 operators, built once per mesh and walls."""
 
-    strain: sp.csr_matrix  # (n_strain m, dim n)
-    lumping: sp.csr_matrix  # (n, m)
-    area: np.ndarray  # (m,)
+    area: np.ndarray  # (m,) cell measures
     frame: WallFrame
     dim: int
     wall: np.ndarray  # (n_w,) indices of the nodes on a wall
+    dofs: np.ndarray  # (dim n_w,) their dofs (component-major)
     strain_T_wall: sp.csr_matrix  # (dim n_w, n_strain m): rows of S^T at the wall dofs
-    divergence_T_wall: sp.csr_matrix  # (dim n_w, m)
-    lumping_wall: sp.csr_matrix  # (n_w, m)
     share_wall: sp.csr_matrix  # (n_walls, n_w)
+    lumping: sp.csr_matrix  # (n, m) the shared lumping
 
 
 def wall_frames(mesh: Mesh, walls: tuple[Wall, ...]) -> WallFrame:
@@ -110,83 +110,57 @@ def wall_frames(mesh: Mesh, walls: tuple[Wall, ...]) -> WallFrame:
     return WallFrame(normal=normal, tangent=tangent, share=share, length=length)
 
 
-def reaction_operators(mesh: Mesh, walls: tuple[Wall, ...]) -> ReactionOperators:
-    strain = sp.vstack(strain_blocks(mesh)).tocsr()
-    div = divergence_matrix(mesh)
-    lump = lumping_matrix(mesh)
+def reaction_operators(ops: P1Operators, mesh: Mesh, walls: tuple[Wall, ...]) -> ReactionOperators:
+    """The wall rows of the shared operators ``ops`` and the walls' frames."""
     frame = wall_frames(mesh, walls)
-    dim, n = mesh.p.shape
     wall = np.flatnonzero(np.asarray(frame.share.sum(axis=0)).ravel() > 0)
-    dofs = np.concatenate([wall + k * n for k in range(dim)])
+    dofs = np.concatenate([wall + k * ops.n_nodes for k in range(ops.dim)])
     return ReactionOperators(
-        strain=strain,
-        lumping=lump,
-        area=cell_measures(mesh),
+        area=ops.area,
         frame=frame,
-        dim=dim,
+        dim=ops.dim,
         wall=wall,
-        strain_T_wall=strain.T.tocsr()[dofs],
-        divergence_T_wall=div.T.tocsr()[dofs],
-        lumping_wall=lump[wall],
+        dofs=dofs,
+        strain_T_wall=ops.strain.T.tocsr()[dofs],
         share_wall=frame.share[:, wall].tocsr(),
+        lumping=ops.lumping,
     )
 
 
-def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
-    """h on the cells of the velocity problem (h > dry threshold), 0 elsewhere (m)."""
-    return np.where(h > dry_threshold, h, 0.0)
-
-
-def wall_load(law, rops: ReactionOperators, hw: np.ndarray) -> np.ndarray:
-    """l at the wall nodes, (dim, n_w) (N), for a thickness constant in every cell (P0):
-    G_i = rho g sin(theta) sum_T h_T |T| / nv,  P_T = pbar(h_T) |T|,  l = [G, 0] + div^T P
-    (what ``onset.fem.layer_integrals`` gives for a P0 thickness, in closed form: the quadrature
-    of a constant is exact)."""
-    P = law.depth_integrated_pressure(hw) * rops.area
-    load = (rops.divergence_T_wall @ P).reshape(rops.dim, -1)
-    load[0] += law.downslope_weight * (rops.lumping_wall @ hw)
-    return load
-
-
 def wall_nodal_reaction(
-    setup, rops: ReactionOperators, h: np.ndarray, sigma: np.ndarray, u: np.ndarray, wall_momentum=None, dt=None
+    rops: ReactionOperators, load: np.ndarray, membrane: np.ndarray, wall_momentum=None, dt=None
 ) -> np.ndarray:
-    """R_i = l_i(h) - (S^T s)_i + P*_i / dt on the wall nodes ``rops.wall``, (dim, n_w) (N) (module
-    docstring).
+    """R_i = l_i - (S^T (|T| n))_i + P*_i / dt on the wall nodes ``rops.wall``, (dim, n_w) (N)
+    (module docstring).
 
-    h: the thickness the velocity step was solved on (m, per cell: h^{n+1} of the step), sigma
-    (n_strain, m) its multipliers, u (n, dim) its velocity; wall_momentum (n, dim) (kg m/s): the
-    momentum the transport brought to the wall nodes in the step, which the wall stops (their
-    velocity is held at 0), over the step dt (s)."""
-    law = setup.law
-    hw = wet_thickness(h, setup.settings.dry_threshold)
-    m = len(h)
-    stress = (hw * rops.area)[None, :] * sigma
-    if setup.problem.material.viscosity_law.kind == "constant":
-        e = (rops.strain @ u.T.ravel()).reshape(-1, m)
-        stress = stress + (4.0 * law.shallow_viscosity(hw) * rops.area)[None, :] * e
-    internal = (rops.strain_T_wall @ stress.ravel()).reshape(rops.dim, -1)
-    R = wall_load(law, rops, hw) - internal
+    load (dim n,): the step's l (N); membrane (n_strain, m): the membrane stress n_T of its
+    result (N/m); wall_momentum (n, dim) (kg m/s): the momentum the transport brought to the
+    wall nodes in the step, which the wall stops (their velocity is held at 0), over the step dt (s)."""
+    internal = (rops.strain_T_wall @ (membrane * rops.area[None, :]).ravel()).reshape(rops.dim, -1)
+    R = np.asarray(load)[rops.dofs].reshape(rops.dim, -1) - internal
     if wall_momentum is not None and dt:
         R = R + np.asarray(wall_momentum)[rops.wall].T / dt
     return R
 
 
 def wall_reaction(
-    setup, rops: ReactionOperators, h: np.ndarray, sigma: np.ndarray, u: np.ndarray, wall_momentum=None, dt=None
+    rops: ReactionOperators, load: np.ndarray, membrane: np.ndarray, wall_momentum=None, dt=None
 ) -> np.ndarray:
     """F_k (n_walls, dim) (N): the force of the layer on every wall (module docstring)."""
-    return np.asarray(rops.share_wall @ wall_nodal_reaction(setup, rops, h, sigma, u, wall_momentum, dt).T)
+    return np.asarray(rops.share_wall @ wall_nodal_reaction(rops, load, membrane, wall_momentum, dt).T)
 
 
-def step_wall_terms(setup, rops: ReactionOperators, h, sigma, tau, u, wall_momentum, dt: float):
+def external_force(step: VelocityStep, result: VelocityResult) -> np.ndarray:
+    """E = sum_i G_i e1 - sum_i b_i (dim,) (N): the weight along the slope minus the basal shear."""
+    E = -result.basal.sum(axis=1)
+    E[0] += float(step.gravity_load.sum())
+    return E
+
+
+def step_wall_terms(rops: ReactionOperators, step: VelocityStep, result: VelocityResult, wall_momentum, dt: float):
     """(R, E) of one velocity stage: the force on the wall nodes R (dim, n_w) (N), with the momentum
-    the walls stopped, and the external force E = G(h) e1 - sum_i b_i(h) tau_i (dim,) (N) of the stage."""
-    law = setup.law
-    hw = wet_thickness(h, setup.settings.dry_threshold)
-    E = -(np.asarray(tau) * (rops.lumping @ hw)[None, :]).sum(axis=1)
-    E[0] += law.downslope_weight * float(hw @ rops.area)
-    return wall_nodal_reaction(setup, rops, h, sigma, u, wall_momentum, dt), E
+    the walls stopped, and the external force E (dim,) (N) of the stage."""
+    return wall_nodal_reaction(rops, step.load, result.membrane, wall_momentum, dt), external_force(step, result)
 
 
 def frame_components(frame: WallFrame, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +169,7 @@ def frame_components(frame: WallFrame, F: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def momentum(setup, rops: ReactionOperators, h: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """P = rho sum_i b_i(h) u_i (dim,) (kg m/s): the lumped momentum of the wet layer."""
+    """P = rho sum_i V_i(h) u_i (dim,) (kg m/s): the lumped momentum of the wet layer (V = lumping @ hw)."""
     b = rops.lumping @ wet_thickness(h, setup.settings.dry_threshold)
     return setup.law.density * (b @ u)
 
@@ -203,21 +177,19 @@ def momentum(setup, rops: ReactionOperators, h: np.ndarray, u: np.ndarray) -> np
 def momentum_balance(
     setup, rops, h_old, u_old, state, dt: float, boundary_open=None, mass: str = "after"
 ) -> np.ndarray:
-    """G(h^{n+1}) e1 - sum_i b_i(h^{n+1}) tau_i - (P^{n+1} - P^n) / dt - (momentum out through open
+    """E - (P^{n+1} - P^n) / dt - (momentum out through open
     edges) (dim,) (N): what the walls must take for the layer's momentum to balance over a step
-    (module docstring); ``state`` is the state after the step, (h_old, u_old) the one before. The
-    velocity step is solved on h^{n+1} (state.h), so its loads and basal friction are those of h^{n+1}.
+    (module docstring); ``state`` is the state after the step, (h_old, u_old) the one before, E its
+    ``external_force`` (the weight along the slope minus the basal shear of the velocity step, solved
+    on h^{n+1}: the mean of Heun's stages for order 2).
 
-    P^n = rho sum_i b_i(h^n) u_i^n and P^{n+1} = rho sum_i b_i(h^{n+1}) u_i^{n+1} (mass = "after":
+    P^n = rho sum_i V_i(h^n) u_i^n and P^{n+1} = rho sum_i V_i(h^{n+1}) u_i^{n+1} (mass = "after":
     the transport carries the momentum conservatively, so P^{n+1} - P^n is the impulse of the
-    forces and of the outflow); mass = "solve": rho sum_i b_i(h^{n+1}) (u_i^{n+1} - u_i^n), the
+    forces and of the outflow); mass = "solve": rho sum_i V_i(h^{n+1}) (u_i^{n+1} - u_i^n), the
     inertia term of the velocity step itself when it starts from u^n (transport = "none")."""
     law = setup.law
     hw = wet_thickness(state.h, setup.settings.dry_threshold)
-    external = getattr(state, "external_force", None)  # the step's own (the mean of Heun's stages)
-    if external is None:
-        external = -(np.asarray(state.tau) * (rops.lumping @ hw)[None, :]).sum(axis=1)
-        external[0] += law.downslope_weight * float(hw @ rops.area)
+    external = state.external_force
     if mass == "solve":
         dP = law.density * ((rops.lumping @ hw) @ (state.u - u_old))
     else:
@@ -243,79 +215,62 @@ class WallForce:
     traction: np.ndarray  # (n_walls, dim) N
     wall_length: np.ndarray  # (n_walls,) m
     driving: np.ndarray  # (dim,) sum_i G_i e1 (N): weight of the layer along the slope
-    basal: np.ndarray  # (dim,) sum_i b_i tau_i (N): basal friction carried by the layer
+    basal: np.ndarray  # (dim,) sum_i b_i (N): basal shear carried by the layer
     max_speed: float  # of the rest solve (m/s)
     iterations: int
-    yield_ratio: float  # max_T |sigma_T| a_T / (2 K_T): the yield condition (<= 1: admissible)
-    friction_ratio: float  # max_i |b_i tau_i| / F_i         (<= 1)
+    yield_ratio: float  # max_T |n_T| |T| / (2 K_T): the yield condition (<= 1: admissible)
+    friction_ratio: float  # max_i |b_i| / F_i         (<= 1)
     normal: np.ndarray  # (n_walls,) nodal . n (N)
     tangential: np.ndarray  # (n_walls,) nodal . t (N)
 
 
-def membrane_stress(h: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """N' (m, dim, dim) (N/m) of the multipliers sigma (n_strain, m) on cells of thickness h:
-    (N'_11, N'_22, 2 N'_12) = h E^T sigma in 2D, N'_11 = h sigma in 1D (module docstring)."""
-    if sigma.shape[0] == 1:
-        return (h * sigma[0])[:, None, None]
-    n11, n22, two_n12 = h[None, :] * (shallow_norm_map().T @ sigma)
+def membrane_stress(membrane: np.ndarray) -> np.ndarray:
+    """N' (m, dim, dim) (N/m) of the membrane stress n (n_strain, m) in norm coordinates:
+    (N'_11, N'_22, 2 N'_12) = E^T n in 2D, N'_11 = n in 1D (module docstring)."""
+    if membrane.shape[0] == 1:
+        return membrane[0][:, None, None]
+    n11, n22, two_n12 = shallow_norm_map().T @ membrane
     return np.stack([np.stack([n11, 0.5 * two_n12], -1), np.stack([0.5 * two_n12, n22], -1)], -2)
 
 
-def rest_multipliers(setup, state, dt: float | None = None, tolerance: float = 1e-7, max_iterations: int = 50000):
-    """ALG2 from rest (u* = 0) on the state's thickness, warm-started from its multipliers.
+def rest_solve(setup, state, dt: float | None = None, tolerance: float = 1e-7, max_iterations: int = 50000):
+    """(step, result): the run's velocity solver from rest (u* = 0) on the state's thickness at
+    ``tolerance``, warm-started from the state (``solver.at_rest``).
 
     Raises ValueError if the layer is not at rest (speed above 10 * tolerance * g dt)."""
-    from .alg2 import build_step, solve_velocity
-
     s = setup.settings
     dt = dt or getattr(state, "last_dt", 0.0) or 0.01
+    solver = velocity_solver(replace(s.velocity, tolerance=tolerance, max_iterations=max_iterations))
     visc = setup.problem.material.viscosity_law
-    system = build_step(setup.ops, setup.mesh, state.h, dt, setup.law, visc, s.dry_threshold, s.alg2.penalty)
-    res = solve_velocity(
-        system,
-        setup.ops,
-        np.zeros_like(state.u),
-        setup.law,
-        visc,
-        tolerance,
-        max_iterations,
-        sigma0=state.sigma,
-        tau0=state.tau,
-        q0=state.q,
-        z0=np.zeros_like(state.z),
-    )
+    step = velocity_step(setup.ops, setup.mesh, setup.law, visc, state.h, dt, s.dry_threshold)
+    warm = state.warm if not isinstance(state.warm, dict) else solver.warm_from_arrays(state.warm)
+    res = solver.solve(step, solver.at_rest(warm))
     if res.status.max_speed > 10.0 * tolerance * res.status.velocity_scale:
         raise ValueError(f"wall force: the layer is not at rest (max speed {res.status.max_speed:.3g} m/s)")
-    return system, res
+    return step, res
 
 
 def wall_forces(setup, state, walls: tuple[Wall, ...] | None = None, tolerance: float = 1e-7) -> WallForce:
     """Both estimates of the force on every wall of a layer at rest (default: the problem's walls)."""
     walls = setup.problem.walls if walls is None else walls
-    rops = reaction_operators(setup.mesh, walls)
-    system, res = rest_multipliers(setup, state, tolerance=tolerance)
-    hw = np.where(system.wet, state.h, 0.0)
-    nodal = wall_reaction(setup, rops, hw, res.sigma, np.zeros_like(state.u))
-    layer = layer_integrals(setup.mesh, MeshThickness(hw, "cell"), setup.law)
-    K, P, G = layer.K, layer.P, nodal_sum(setup.mesh, layer.G)
-    F = nodal_sum(setup.mesh, layer.F)
-    traction = _facet_tractions(setup.mesh, walls, hw, res.sigma, P, rops.area, system.wet)
-    b_full = rops.lumping @ hw
-    basal = (res.tau * b_full[None, :]).sum(axis=1)
+    rops = reaction_operators(setup.ops, setup.mesh, walls)
+    step, res = rest_solve(setup, state, tolerance=tolerance)
+    nodal = wall_reaction(rops, step.load, res.membrane)
+    traction = _facet_tractions(setup.mesh, walls, res.membrane, step.pressure, rops.area, step.wet)
     driving = np.zeros(rops.dim)
-    driving[0] = G.sum()
-    wc, act = np.flatnonzero(system.wet), np.flatnonzero(system.active)
-    sig_norm = np.linalg.norm(res.sigma[:, wc], axis=0)  # dual of a_T sigma.e <= 2 K_T |e|
-    yield_ratio = float(np.max(sig_norm * hw[wc] * rops.area[wc] / np.maximum(2.0 * K[wc], 1e-300), initial=0.0))
-    fr = np.linalg.norm(res.tau[:, act], axis=0) * b_full[act]
-    friction_ratio = float(np.max(fr / np.maximum(F[act], 1e-300), initial=0.0))
+    driving[0] = float(step.gravity_load.sum())
+    wc, act = np.flatnonzero(step.wet), np.flatnonzero(step.active)
+    stress = np.linalg.norm(res.membrane[:, wc], axis=0) * rops.area[wc]  # dual of s.e <= 2 K_T |e|
+    yield_ratio = float(np.max(stress / np.maximum(step.plastic[wc], 1e-300), initial=0.0))
+    fr = np.linalg.norm(res.basal[:, act], axis=0)
+    friction_ratio = float(np.max(fr / np.maximum(step.friction[act], 1e-300), initial=0.0))
     normal, tangential = frame_components(rops.frame, nodal)
     return WallForce(
         nodal=nodal,
         traction=traction,
         wall_length=rops.frame.length if rops.dim == 2 else np.ones(len(walls)),
         driving=driving,
-        basal=basal,
+        basal=res.basal.sum(axis=1),
         max_speed=res.status.max_speed,
         iterations=res.status.iterations,
         yield_ratio=yield_ratio,
@@ -325,11 +280,11 @@ def wall_forces(setup, state, walls: tuple[Wall, ...] | None = None, tolerance: 
     )
 
 
-def _facet_tractions(mesh, walls, hw, sigma, P, area, wet) -> np.ndarray:
+def _facet_tractions(mesh, walls, membrane, P, area, wet) -> np.ndarray:
     """sum over the facets of each wall and the wet cells beside them of -(N'_T - pbar_T I) n_T |e|."""
     dim = mesh.p.shape[0]
     pbar = np.divide(P, area, out=np.zeros(len(P)), where=area > 0)
-    N = membrane_stress(hw, sigma) - pbar[:, None, None] * np.eye(dim)
+    N = membrane_stress(membrane) - pbar[:, None, None] * np.eye(dim)
     fac = mesh_facets(mesh)
     out = np.zeros((len(walls), dim))
     for k, w in enumerate(walls):

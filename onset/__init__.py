@@ -16,7 +16,6 @@ from .conic import SolverError, SolveStatus
 from .fem import Discretisation, discretise
 from .methods import SafetyFactor, get_method, method_names, safety_factor
 from .model import (
-    Alg2Settings,
     Base,
     Domain,
     DynamicsSettings,
@@ -27,6 +26,7 @@ from .model import (
     ShallowLaw,
     Slope,
     Thickness,
+    VelocitySettings,
     ViscosityLaw,
     Wall,
     load_problem,
@@ -47,7 +47,7 @@ __all__ = [
     "Thickness",
     "Wall",
     "DynamicsSettings",
-    "Alg2Settings",
+    "VelocitySettings",
     "Inflow",
     "ViscosityLaw",
     "load_problem",

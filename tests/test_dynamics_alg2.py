@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from conftest import make_problem
 
-from dynamics.alg2 import Alg2NotConverged, build_step, solve_velocity
-from dynamics.simulate import initial_state, setup_flow, simulate
+from dynamics.alg2 import Alg2NotConverged, Alg2Solver
+from dynamics.simulate import initial_state, setup_flow, simulate, step_on
 from dynamics.viscosity import power_law_magnitude
 from onset import Base, Thickness, Wall
 from onset.methods import safety_factor
-from onset.model import Alg2Settings, DynamicsSettings, ViscosityLaw
+from onset.model import DynamicsSettings, VelocitySettings, ViscosityLaw
 from onset.model.thickness import MeshThickness
 
 TOL = 1e-6
@@ -32,8 +32,8 @@ def _scaled(problem, c):
 
 
 def _with_dynamics(problem, **kw):
-    alg2 = Alg2Settings(tolerance=kw.pop("tolerance", TOL), max_iterations=kw.pop("max_iterations", 20000))
-    return dc.replace(problem, dynamics=DynamicsSettings(alg2=alg2, **kw))
+    v = VelocitySettings(tolerance=kw.pop("tolerance", TOL), max_iterations=kw.pop("max_iterations", 20000))
+    return dc.replace(problem, dynamics=DynamicsSettings(velocity=v, **kw))
 
 
 CASES = {
@@ -102,7 +102,7 @@ def test_exact_blocking_both_sides_of_one(case):
             # ... so the run declares it arrested, h does not move and the factorisation is reused
             assert run.state.arrest_time is not None
             np.testing.assert_array_equal(run.state.h, h)
-            assert run.state.factorisations < 15 and not all(s.factorised for _, s in steps)
+            assert run.state.factorisations < 15 and any(s.factorisations == 0 for _, s in steps)
         else:
             u, status = steps[0]
             assert np.abs(u).max() > 1e3 * TOL * status.velocity_scale  # it flows
@@ -113,18 +113,16 @@ def test_exact_blocking_both_sides_of_one(case):
             # stopping test promises (measured 2.4 and 1.5 times on the domes: the first step from rest
             # just below onset is where ALG2 converges sublinearly; docs/dynamics_scheme.md, section 6)
             st = run.state
-            warm = (st.sigma, st.tau, st.q, st.z)
-            error = _velocity_error(run.setup, pb, h, st.last_dt, np.zeros_like(u), u, TOL / 100, warm)
+            error = _velocity_error(run.setup, h, st.last_dt, np.zeros_like(u), u, TOL / 100, st.warm)
             assert error <= 3 * TOL * status.velocity_scale
 
 
-def _velocity_error(setup, pb, h, dt, u_star, velocity, tolerance, warm=None):
+def _velocity_error(setup, h, dt, u_star, velocity, tolerance, warm=None):
     """Mass-weighted RMS difference (m/s) between ``velocity`` and the step's minimiser solved to
     ``tolerance``: sqrt(sum_i M_i |v_i - v*_i|^2 / sum_i M_i)."""
-    visc = pb.material.viscosity_law
-    system = build_step(setup.ops, setup.mesh, h, dt, setup.law, visc, pb.dynamics.dry_threshold)
-    tight = solve_velocity(system, setup.ops, u_star, setup.law, visc, tolerance, 10**6, *(warm or ()))
-    M = setup.ops.lumping @ np.where(system.wet, h, 0.0)
+    step = step_on(setup, h, dt, u_star)
+    tight = Alg2Solver(tolerance, 10**6).solve(step, warm)
+    M = step.volume
     d = velocity - tight.velocity
     return float(np.sqrt(np.sum(M * np.sum(d * d, axis=1)) / np.sum(M)))
 
@@ -148,14 +146,13 @@ def test_stopping_test_bounds_the_velocity_error_uniformly(mesh_size):
     pb = _with_dynamics(base, tolerance=1e-5, t_end=0.1, dry_threshold=1e-3, stop_at_arrest=False)
     run = simulate(pb, final_factor=False)
     st, setup = run.state, run.setup
-    visc = pb.material.viscosity_law
     for dt in (st.last_dt, st.last_dt / 4):
-        system = build_step(setup.ops, setup.mesh, st.h, dt, setup.law, visc, pb.dynamics.dry_threshold)
+        step = step_on(setup, st.h, dt, st.u)
         for eps in (1e-2, 1e-3, 1e-4):
-            res = solve_velocity(system, setup.ops, st.u, setup.law, visc, eps, 10**5)
+            res = Alg2Solver(eps, 10**5).solve(step)
             U = res.status.velocity_scale
             assert res.status.error_estimate <= eps and U == pytest.approx(9.81 * dt)
-            error = _velocity_error(setup, pb, st.h, dt, st.u, res.velocity, eps / 100, (st.sigma, st.tau, st.q, st.z))
+            error = _velocity_error(setup, st.h, dt, st.u, res.velocity, eps / 100, st.warm)
             assert error <= MARGIN[mesh_size] * eps * U
 
 
@@ -191,8 +188,7 @@ def test_power_law_with_exponent_one_is_the_constant_viscosity():
     st = initial_state(setup)
     us = []
     for vl in (ViscosityLaw(), ViscosityLaw("power-law", consistency=40.0, exponent=1.0)):
-        system = build_step(setup.ops, setup.mesh, st.h, 0.02, setup.law, vl, 1e-4)
-        res = solve_velocity(system, setup.ops, st.u, setup.law, vl, 1e-9, 20000)
+        res = Alg2Solver(1e-9, 20000).solve(step_on(setup, st.h, 0.02, st.u, viscosity=vl))
         us.append(res.velocity)
     assert np.abs(us[0]).max() > 1e-3
     np.testing.assert_allclose(us[1], us[0], atol=1e-6 * np.abs(us[0]).max())

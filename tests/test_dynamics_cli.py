@@ -71,8 +71,11 @@ def _same_run(a: Path, b: Path) -> None:
     assert [p.name for p in fa] == [p.name for p in fb]
     for pa, pb in zip(fa, fb):
         (xa, _, ea), (xb, _, eb) = read_state(pa), read_state(pb)
-        for field in ("h", "u", "sigma", "tau", "q", "z"):
+        for field in ("h", "u"):
             np.testing.assert_array_equal(getattr(xa, field), getattr(xb, field))
+        assert set(xa.warm) == set(xb.warm)  # the velocity solver's state, as it saved it
+        for k in xa.warm:
+            np.testing.assert_array_equal(xa.warm[k], xb.warm[k])
         assert ea.keys() == eb.keys() and all(np.array_equal(ea[k], eb[k], equal_nan=True) for k in ea)
     assert [ln["records"] for ln in read_log(a)] == [ln["records"] for ln in read_log(b)]
     assert [ln["steps"] for ln in read_log(a)] == [ln["steps"] for ln in read_log(b)]
@@ -126,7 +129,7 @@ def test_simulate_writes_outputs_history_once_and_restarts(reference, tmp_path, 
         ("output_interval = 0.05", "output_interval = 0.1", "dynamics.output_interval"),
         ("density = 1000.0", "density = 1200.0", "material.density"),
         ("yield_stress = 300.0", "yield_stress = 310.0", "material.yield_stress"),
-        ("tolerance = 1e-6", "tolerance = 1e-5", "dynamics.alg2.tolerance"),
+        ("tolerance = 1e-6", "tolerance = 1e-5", "dynamics.velocity.tolerance"),
         ("mesh_size = 0.2", "mesh_size = 0.25", "domain.mesh_size"),
     ],
 )

@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 from conftest import make_problem
 
-from dynamics.alg2 import layer_weights
 from dynamics.output import SnapshotWriter, last_state, write_summary
-from dynamics.simulate import initial_state, setup_flow, simulate
+from dynamics.simulate import initial_state, setup_flow, simulate, step_on
 from dynamics.wall_force import wall_forces
 from onset import Thickness, Wall
-from onset.model import Alg2Settings, DynamicsSettings, Inflow, ProblemError, ViscosityLaw, parse_problem
+from onset.model import DynamicsSettings, Inflow, ProblemError, VelocitySettings, ViscosityLaw, parse_problem
 from onset.reports.flow_figures import plot_run
 
 SHEET = Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)")
@@ -24,7 +23,7 @@ SHEET = Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)"
 
 def _dyn(problem, tolerance=1e-6, **kw):
     return dc.replace(
-        problem, dynamics=DynamicsSettings(alg2=Alg2Settings(tolerance=tolerance, max_iterations=20000), **kw)
+        problem, dynamics=DynamicsSettings(velocity=VelocitySettings(tolerance=tolerance, max_iterations=20000), **kw)
     )
 
 
@@ -293,7 +292,8 @@ def test_wall_force_of_a_sheet_held_by_a_wall_in_1d():
     setup = setup_flow(_dyn(pb, t_end=1.0, dt_max=0.01))
     st = initial_state(setup)
     wf = wall_forces(setup, st)
-    _, _, G, F = layer_weights(setup.ops, setup.mesh, st.h, setup.law)
+    step = step_on(setup, st.h, 0.01)
+    G, F = step.gravity_load, step.friction
     wall = setup.ops.wall
     assert wf.max_speed <= 1e-6
     np.testing.assert_allclose(wf.nodal - wf.traction, G[wall].sum(), rtol=1e-9)

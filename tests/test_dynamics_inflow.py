@@ -200,11 +200,12 @@ def test_alg2_dirichlet_lift_matches_the_direct_constrained_solve():
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from dynamics.alg2 import build_step, solve_velocity
+    from dynamics.alg2 import Alg2Solver
+    from dynamics.simulate import step_on
 
     pb = make_problem(length=4.0, mesh_size=0.1, basal=0.0, yield_stress=0.0, viscosity=20.0, thickness=None)
     setup = setup_flow(pb)
-    ops, law, visc = setup.ops, setup.law, pb.material.viscosity_law
+    ops, law = setup.ops, setup.law
     h = np.full(ops.n_cells, 0.3)
     dt, v_in = 0.01, 2.0
     x = setup.mesh.p[0]
@@ -214,13 +215,13 @@ def test_alg2_dirichlet_lift_matches_the_direct_constrained_solve():
     u_star = (0.5 + 0.1 * np.sin(x))[:, None]
     u_D = np.zeros((ops.n_nodes, 1))
     u_D[inlet] = v_in
-    system = build_step(ops, setup.mesh, h, dt, law, visc, 1e-6, prescribed=prescribed)
-    res = solve_velocity(system, ops, u_star, law, visc, 1e-10, 20000, prescribed_velocity=u_D)
+    step = step_on(setup, h, dt, u_star, prescribed=prescribed, prescribed_velocity=u_D)
+    res = Alg2Solver(1e-10, 20000).solve(step)
     assert res.velocity[inlet, 0] == v_in
     # the direct solve on all nodes (none is a wall, all are wet)
     a = h * ops.area
-    A = (sp.diags(system.mass / dt) + ops.strain.T @ sp.diags(4.0 * law.viscosity * a) @ ops.strain).tocsr()
-    rhs = system.mass / dt * u_star[:, 0] + system.load
+    A = (sp.diags(step.mass / dt) + ops.strain.T @ sp.diags(4.0 * law.viscosity * a) @ ops.strain).tocsr()
+    rhs = step.mass / dt * u_star[:, 0] + step.load
     free = np.flatnonzero(~prescribed)
     v = np.zeros(ops.n_nodes)
     v[inlet] = v_in

@@ -15,25 +15,18 @@ from dynamics.fingerprint import check_restart, run_fingerprint
 from dynamics.front import front_contour, front_geometry, front_thickness
 from dynamics.guards import cfl_length, check_snapshots, check_steps, initial_time_step
 from dynamics.recorder import FlowRecorder
-from dynamics.simulate import initial_state, setup_flow, simulate
-from dynamics.wall_force import (
-    momentum_balance,
-    reaction_operators,
-    wall_frames,
-    wall_load,
-    wall_reaction,
-    wet_thickness,
-)
+from dynamics.simulate import initial_state, setup_flow, simulate, step_on
+from dynamics.wall_force import momentum_balance, wall_frames
 from onset import Thickness, Wall
 from onset.fem import layer_integrals
 from onset.fem.p1 import divergence_matrix, load_vector, nodal_sum
 from onset.mesh import build_mesh
-from onset.model import Alg2Settings, DynamicsSettings, MeshThickness, ProblemError
+from onset.model import DynamicsSettings, MeshThickness, ProblemError, VelocitySettings
 
 
 def _dyn(problem, tolerance=1e-6, **kw):
     return dc.replace(
-        problem, dynamics=DynamicsSettings(alg2=Alg2Settings(tolerance=tolerance, max_iterations=50000), **kw)
+        problem, dynamics=DynamicsSettings(velocity=VelocitySettings(tolerance=tolerance, max_iterations=50000), **kw)
     )
 
 
@@ -158,15 +151,26 @@ def test_wall_frames_orientation_and_corner_shares():
     assert np.allclose(np.asarray(fr.share.sum(axis=0)).ravel()[np.asarray(fr.share.sum(axis=0)).ravel() > 0], 1.0)
 
 
-def test_wall_load_is_the_shared_load_vector_for_a_p0_thickness():
+def test_step_load_is_the_quadrature_load_of_a_p0_thickness():
+    """The velocity step's load, plastic and friction weights (closed forms for cell values) are
+    the safety factor's quadrature of the same P0 thickness, on the wet cells only; its mass is
+    the whole thickness's (the dry film included), its wet volume the wet layer's."""
     pb = make_problem("rectangle", length=4.0, width=2.0, mesh_size=0.4, walls=(Wall((2.0, 0.0), (2.0, 2.0)),))
-    setup = setup_flow(_dyn(pb))
-    rops = reaction_operators(setup.mesh, pb.walls)
+    setup = setup_flow(_dyn(pb, dry_threshold=0.2))
     rng = np.random.default_rng(1)
     h = rng.uniform(0.0, 1.0, setup.mesh.t.shape[1])
-    layer = layer_integrals(setup.mesh, MeshThickness(h, "cell"), setup.law)
-    full = load_vector(nodal_sum(setup.mesh, layer.G), layer.P, divergence_matrix(setup.mesh), 2).reshape(2, -1)
-    np.testing.assert_allclose(wall_load(setup.law, rops, h), full[:, rops.wall], rtol=1e-12, atol=1e-9)
+    step = step_on(setup, h, 0.01)
+    hw = np.where(h > 0.2, h, 0.0)
+    assert 0 < int(step.wet.sum()) < len(h)
+    layer = layer_integrals(setup.mesh, MeshThickness(hw, "cell"), setup.law)
+    full = load_vector(nodal_sum(setup.mesh, layer.G), layer.P, divergence_matrix(setup.mesh), 2)
+    np.testing.assert_allclose(step.load, full, rtol=1e-12, atol=1e-9 * np.abs(full).max())
+    np.testing.assert_allclose(step.plastic, 2 * layer.K, rtol=1e-12, atol=1e-12 * layer.K.max())
+    np.testing.assert_allclose(step.friction, nodal_sum(setup.mesh, layer.F), rtol=1e-12, atol=1e-9)
+    area = setup.ops.area
+    assert step.mass.sum() == pytest.approx(setup.law.density * float(h @ area), rel=1e-12)
+    assert step.volume.sum() == pytest.approx(float(hw @ area), rel=1e-12)
+    assert not np.any(step.active[setup.ops.wall])
 
 
 def _wall_problem_1d(transport, mesh_size, t_end):
@@ -195,7 +199,7 @@ def test_wall_force_during_the_flow_is_the_discrete_momentum_balance():
     vol = float(states[0].h @ rops.area)
     G, M = setup.law.downslope_weight * vol, setup.law.density * vol
     pairs = list(zip(states, states[1:]))
-    F = np.array([wall_reaction(setup, rops, b.h, b.sigma, b.u).sum(axis=0) for a, b in pairs])
+    F = np.array([np.asarray(rops.share_wall @ b.wall_reaction.T).sum(axis=0) for a, b in pairs])
     bal = np.array([momentum_balance(setup, rops, a.h, a.u, b, b.t - a.t, mass="solve") for a, b in pairs])
     dt = np.array([b.t - a.t for a, b in pairs])
     U = np.array([max(np.abs(a.u).max(), setup.law.gravity * d) for (a, _), d in zip(pairs, dt)])
@@ -317,7 +321,3 @@ def test_guards_estimate_snapshots_and_steps():
     tiny = setup_flow(dc.replace(pb, dynamics=dc.replace(pb.dynamics, dt_max=1e-7)))
     with pytest.raises(ProblemError, match="^dynamics.dt_max: 1e-07 s needs at least 1e\\+08 time steps"):
         check_steps(tiny, st)
-
-
-def test_wet_thickness_cuts_at_the_dry_threshold():
-    np.testing.assert_array_equal(wet_thickness(np.array([0.0, 1e-3, 2e-3]), 1e-3), [0.0, 0.0, 2e-3])

@@ -29,7 +29,8 @@ for target in (0.97, 1.03):
     dt = steps[0]
     for f in factors:
         r = f * p.material.density * ell * ell / dt
-        q = dc.replace(p, dynamics=dc.replace(p.dynamics, alg2=dc.replace(p.dynamics.alg2, penalty=r)))
+        v = dc.replace(p.dynamics.velocity, options=(("penalty", r),))
+        q = dc.replace(p, dynamics=dc.replace(p.dynamics, velocity=v))
         log = []
         try:
             simulate(

@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 
 from dynamics.recorder import FlowRecorder
 from dynamics.simulate import initial_state, setup_flow, simulate
-from dynamics.wall_force import momentum_balance, wall_reaction
+from dynamics.wall_force import momentum_balance
 
 
 def problem(case, mesh, transport, tol):
@@ -43,8 +43,8 @@ def problem(case, mesh, transport, tol):
         from onset.model import DynamicsSettings
 
         pb = dc.replace(pb, dynamics=DynamicsSettings(t_end=1.5, output_interval=0.4))
-    alg2 = dc.replace(pb.dynamics.alg2, tolerance=tol, max_iterations=200000)
-    return dc.replace(pb, dynamics=dc.replace(pb.dynamics, transport=transport, alg2=alg2))
+    velocity = dc.replace(pb.dynamics.velocity, tolerance=tol, max_iterations=200000)
+    return dc.replace(pb, dynamics=dc.replace(pb.dynamics, transport=transport, velocity=velocity))
 
 
 def main(case="barrier", mesh="0.5", transport="upwind", tol="1e-4"):
@@ -66,13 +66,12 @@ def main(case="barrier", mesh="0.5", transport="upwind", tol="1e-4"):
     before = np.array(
         [momentum_balance(setup, rops, a.h, a.u, b, b.t - a.t, mass="before")[0] for a, b in zip(states, states[1:])]
     )
-    F2 = np.array([wall_reaction(setup, rops, a.h, b.sigma, b.u).sum(axis=0)[0] for a, b in zip(states, states[1:])])
     vol = float(states[0].h @ rops.area)
     G = setup.law.downslope_weight * vol
     print(f"{case} mesh {mesh} transport {transport} tol {tol}: {len(rows)} steps, G = {G:.0f} N")
     print(f"  peak: walls {F.max():.1f} N, balance {bal.max():.1f} N ({F.max() / bal.max() - 1:+.2%})")
     print(f"  impulse: walls {F @ dt:.1f} N s, balance {bal @ dt:.1f} N s ({(F @ dt) / (bal @ dt) - 1:+.2%})")
-    print(f"  inertia with M(h^n): max |walls - balance| = {np.abs(F2 - before).max() / G:.2e} G")
+    print(f"  inertia with M(h^n): max |walls - balance| = {np.abs(F - before).max() / G:.2e} G")
 
 
 if __name__ == "__main__":

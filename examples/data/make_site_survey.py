@@ -151,7 +151,7 @@ t_end = 6.0                     # s: a short flow
 output_interval = 2.0           # s
 dry_threshold = 1e-3            # m
 
-[dynamics.alg2]
+[dynamics.velocity]           # the velocity step: solver = "alg2" (the default), its accuracy
 tolerance = 1e-4
 """
 

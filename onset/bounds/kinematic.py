@@ -36,7 +36,8 @@ import scipy.sparse as sp
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
 from onset.fem.layer import LayerIntegrals
-from onset.mesh import Mesh, wall_facets, wall_nodes
+from onset.fem.velocity_step import P1Operators, mesh_operators
+from onset.mesh import Mesh, wall_facets
 from onset.model import Wall
 from onset.model.constitutive import shallow_norm_map
 
@@ -105,21 +106,25 @@ def _selection(idx: np.ndarray, n: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(len(idx)), (np.arange(len(idx)), idx)), shape=(len(idx), n))
 
 
-def p1_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> KinematicOperators:
-    """Continuous P1: dofs are the nodal velocities of the non-wall nodes, component-major."""
-    dim, n = mesh.p.shape[0], mesh.p.shape[1]
-    free = ~wall_nodes(mesh, walls)
+def p1_operators(
+    mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None = None
+) -> KinematicOperators:
+    """Continuous P1: dofs are the nodal velocities of the non-wall nodes, component-major. The
+    strain, divergence and wall nodes are the mesh's shared operators (``ops``, the ones the
+    velocity step of the dynamics uses; built here when not given)."""
+    ops = ops or mesh_operators(mesh, walls)
+    dim, n = ops.dim, ops.n_nodes
+    free = ~ops.wall
     nfree = int(free.sum())
     expand = sp.block_diag(
         [sp.csr_matrix((np.ones(nfree), (np.flatnonzero(free), np.arange(nfree))), shape=(n, nfree))] * dim,
         format="csr",
     )
-    grads = p1.gradient_matrices(mesh)
-    strain = [S @ expand for S in p1.strain_blocks(mesh, grads=grads)]
+    strain = [ops.strain_block(c) @ expand for c in range(ops.n_strain)]
     Fn, Gn = p1.nodal_sum(mesh, layer.F), p1.nodal_sum(mesh, layer.G)  # friction lumped at the nodes
     fric_nodes = np.flatnonzero(free & (Fn > 0))
     friction = [(pick @ expand).tocsr() for pick in _component_rows(_selection(fric_nodes, n), dim)]
-    div = p1.divergence_matrix(mesh, grads=grads)
+    div = ops.divergence
     load = expand.T @ p1.load_vector(Gn, layer.P, div, dim)
     gross = expand.T @ p1.load_vector(np.abs(Gn), layer.P, abs(div), dim)
     return KinematicOperators(

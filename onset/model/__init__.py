@@ -4,7 +4,7 @@ thickness fields. The lowest layer of the package: it imports nothing else of th
 from .constitutive import ShallowLaw, drucker_prager_coefficient, shallow_strain_norm
 from .errors import ProblemError
 from .problem import Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
-from .settings import Alg2Settings, DynamicsSettings, Inflow
+from .settings import DynamicsSettings, Inflow, VelocitySettings
 from .thickness import MeshThickness, ThicknessFunction, thickness_from_spec
 from .toml import load_problem, parse_problem
 
@@ -21,7 +21,7 @@ __all__ = [
     "Thickness",
     "ViscosityLaw",
     "Wall",
-    "Alg2Settings",
+    "VelocitySettings",
     "DynamicsSettings",
     "Inflow",
     "MeshThickness",

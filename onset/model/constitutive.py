@@ -78,9 +78,15 @@ class ShallowLaw:
         return dataclasses.replace(self, basal_strength_cap=bool(cap))
 
     @property
+    def normal_gravity(self) -> float:
+        """g cos(theta) (m/s2): gravity normal to the slope (the hydrostatic pressure's and the
+        shallow-water wave speed's)."""
+        return self.gravity * math.cos(self.angle_radians)
+
+    @property
     def normal_weight(self) -> float:
         """rho g cos(theta) (N/m3): weight per unit volume normal to the slope."""
-        return self.density * self.gravity * math.cos(self.angle_radians)
+        return self.density * self.normal_gravity
 
     @property
     def downslope_weight(self) -> float:

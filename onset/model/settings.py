@@ -1,4 +1,4 @@
-"""Settings of a flow in time ([dynamics], [dynamics.alg2]) and inflow edges ([[inflow]])."""
+"""Settings of a flow in time ([dynamics], [dynamics.velocity]) and inflow edges ([[inflow]])."""
 
 from __future__ import annotations
 
@@ -9,19 +9,30 @@ from .validate import check_finite, check_nonneg, check_positive, check_range
 
 
 @dataclass(frozen=True)
-class Alg2Settings:
-    """Augmented Lagrangian (ALG2) settings: penalty r (Pa s), tolerance (relative), max_iterations."""
+class VelocitySettings:
+    """The velocity step's solver ([dynamics.velocity]): its name (``dynamics.solvers`` lists
+    them), the tolerance on the step's velocity error (relative to g dt, the speed gravity gives in
+    one step), the iteration limit, and the solver's own options ([dynamics.velocity.<solver>],
+    as (key, value) pairs; the solver checks them). ``[dynamics.alg2]`` is read as
+    ``solver = "alg2"`` with its keys."""
 
-    penalty: float | None = None
+    solver: str = "alg2"
     tolerance: float = 1e-6
     max_iterations: int = 5000
+    options: tuple = ()
 
     def __post_init__(self):
-        if self.penalty is not None:
-            check_positive("dynamics.alg2.penalty", self.penalty)
-        check_positive("dynamics.alg2.tolerance", self.tolerance)
-        if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
-            raise ProblemError("dynamics.alg2.max_iterations: must be a positive integer")
+        if not isinstance(self.solver, str) or not self.solver:
+            raise ProblemError(f"dynamics.velocity.solver: must be a solver name, got {self.solver!r}")
+        check_positive("dynamics.velocity.tolerance", self.tolerance)
+        if isinstance(self.max_iterations, bool) or int(self.max_iterations) != self.max_iterations:
+            raise ProblemError("dynamics.velocity.max_iterations: must be a positive integer")
+        if self.max_iterations < 1:
+            raise ProblemError("dynamics.velocity.max_iterations: must be a positive integer")
+
+    def option(self, name: str, default=None):
+        """The value of one of the solver's options (``default`` when not given)."""
+        return dict(self.options).get(name, default)
 
 
 @dataclass(frozen=True)
@@ -40,7 +51,7 @@ class DynamicsSettings:
     transport: str = "upwind"
     order: int = 1
     stop_at_arrest: bool = True
-    alg2: Alg2Settings = field(default_factory=Alg2Settings)
+    velocity: VelocitySettings = field(default_factory=VelocitySettings)
 
     def __post_init__(self):
         check_positive("dynamics.t_end", self.t_end)

@@ -12,11 +12,19 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from . import site_toml
 from .errors import ProblemError
 from .geometry import domain_polygon, domain_scale
 from .problem import SURVEY_KINDS, Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
-from .settings import Alg2Settings, DynamicsSettings, Inflow
-from .validate import check_finite, check_range
+from .settings import DynamicsSettings, Inflow, VelocitySettings
+from .toml_values import as_float as _as_float
+from .toml_values import no_unknown as _no_unknown
+from .toml_values import num as _num
+from .toml_values import point as _point
+from .toml_values import points as _points
+from .toml_values import string as _str
+from .toml_values import whole as _int
+from .validate import check_range
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -88,8 +96,6 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     thickness = _parse_thickness(data["thickness"])
     site = None
     if "site" in data:  # map coordinates: the frame, then the geometry in the slope frame
-        from . import site_toml
-
         domain = site_toml.domain_on_map(data["site"], data["domain"], domain)
         site = site_toml.read_site(data["site"], s, domain, _resolver(source))
         domain = site_toml.domain_to_slope(domain, site)
@@ -309,21 +315,11 @@ def _parse_dynamics(d) -> DynamicsSettings:
             "transport",
             "order",
             "stop_at_arrest",
+            "velocity",
             "alg2",
         },
     )
-    a = d.get("alg2", {})
-    if not isinstance(a, Mapping):
-        raise ProblemError("dynamics.alg2: must be a table")
-    _no_unknown("dynamics.alg2", a, {"penalty", "tolerance", "max_iterations"})
-    mi = a.get("max_iterations", 5000)
-    if not isinstance(mi, int) or isinstance(mi, bool):
-        raise ProblemError("dynamics.alg2.max_iterations: must be an integer")
-    alg2 = Alg2Settings(
-        penalty=_num("dynamics.alg2.penalty", a),
-        tolerance=_num("dynamics.alg2.tolerance", a, default=1e-6),
-        max_iterations=mi,
-    )
+    velocity = _parse_velocity(d)
     sa = d.get("stop_at_arrest", True)
     if not isinstance(sa, bool):
         raise ProblemError("dynamics.stop_at_arrest: must be true or false")
@@ -337,8 +333,56 @@ def _parse_dynamics(d) -> DynamicsSettings:
         transport=_str("dynamics.transport", d, default="upwind"),
         order=_order(d.get("order", 1)),
         stop_at_arrest=sa,
-        alg2=alg2,
+        velocity=velocity,
     )
+
+
+VELOCITY_KEYS = {"solver", "tolerance", "max_iterations"}
+
+
+def _parse_velocity(d) -> VelocitySettings:
+    """[dynamics.velocity] (solver, tolerance, max_iterations and a table of the solver's own
+    options named after it), or its older spelling [dynamics.alg2] (penalty, tolerance,
+    max_iterations: the ALG2 solver with its penalty option); not both."""
+    if "velocity" in d and "alg2" in d:
+        raise ProblemError(
+            "dynamics.alg2: give the velocity solver in [dynamics.velocity] only ([dynamics.alg2] is its older name)"
+        )
+    if "alg2" in d:
+        a = d["alg2"]
+        if not isinstance(a, Mapping):
+            raise ProblemError("dynamics.alg2: must be a table")
+        _no_unknown("dynamics.alg2", a, {"penalty", "tolerance", "max_iterations"})
+        options = () if "penalty" not in a else (("penalty", _num("dynamics.alg2.penalty", a)),)
+        return _velocity_settings("dynamics.alg2", a, "alg2", options)
+    v = d.get("velocity", {})
+    if not isinstance(v, Mapping):
+        raise ProblemError("dynamics.velocity: must be a table")
+    solver = _str("dynamics.velocity.solver", v, default="alg2")
+    for k in v:
+        if k not in VELOCITY_KEYS and k != solver:
+            raise ProblemError(
+                f"dynamics.velocity.{k}: unknown key (allowed: {', '.join(sorted(VELOCITY_KEYS))} "
+                f"and the table [dynamics.velocity.{solver}] of the solver's options)"
+            )
+    table = v.get(solver, {})
+    if not isinstance(table, Mapping):
+        raise ProblemError(f"dynamics.velocity.{solver}: must be a table (the options of the solver {solver!r})")
+    for k, x in table.items():
+        if isinstance(x, Mapping) or isinstance(x, list):
+            raise ProblemError(f"dynamics.velocity.{solver}.{k}: must be a number, a string or true/false")
+    return _velocity_settings("dynamics.velocity", v, solver, tuple(sorted(table.items())))
+
+
+def _velocity_settings(prefix: str, table, solver: str, options: tuple) -> VelocitySettings:
+    mi = table.get("max_iterations", 5000)
+    if not isinstance(mi, int) or isinstance(mi, bool):
+        raise ProblemError(f"{prefix}.max_iterations: must be an integer")
+    tol = _num(f"{prefix}.tolerance", table, default=1e-6)
+    try:
+        return VelocitySettings(solver=solver, tolerance=tol, max_iterations=mi, options=options)
+    except ProblemError as exc:  # name the key as the file spells it
+        raise ProblemError(str(exc).replace("dynamics.velocity.", f"{prefix}.", 1)) from None
 
 
 def _parse_inflow(w, i) -> Inflow:
@@ -403,59 +447,3 @@ def _check_walls_inside(problem: Problem) -> None:
 # --------------------------------------------------------------------------
 # small validators
 # --------------------------------------------------------------------------
-def _no_unknown(prefix, table, allowed):
-    for k in table:
-        if k not in allowed:
-            where = f"{prefix}.{k}" if prefix else k
-            raise ProblemError(f"{where}: unknown key (allowed: {', '.join(sorted(allowed))})")
-
-
-def _as_float(key, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ProblemError(f"{key}: must be a number, got {v!r}")
-    v = float(v)
-    check_finite(key, v)
-    return v
-
-
-def _num(key, table, required=False, default=None):
-    name = key.rsplit(".", 1)[-1]
-    if name not in table:
-        if required:
-            raise ProblemError(f"{key}: missing (required)")
-        return default
-    return _as_float(key, table[name])
-
-
-def _int(key, table, default=None):
-    name = key.rsplit(".", 1)[-1]
-    if name not in table:
-        return default
-    v = table[name]
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ProblemError(f"{key}: must be a whole number, got {v!r}")
-    return v
-
-
-def _str(key, table, required=False, default=None):
-    name = key.rsplit(".", 1)[-1]
-    if name not in table:
-        if required:
-            raise ProblemError(f"{key}: missing (required)")
-        return default
-    v = table[name]
-    if not isinstance(v, str):
-        raise ProblemError(f"{key}: must be a string, got {v!r}")
-    return v
-
-
-def _point(key, v) -> tuple[float, float]:
-    if not isinstance(v, (list, tuple)) or len(v) != 2:
-        raise ProblemError(f"{key}: must be a pair [x, y], got {v!r}")
-    return (_as_float(key, v[0]), _as_float(key, v[1]))
-
-
-def _points(key, v) -> tuple[tuple[float, float], ...]:
-    if not isinstance(v, (list, tuple)):
-        raise ProblemError(f"{key}: must be a list of [x, y] pairs")
-    return tuple(_point(key, p) for p in v)

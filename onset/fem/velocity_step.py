@@ -1,0 +1,197 @@
+"""The velocity step of a shallow flow as data: the P1 operators of the mesh (``P1Operators``,
+assembled once, shared by the kinematic bound, the velocity solvers and the wall forces) and the
+step's coefficients on them (``VelocityStep``, built once per step by ``velocity_step``).
+
+The step (docs/dynamics_scheme.md, section 2): u^{n+1} minimises, over continuous P1 velocities
+v vanishing on the walls and equal to v_D on the prescribed nodes,
+
+    Phi(v) = sum_i M_i |v_i - u*_i|^2 / (2 dt)                 inertia (lumped mass M_i, kg)
+           + sum_T |T| h_T psi(|e_T(v)|)                       viscosity (``viscous``, ``viscosity``)
+           + sum_T 2 K_T |e_T(v)| + sum_i F_i |v_i|             plastic + lumped basal friction (W)
+           - l . v                                              l = [G, 0] + div^T P  (N)
+
+with e_T(v) = E d_T(v) the strain rate in norm coordinates (|e| = ||D||_s) and, for the wet
+cells (h > dry threshold; hw = h there, 0 elsewhere),
+
+    K_T = kbar(hw_T) |T|,  P_T = pbar(hw_T) |T|,  G_i = sum_T rho g sin(theta) hw_T |T| / nv,
+    F_i = sum_T tf(hw_T) |T| / nv,  M_i = rho sum_T h_T |T| / nv (all the mass: the transport's)
+
+(``onset.fem.cell_layer_integrals``: the P1 safety factor's integrals on the same mesh, so from
+rest v = 0 is the minimiser iff the P1 factor of the wet layer is >= 1: exact blocking). The
+nodes of the problem (``active``) are the nodes of wet cells and the prescribed ones, not on a
+wall. Every solver (``dynamics.solvers``) reads only this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from onset.mesh import Mesh, cell_measures, wall_nodes
+from onset.model import ShallowLaw, ViscosityLaw, Wall
+
+from .layer import cell_layer_integrals
+from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
+
+
+@dataclass(frozen=True)
+class P1Operators:
+    """The mesh's linear maps (fixed for a run); velocities are component-major (dim * n_nodes)."""
+
+    dim: int
+    n_nodes: int
+    n_cells: int
+    n_strain: int  # 1 (1D) or 3 (2D) norm coordinates
+    area: np.ndarray  # (m,) cell measures |T| (m2, or m in 1D)
+    strain: sp.csr_matrix  # (n_strain * m, dim * n): e = E d, row c * m + T
+    divergence: sp.csr_matrix  # (m, dim * n): div v per cell (1/s)
+    lumping: sp.csr_matrix  # (n, m): |T| / nv at the vertices of T
+    wall: np.ndarray  # (n,) bool: nodes on a wall (v = 0)
+    cell_size: float  # mean cell size l (m)
+    cell_nodes: np.ndarray  # (nv, m) = mesh.t
+
+    def strain_block(self, c: int) -> sp.csr_matrix:
+        """Row c of E d on every cell, (m, dim n)."""
+        return self.strain[c * self.n_cells : (c + 1) * self.n_cells]
+
+    @cached_property
+    def element_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dofs (m, nv dim), strain rows (m, ns, nv dim), Gram matrices (m, nv dim, nv dim)) of
+        every cell, read off ``strain`` (no second derivation of it)."""
+        nv, m = self.cell_nodes.shape
+        dofs = np.concatenate([self.cell_nodes.T + k * self.n_nodes for k in range(self.dim)], axis=1)
+        rows = np.arange(m)
+        local = np.stack(
+            [
+                np.stack([np.asarray(self.strain[c * m + rows, dofs[:, k]]).ravel() for k in range(dofs.shape[1])], -1)
+                for c in range(self.n_strain)
+            ],
+            axis=1,
+        )
+        return dofs, local, np.einsum("mci,mcj->mij", local, local)
+
+
+def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> P1Operators:
+    """The P1 operators of ``onset.fem.p1`` (strain blocks of the constitutive norm map,
+    divergence, lumping) on the nodes of the mesh, and its wall nodes."""
+    dim = mesh.p.shape[0]
+    grads = gradient_matrices(mesh)
+    strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+    area = cell_measures(mesh)
+    return P1Operators(
+        dim=dim,
+        n_nodes=mesh.p.shape[1],
+        n_cells=mesh.t.shape[1],
+        n_strain=strain.shape[0] // mesh.t.shape[1],
+        area=area,
+        strain=strain,
+        divergence=divergence_matrix(mesh, grads=grads),
+        lumping=lumping_matrix(mesh),
+        wall=wall_nodes(mesh, walls),
+        cell_size=float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0)),
+        cell_nodes=mesh.t,
+    )
+
+
+def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
+    """hw: h on the cells of the velocity problem (h > dry threshold), 0 elsewhere (m)."""
+    h = np.asarray(h, dtype=float)
+    return np.where(h > dry_threshold, h, 0.0)
+
+
+def active_nodes(ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | None = None) -> np.ndarray:
+    """(n,) bool: the nodes of wet cells and the prescribed nodes, not on a wall."""
+    on_wet = (ops.lumping @ np.asarray(wet, dtype=float)) > 0
+    if prescribed is not None:
+        on_wet = on_wet | np.asarray(prescribed, dtype=bool)
+    return on_wet & ~ops.wall
+
+
+@dataclass(frozen=True)
+class VelocityStep:
+    """One velocity step's data on the shared operators (module docstring). Full-size arrays:
+    (m,) per cell, (n,) per node, (n, dim) nodal vectors; zero off the wet cells / active nodes."""
+
+    ops: P1Operators
+    h: np.ndarray  # (m,) thickness the step is solved on (m)
+    h_wet: np.ndarray  # (m,) hw (m)
+    dt: float  # s
+    density: float  # rho (kg/m3)
+    gravity: float  # g (m/s2)
+    wet: np.ndarray  # (m,) bool
+    active: np.ndarray  # (n,) bool: the nodes whose velocity is solved for or prescribed
+    prescribed: np.ndarray  # (n,) bool: active nodes with v = v_D
+    mass: np.ndarray  # (n,) M_i (kg)
+    volume: np.ndarray  # (n,) lumping @ hw (m3): the wet volume at each node
+    gravity_load: np.ndarray  # (n,) G_i (N)
+    pressure: np.ndarray  # (m,) P_T (N m)
+    load: np.ndarray  # (dim n,) l (N)
+    plastic: np.ndarray  # (m,) 2 K_T (N m)
+    friction: np.ndarray  # (n,) F_i (N)
+    viscous: np.ndarray  # (m,) 4 etabar(hw_T) |T| (N m s) for a constant viscosity, else 0
+    viscosity: ViscosityLaw
+    u_star: np.ndarray = field(default=None)  # (n, dim) the inertia target (m/s), 0 off the active nodes
+    prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
+
+    @property
+    def velocity_scale(self) -> float:
+        """U = g dt (m/s): the speed gravity gives in one step, the unit of the solvers' errors."""
+        return self.gravity * self.dt
+
+    def with_target(self, u_star: np.ndarray) -> VelocityStep:
+        """The step with inertia target u* (taken as v_D on the prescribed nodes, 0 off the active ones)."""
+        us = np.where(self.active[:, None], np.asarray(u_star, dtype=float), 0.0)
+        if self.prescribed_velocity is not None:
+            us[self.prescribed] = self.prescribed_velocity[self.prescribed]
+        return replace(self, u_star=us)
+
+
+def velocity_step(
+    ops: P1Operators,
+    mesh: Mesh,
+    law: ShallowLaw,
+    viscosity: ViscosityLaw,
+    h: np.ndarray,
+    dt: float,
+    dry_threshold: float,
+    prescribed: np.ndarray | None = None,
+    prescribed_velocity: np.ndarray | None = None,
+) -> VelocityStep:
+    """The step on thickness h (m, per cell) over dt (s), from rest (u* = 0; ``with_target``).
+    prescribed (n,) bool: nodes with a given velocity v_D = prescribed_velocity (n, dim) (inflow;
+    walls take precedence)."""
+    h = np.asarray(h, dtype=float)
+    wet = h > dry_threshold
+    hw = wet_thickness(h, dry_threshold)
+    K, P, G, F = cell_layer_integrals(mesh, hw, law)
+    G, F = nodal_sum(mesh, G), nodal_sum(mesh, F)
+    presc = np.zeros(ops.n_nodes, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
+    active = active_nodes(ops, wet, presc)
+    visc = np.zeros(ops.n_cells)
+    if viscosity.kind == "constant":
+        visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area, 0.0)
+    return VelocityStep(
+        ops=ops,
+        h=h.copy(),
+        h_wet=hw,
+        dt=float(dt),
+        density=law.density,
+        gravity=law.gravity,
+        wet=wet,
+        active=active,
+        prescribed=presc & active,
+        mass=law.density * (ops.lumping @ np.maximum(h, 0.0)),
+        volume=ops.lumping @ hw,
+        gravity_load=G,
+        pressure=P,
+        load=load_vector(G, P, ops.divergence, ops.dim),
+        plastic=2.0 * K,
+        friction=F,
+        viscous=visc,
+        viscosity=viscosity,
+        u_star=np.zeros((ops.n_nodes, ops.dim)),
+        prescribed_velocity=None if prescribed_velocity is None else np.asarray(prescribed_velocity, dtype=float),
+    )
