@@ -1,6 +1,7 @@
-"""What the flow examples (dome_spreading.py, barriers.py, reservoir.py) share: a run with
-progress output that records every step (``dynamics.recorder``: envelopes, the smooth front,
-the force on the walls, the outflow), keeps snapshots, and the figures.
+"""What the flow examples (dome_spreading.py, barriers.py, reservoir.py) share: a run through the
+flow driver (``dynamics.driver``, the one ``onset simulate`` uses) that records every step
+(``dynamics.recorder``: envelopes, the smooth front, the force on the walls, the outflow), keeps
+the thickness at the output times, and the figures.
 
 Figures follow one convention (``onset.reports.flow_figures``): x1 downslope (m) to the right
 with an arrow "downslope", x2 across (m), thickness h on a log colour scale (m) with dry ground
@@ -18,8 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from dynamics.driver import plan_run
+from dynamics.driver import run_flow as run_flow_in_memory
+from dynamics.progress import progress_display
 from dynamics.recorder import FlowRecorder
-from dynamics.simulate import FlowSetup, SimulationResult, final_safety_factor, initial_state, setup_flow, simulate
+from dynamics.simulate import FlowSetup, SimulationResult, final_safety_factor
 from onset.model import Problem
 from onset.reports.flow_figures import plot_thickness_panels
 
@@ -53,52 +57,24 @@ class FlowRun:
 
 
 def run_flow(problem: Problem, label: str, h0: np.ndarray | None = None, progress: bool = True, mesh=None) -> FlowRun:
-    """simulate() from rest with a tqdm bar over simulated time (stderr), recording every step."""
-    from tqdm import tqdm
-
-    setup = setup_flow(problem, mesh)
-    state = initial_state(setup, h0)
-    lam0 = final_safety_factor(setup, state.h)
-    recorder = FlowRecorder(setup, state)
-    snaps = []
-    bar = tqdm(
-        total=setup.settings.t_end,
-        unit="s",
-        disable=not progress,
-        file=sys.stderr,
-        desc=label,
-        bar_format="{desc}: {l_bar}{bar}| t={n:.3g}/{total:.3g} s [{elapsed}{postfix}]",
-    )
-
-    def on_step(st, status):
-        recorder.on_step(st, status)
-        bar.update(st.t - bar.n)
-        bar.set_postfix(step=st.step, alg2=status.iterations, refresh=False)
-
-    def on_output(_setup, st):
-        snaps.append((float(st.t), st.h.copy()))
-
-    try:
-        result = simulate(problem, setup=setup, state=state, on_step=on_step, on_output=on_output)
-    finally:
-        bar.close()
-    if not snaps or snaps[0][0] > 0.0:
-        snaps.insert(0, (0.0, state.h.copy()))
-    rows = tuple(recorder.take_pending())
-    s = result.summary
-    report = recorder.report(list(rows), state, s["mass_initial"] + s["mass_inflow"])
+    """A run from rest through the flow driver (``dynamics.driver``, in memory), recording every
+    step; progress on stderr (a bar on a terminal, one line per output time otherwise)."""
+    plan = plan_run(problem, h0=h0, mesh=mesh)
+    lam0 = final_safety_factor(plan.setup, plan.state.h)
+    run = run_flow_in_memory(plan, progress_display(enabled=progress, file=sys.stderr, label=label))
+    rows, report = run.rows, run.report
     f0 = report["front"]["initial_front_m"]
     front = [f0 if f0 is not None else -math.inf] + [
         r["front_m"] if r["front_m"] is not None else -math.inf for r in rows
     ]
     return FlowRun(
         label=label,
-        result=result,
+        result=run.result,
         initial_factor=lam0,
         times=np.array([0.0] + [r["t"] for r in rows]),
         front=np.array(front),
-        snapshots=tuple(snaps),
-        recorder=recorder,
+        snapshots=run.snapshots,
+        recorder=run.recorder,
         rows=rows,
         report=report,
     )

@@ -11,6 +11,8 @@ writing snapshots, the run log, summary.json, tables and plots (dynamics.output)
 - summary.json says "status": "incomplete" from the start of the run (so a killed run is
   labelled), then "complete", "stopped" (step limit) or "failed" (the solver failed: exit 3; the
   snapshots up to the last output stay, and --restart continues from there).
+- The run itself is ``dynamics.driver`` (the same for the examples and the tests); on a terminal a
+  progress bar, otherwise one line per output time (``dynamics.progress``).
 """
 
 from __future__ import annotations
@@ -20,14 +22,9 @@ from pathlib import Path
 
 from .options import add_max_cells_option, add_out_option, output_path, with_max_cells
 
-INCOMPLETE = (
-    "the run has not finished (it is still running, or it was killed); "
-    "`onset simulate PROBLEM --out DIR --restart` continues from the last state_NNNN.npz"
-)
-
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("simulate", help="shallow flow in time (ALG2 + upwind FV) to t_end or arrest")
+    p = subparsers.add_parser("simulate", help="shallow flow in time (upwind FV, velocity step) to t_end or arrest")
     p.add_argument("problem", help="problem file (TOML) with a [dynamics] section")
     add_out_option(p, "out/<problem name>-flow")
     p.add_argument("--restart", action="store_true", help="continue from the last snapshot in --out")
@@ -51,11 +48,8 @@ def _positive_int(name: str, text: str) -> int:
 
 
 def prepare(args):
-    """Everything checked before a file is written: (problem, out, setup, fingerprint, restart record)."""
-    from dynamics.fingerprint import check_restart, run_fingerprint
-    from dynamics.guards import check_snapshots, check_steps
-    from dynamics.output import last_state_record
-    from dynamics.simulate import initial_state, setup_flow
+    """Everything checked before a file is written: the run's plan (``dynamics.driver.plan_run``)."""
+    from dynamics.driver import plan_run
     from onset.model import ProblemError, load_problem
 
     max_steps = _positive_int("--max-steps", args.max_steps)
@@ -66,23 +60,10 @@ def prepare(args):
     default = Path("out") / (Path(args.problem).stem + "-flow")
     # a restart reads its state first, so that a damaged state file is named as such
     out = output_path(args, default) if not args.restart else Path(args.out) if args.out else default
-    setup = setup_flow(problem)
-    fingerprint = run_fingerprint(problem, setup.mesh)
-    record = None
+    plan = plan_run(problem, out, args.restart, max_steps, max_snapshots)
     if args.restart:
-        record = last_state_record(out)
-        state = record[0]
-        if state.h.shape != (setup.ops.n_cells,) or state.u.shape != (setup.ops.n_nodes, setup.ops.dim):
-            raise ProblemError(
-                f"--restart: the state in {out} ({state.h.size} cells, {len(state.u)} nodes) "
-                f"does not fit the mesh of {args.problem} ({setup.ops.n_cells} cells, "
-                f"{setup.ops.n_nodes} nodes)"
-            )
-        check_restart(record[1].get("fingerprint"), fingerprint, str(out))
-        out = output_path(args, default)
-    check_snapshots(setup, max_snapshots)
-    check_steps(setup, record[0] if record else initial_state(setup), max_steps)
-    return problem, out, setup, fingerprint, record, max_steps
+        output_path(args, default)
+    return plan
 
 
 def run_files() -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -97,122 +78,25 @@ def run_files() -> tuple[tuple[str, ...], tuple[str, ...]]:
 def run(args) -> int:
     from onset.outdir import OutputFolder
 
-    problem, out, setup, fingerprint, record, max_steps = prepare(args)
+    plan = prepare(args)
     streaming, scratch = run_files()
     # refuses a folder holding anything but onset's own output; replaces that output unless restarting
-    folder = OutputFolder(out, "simulate", keep=record is not None, streaming=streaming, scratch=scratch)
+    folder = OutputFolder(plan.out, "simulate", keep=plan.restart, streaming=streaming, scratch=scratch)
     try:
-        return _run(args, problem, out, setup, fingerprint, record, max_steps)
+        return _run(args, plan)
     finally:
         folder.close()
 
 
-def _run(args, problem, out, setup, fingerprint, record, max_steps) -> int:
-    from tqdm import tqdm
-
-    from dynamics.output import SnapshotWriter, write_summary
-    from dynamics.recorder import FlowRecorder
-    from dynamics.simulate import initial_state, simulate
-    from onset.conic import SolverError
-
-    state = record[0] if record else None
-    recorder = FlowRecorder(setup, state or initial_state(setup))
-    if record:
-        recorder.restore(record[2], state)
-    writer = SnapshotWriter(out, keep_existing=record is not None, recorder=recorder, fingerprint=fingerprint)
-    write_summary(None, out, {"status": "incomplete", "reason": INCOMPLETE})
-    t_end = setup.settings.t_end
-    bar = tqdm(
-        total=t_end,
-        unit="s",
-        disable=args.no_progress,
-        bar_format="{l_bar}{bar}| t={n:.3g}/{total:.3g} s [{elapsed}<{remaining}{postfix}]",
-    )
-    bar.update(state.t if state is not None else 0.0)
-
-    def on_step(st, status):
-        recorder.on_step(st, status)
-        bar.update(st.t - bar.n)
-        bar.set_postfix(step=st.step, alg2=status.iterations, refresh=False)
-
-    try:
-        result = simulate(problem, setup=setup, state=state, on_step=on_step, on_output=writer, max_steps=max_steps)
-    except (SolverError, KeyboardInterrupt) as exc:
-        _write_partial(out, recorder, exc)
-        raise
-    finally:
-        bar.close()
-    summary = finish(result, out, recorder, max_steps)
-    print_summary(summary, out)
-    return 0
-
-
-def _write_partial(out: Path, recorder, exc: BaseException) -> None:
-    """summary.json of a run that failed or was interrupted: what happened and where to restart."""
-    from dynamics.output import state_files, step_rows, write_summary, write_tables
-
-    files = state_files(out)
-    failed = not isinstance(exc, KeyboardInterrupt)
-    write_summary(
-        None,
-        out,
-        {
-            "status": "failed" if failed else "interrupted",
-            "reason": str(exc) if failed else "interrupted (Ctrl-C)",
-            "stop_reason": "failed" if failed else "interrupted",
-            "last_step_t_s": float(recorder.prev.t),
-            "restart_from": files[-1].name if files else None,
-            "restart_hint": "fix the setting and run again with --restart (only "
-            "dynamics.t_end, dynamics.stop_at_arrest and dynamics.alg2.max_iterations may change)",
-        },
-    )
-    write_tables(out, step_rows(out), len(recorder.setup.problem.walls))
-
-
-def finish(result, out: Path, recorder, max_steps: int) -> dict:
-    """The summary, tables, envelopes and figures of a finished run; returns the summary."""
-    from dynamics.output import step_rows, write_envelopes_vtu, write_map_rasters, write_summary, write_tables
-    from dynamics.simulate import initial_state
+def _run(args, plan) -> int:
+    from dynamics.driver import run_flow
+    from dynamics.progress import progress_display
     from onset.reports.flow_figures import plot_run
 
-    setup = result.setup
-    rows = step_rows(out) + recorder.pending
-    s = result.summary
-    report = recorder.report(rows, initial_state(setup), s["mass_initial"] + s["mass_inflow"])
-    reason = stop_reason(result, max_steps)
-    extra = {
-        "status": "stopped" if reason == "step limit" else "complete",
-        "reason": None,
-        "stop_reason": reason,
-        "reaches_boundary": s.get("reaches_boundary", report["front"]["reaches_boundary"]),
-        "runout": report["front"]["runout_m"],
-        "runout_furthest_wet_vertex": s.get("runout"),
-        **report,
-    }
-    write_tables(out, rows, len(setup.problem.walls))
-    write_envelopes_vtu(out / "envelopes.vtu", setup, recorder.envelopes)
-    write_map_rasters(out, setup, result.state, recorder.envelopes)
-    summary = {**s, **extra}
-    write_summary(None, out, summary)
-    plot_run(result, out, recorder=recorder, rows=rows, report=report)
-    return summary
-
-
-def stop_reason(result, max_steps: int) -> str:
-    """The scheme's summary["stop_reason"] if it gives one, else from the state: arrested,
-    drained (no wet cell), t_end reached, step limit (this command's --max-steps)."""
-    import numpy as np
-
-    s, st, settings = result.summary, result.state, result.setup.settings
-    if s.get("stop_reason"):
-        return s["stop_reason"]
-    if st.t >= settings.t_end * (1 - 1e-12):
-        return "t_end reached"
-    if not np.any(st.h > settings.dry_threshold):
-        return "drained"
-    if settings.stop_at_arrest and st.arrest_time is not None:
-        return "arrested"
-    return "step limit"
+    run = run_flow(plan, progress_display(enabled=not args.no_progress))
+    plot_run(run.result, plan.out, recorder=run.recorder, rows=list(run.rows), report=run.report)
+    print_summary(run.summary, plan.out)
+    return 0
 
 
 def print_summary(s: dict, out: Path) -> None:
@@ -221,7 +105,7 @@ def print_summary(s: dict, out: Path) -> None:
     at, why = s["arrest_time"], s["stop_reason"]
     print(f"stop reason   : {why}" + (f" at t = {at:.4g} s" if why == "arrested" else f" (t = {s['t_final']:.4g} s)"))
     print(
-        f"steps         : {s['steps']} (ALG2 iterations {s['alg2_iterations_total']}, "
+        f"steps         : {s['steps']} (velocity solver iterations {s['alg2_iterations_total']}, "
         f"{s['alg2_iterations_per_step']:.1f} per step)"
     )
     fs = s["final_safety_factor"]
