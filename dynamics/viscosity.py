@@ -1,7 +1,7 @@
 """Pointwise (per triangle) steps of ALG2 for the strain variable q: the plastic shrink,
 with the viscosity either in the linear v-step (constant eta) or here (power law).
 
-Strain rates are written in "norm coordinates" e = E d (E = onset.constitutive.shallow_norm_map(),
+Strain rates are written in "norm coordinates" e = E d (E = onset.model.constitutive.shallow_norm_map(),
 |e| = ||D||_s, 1 component in 1D, 3 in 2D), so that per unit area of a cell of thickness h
 
     plastic dissipation      2 kbar(h) |e|                       (W/m2)

@@ -1,7 +1,8 @@
 """Bad input of every kind: exit code 2, one line on stderr naming the key, option or file, and
 nothing written or changed (an earlier output in --out stays byte for byte).
 
-The table covers the faults of issue 11 and the malformed files of tests/test_problem_files.py;
+The table covers the faults a user makes in a problem file, on the command line and in the output
+folder, and the malformed files of tests/test_problem_files.py;
 hypothesis then generates malformed problem files on top (test_generated_*).
 """
 
@@ -229,8 +230,37 @@ def test_bad_input_one_line_exit_2_nothing_changed(tmp_path, capsys, name, text,
     assert tree(tmp_path) == before
 
 
-def test_the_table_is_large():
-    assert len(CASES) >= 60
+# the sections and commands the cases above leave out, so that the table covers all of them
+COVERAGE_CASES = [
+    ("inflow without a rate", SHEET + DYNAMICS + "[[inflow]]\nsegment = [[0.0, 0.0], [0.0, 0.0]]\n", {}, SIM, "inflow"),
+    (
+        "unknown velocity solver",
+        SHEET + DYNAMICS + '[dynamics.velocity]\nsolver = "magic"\n',
+        {},
+        SIM,
+        "dynamics.velocity.solver",
+    ),
+    ("site unknown key", SHEET + "\n[site]\ncolour = 1\n", {}, REPORT, "site"),
+    ("sweep file missing", None, {}, ["sweep", "{dir}/nope.toml", "--out", "{out}"], "nope.toml"),
+]
+
+
+@pytest.mark.parametrize("name, text, files, argv, key", COVERAGE_CASES, ids=[c[0] for c in COVERAGE_CASES])
+def test_bad_input_in_the_other_sections(tmp_path, capsys, name, text, files, argv, key):
+    test_bad_input_one_line_exit_2_nothing_changed(tmp_path, capsys, name, text, files, argv, key)
+
+
+def test_the_table_covers_every_section_and_every_command():
+    """Every section of the problem file is named by the message of some case, and every
+    subcommand is run by some case (the cases of a section or command cannot silently go)."""
+    from onset.cli import SUBCOMMANDS
+    from onset.model.toml import _SECTIONS
+
+    cases = CASES + COVERAGE_CASES
+    named = {c[4].split(".")[0].split("[")[0] for c in cases}
+    assert _SECTIONS <= named, _SECTIONS - named
+    commands = {c[3][0] for c in cases if c[3]}
+    assert {m.rsplit(".", 1)[-1] for m in SUBCOMMANDS} <= commands
 
 
 def test_heaviside_with_its_second_argument_is_accepted(tmp_path):

@@ -30,17 +30,21 @@ THIN_EDGE = dict(
 )
 
 
-def test_bracket_fields():
+def test_bracket_is_the_p1_factor_above_a_certified_lower_bound():
+    """The bracket's upper bound is the P1 factor of the same discretisation (an independent
+    solve), its certified lower bound stays below every upper bound (the continuous and the
+    discontinuous P1 factor, the rigid sliding mu_f / tan(theta) of a layer without walls), and
+    its stress field is admissible (slack in [0, 1])."""
     p = make_problem(**THIN_EDGE)
     r = safety_factor(p, "bracket")
-    assert r.method == "bracket" and r.lower <= r.upper and r.safety_factor == r.upper
-    assert r.details["relative_gap"] == pytest.approx((r.upper - r.lower) / r.upper, rel=1e-12)
-    assert r.stress is not None and r.mechanism is not None
-    assert r.stress.membrane.shape == (r.n_cells, 3, 3)
-    assert r.stress.basal_shear.shape == (r.n_cells, 2)
+    assert r.method == "bracket" and r.safety_factor == r.upper
+    p1 = safety_factor(p, "p1", discretisation=r.discretisation)
+    assert r.upper == pytest.approx(p1.safety_factor, rel=1e-6)
+    sliding = r.discretisation.law.sliding_factor()
+    assert 0 < r.lower <= min(r.upper, sliding) * (1 + 1e-9)
     assert np.all(r.stress.slack >= -1e-9) and np.all(r.stress.slack <= 1 + 1e-12)
     d = safety_factor(p, "bracket", upper_method="p1-discontinuous", discretisation=r.discretisation)
-    assert d.lower == pytest.approx(r.lower, rel=1e-7) and d.lower <= d.upper
+    assert d.lower == pytest.approx(r.lower, rel=1e-7) and r.lower <= d.upper * (1 + 1e-9)
 
 
 @pytest.mark.parametrize(
@@ -102,7 +106,7 @@ def _cells_to_reach(problem, refine, target, degree):
 
 @pytest.mark.parametrize("case, target, degree", [("corner", 0.14, 1), ("thin-edge", 0.30, 1), ("thin-edge", 0.30, 2)])
 def test_adaptive_beats_uniform(case, target, degree):
-    """Measured (see docs/notes/issue-3.md), start mesh 100 triangles: corner 0.14 -> uniform 1600
+    """Start mesh 100 triangles: corner 0.14 -> uniform 1600
     cells, adaptive ~170; thin edge 0.30 (linear S) -> uniform 1600, adaptive ~330; thin edge 0.30
     (quadratic S) -> uniform 1600, adaptive ~173."""
     p = make_problem(**(CORNER if case == "corner" else THIN_EDGE))

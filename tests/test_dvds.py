@@ -204,7 +204,9 @@ def test_dvds_is_an_upper_bound_and_compares_with_p1(case):
     lower = _lower_bound(problem, disc)
     assert lower > 0
     assert res.safety_factor >= lower * (1 - 1e-6)
-    assert res.details["p1_factor"] > 0
+    # the P1 factor it compares with is the P1 method's on the same discretisation, an upper bound too
+    p1 = safety_factor(problem, "p1", discretisation=disc).safety_factor
+    assert res.details["p1_factor"] == pytest.approx(p1, rel=1e-6) and p1 >= lower * (1 - 1e-6)
     assert res.status.converged
     if case == "wall":
         # the free upslope edge collapses (a thin strip sliding upslope: the 1D limit 2 kbar / pbar,

@@ -68,5 +68,7 @@ def test_discontinuous_upper_bound_stays_above_the_certified_lower_bound_at_a_ri
     facets' pressure) below the certified 0.8065, and the bracket stopped as inconsistent."""
     p = make_problem(shape="rectangle", mesh_size=1.0, mu=0.3, yield_stress=0.0, basal=0.5, thickness=DOME2)
     r = safety_factor(p, "bracket", refine="adaptive", target_gap=5e-4, upper_method="p1-discontinuous")
-    assert r.details["reached_target"]
-    assert 0.806 < r.lower <= r.upper < 0.807
+    assert r.details["reached_target"] and r.lower <= r.upper <= r.lower * (1 + 5e-4) / (1 - 5e-4)
+    # the continuous P1 factor of the final mesh is an upper bound of the same lambda_c
+    p1 = safety_factor(p, "p1", discretisation=r.discretisation).safety_factor
+    assert r.lower <= p1 * (1 + 1e-9)

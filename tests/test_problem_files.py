@@ -151,6 +151,23 @@ def test_friction_angle_conventions(tmp_path):
         assert load_problem(path).material.friction_coefficient == pytest.approx(mu, rel=1e-14)
 
 
-def test_examples_parse():
-    for f in sorted(Path(__file__).parents[1].glob("examples/*.toml")):
-        load_problem(f)
+def test_examples_parse_and_the_documented_ones_exist():
+    """Every example problem file parses (a flow example with its velocity solver built, as
+    ``onset simulate`` does before writing anything), and every examples/*.toml the user's guide
+    or the README names is there."""
+    import re
+
+    from dynamics.solvers import velocity_solver
+
+    root = Path(__file__).parents[1]
+    files = sorted(root.glob("examples/*.toml"))
+    assert files
+    for f in files:
+        p = load_problem(f)
+        if p.dynamics is not None:
+            assert velocity_solver(p.dynamics.velocity).tolerance == p.dynamics.velocity.tolerance
+    texts = [d.read_text() for d in [root / "README.md", *sorted((root / "docs").glob("*.md"))]]
+    named = {m for t in texts for m in re.findall(r"examples/([A-Za-z0-9_]+\.toml)", t)}
+    assert named, "the guide names no example file"
+    missing = sorted(n for n in named if not (root / "examples" / n).exists())
+    assert not missing, missing

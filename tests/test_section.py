@@ -1,4 +1,4 @@
-"""The full in-plane (vertical section) model: bounds, incompressibility, asymptotics (issue 6)."""
+"""The full in-plane (vertical section) model: bounds, incompressibility, asymptotics."""
 
 from __future__ import annotations
 
@@ -386,7 +386,7 @@ def capped_sheet(aspect, bingham=0.235, angle=20.0, basal=0.5):
 
 
 def test_capped_shallow_factor_is_the_thin_limit_of_the_section():
-    """Issue 10, item 5, from below. Uniform sheet, 30 deg, mu_f = 0.6, kappa0 = 0.3 rho g H
+    """The capped shallow factor from below. Uniform sheet, 30 deg, mu_f = 0.6, kappa0 = 0.3 rho g H
     (tf = 0.52 rho g H > kappa0): the paper's shallow factor is sliding mu_f / tan(theta) = 1.039,
     the capped one sliding on a shear band above the bed, kappa0 / (rho g H sin(theta)) = 0.6. The
     section's upper bound is that sliding (to the solver's tolerance) and its certified lower bound
@@ -409,7 +409,7 @@ def test_capped_shallow_factor_is_the_thin_limit_of_the_section():
 
 
 def test_capped_shallow_factor_is_the_thin_limit_of_the_section_from_above():
-    """Issue 10, item 5, from above. Uniform sheet, 20 deg, mu_f = 0.5, kappa0 = 0.235 rho g H: the
+    """The capped shallow factor from above. Uniform sheet, 20 deg, mu_f = 0.5, kappa0 = 0.235 rho g H: the
     paper's shallow factor is the edge collapse 1.0003, the capped one 0.687. Here the end zones
     lower the section factor below the capped one by O(h/l): the upper bound's distance to it falls
     at the rate 1 (measured 0.87, 0.97 with 4 layers), while the paper's factor stays 45 % above the

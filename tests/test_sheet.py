@@ -210,7 +210,7 @@ def test_rim_slope_is_read_from_the_thickness(expr, rim, direction, expected):
 
 
 def test_cohesionless_dome_is_not_twice_mu():
-    """Issue 10, item 1: a Drucker-Prager dome with kappa0 = 0 thins linearly to dry rims, and its
+    """A Drucker-Prager dome with kappa0 = 0 thins linearly to dry rims, and its
     factor is the rim collapse (2 mu s + mu_f) / (s + tan(theta)), s = 4 / l, not 2 mu."""
     lw = law(20.0, 0.0, 0.4, 0.5)
     res = interval_factor(lw, lambda x: 1.0 - (2 * x / 10.0 - 1.0) ** 2, 10.0)
@@ -414,7 +414,8 @@ def test_every_result_warns_where_the_friction_exceeds_the_basal_strength(tmp_pa
     from conftest import shipped_example
 
     from onset import load_problem
-    from onset.methods.basal_cap import paper_and_capped, with_strength_cap
+    from onset.methods.basal_cap import with_strength_cap
+    from onset.methods.registry import paper_and_capped
 
     problem = load_problem(shipped_example(tmp_path, "uniform_sheet"))
     band = 2000.0 / (1000.0 * 9.81 * math.sin(math.radians(20.0)))  # kappa0 / (rho g h sin(theta))

@@ -1,7 +1,7 @@
 """Certified brackets lower <= lambda_c <= upper, and their adaptive refinement.
 
-``bracket_factor`` solves the static (lower-bound) problem of ``onset.static``
-and a kinematic (upper-bound) problem of ``onset.kinematic`` on the same
+``bracket_factor`` solves the static (lower-bound) problem of ``onset.bounds.static``
+and a kinematic (upper-bound) problem of ``onset.bounds.kinematic`` on the same
 discretisation. With ``refine="adaptive"`` it then refines the cells that carry
 the largest share of the gap and repeats until the relative gap
 (upper - lower) / upper is below ``target_gap`` or the next mesh would exceed

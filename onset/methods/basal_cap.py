@@ -8,10 +8,10 @@ the real layer shears above the base and the shallow factor over-estimates the r
 
 ``basal_cap_note`` adds a warning (and ``details["basal_cap"]``) to a result wherever the cap is
 active or would be, with the paper's and the capped factor side by side for an interval domain
-(the exact sheet formula, milliseconds); ``paper_and_capped`` computes any method both ways, for a
-report that shows both. ``check_cap_supported`` refuses the methods whose bound does not yet
-certify the capped threshold (the static lower bound certifies |tau_b| <= mu_f rho g cos(theta) h:
-with a smaller threshold its number would not be a lower bound).
+(the exact sheet formula, milliseconds); ``onset.methods.registry.paper_and_capped`` computes any
+method both ways, for a report that shows both. Every method certifies the capped threshold too
+(the static bound's friction rows read ``law.basal_friction_threshold`` and stay rigorous for its
+concave, capped form).
 """
 
 from __future__ import annotations
@@ -25,32 +25,14 @@ import numpy as np
 from onset.bounds.sheet import interval_factor
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import build_mesh
-from onset.model import Problem, ProblemError, ShallowLaw, thickness_from_spec
+from onset.model import Problem, ShallowLaw, thickness_from_spec
 
 from .result import SafetyFactor
-
-# methods whose certification does not follow a capped basal threshold (none: the static bound's
-# friction rows read law.basal_friction_threshold and stay rigorous for its concave, capped form)
-CAP_UNSUPPORTED: tuple[str, ...] = ()
 
 
 def with_strength_cap(problem: Problem, cap: bool = True) -> Problem:
     """The same problem with [base] strength_cap set to ``cap``."""
     return dataclasses.replace(problem, base=dataclasses.replace(problem.base, strength_cap=bool(cap)))
-
-
-def check_cap_supported(problem: Problem, method: str, thickness=None) -> None:
-    """ProblemError for a method that cannot certify the capped threshold (CAP_UNSUPPORTED) on a
-    layer where the cap is active (h > h* somewhere; elsewhere the capped threshold is the paper's)."""
-    if not (problem.base.strength_cap and method in CAP_UNSUPPORTED):
-        return
-    hstar = ShallowLaw.from_problem(problem).strength_cap_thickness()
-    if math.isfinite(hstar) and layer_max_thickness(problem, None, thickness) > hstar:
-        raise ProblemError(
-            f"base.strength_cap: method {method!r} does not support the capped basal threshold yet "
-            "(its lower bound certifies the uncapped Coulomb threshold); use 'p1', 'p1-discontinuous', "
-            "'sheet' or 'dvds', or strength_cap = false"
-        )
 
 
 def layer_max_thickness(problem: Problem, result: SafetyFactor | None = None, thickness=None) -> float:
@@ -134,15 +116,4 @@ def basal_cap_note(problem: Problem, result: SafetyFactor, thickness=None) -> Sa
         result,
         warnings=result.warnings + (cap_warning(law, hstar, hmax, factors),),
         details={**result.details, "basal_cap": info},
-    )
-
-
-def paper_and_capped(problem: Problem, method: str = "p1", **options) -> tuple[SafetyFactor, SafetyFactor]:
-    """The factor of ``method`` with the paper's basal threshold and with the strength cap (two
-    solves), for a report that shows both."""
-    from .registry import safety_factor
-
-    return (
-        safety_factor(with_strength_cap(problem, False), method, **options),
-        safety_factor(with_strength_cap(problem, True), method, **options),
     )

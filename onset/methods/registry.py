@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from onset.model import Problem
 
-from .basal_cap import basal_cap_note, check_cap_supported
+from .basal_cap import basal_cap_note, with_strength_cap
 from .result import SafetyFactor
 
 # the modules that register methods, in the order the methods are listed
@@ -95,6 +95,14 @@ def safety_factor(
     (``onset.methods.basal_cap``)."""
     m = get_method(method)
     opts = make_options(m, options)
-    check_cap_supported(problem, method, thickness)
     result = m.compute(problem, opts, mesh=mesh, thickness=thickness, discretisation=discretisation)
     return basal_cap_note(problem, result, thickness=thickness)
+
+
+def paper_and_capped(problem: Problem, method: str = "p1", **options) -> tuple[SafetyFactor, SafetyFactor]:
+    """The factor of ``method`` with the paper's basal threshold and with the strength cap
+    (``onset.methods.basal_cap``; two solves), for a report that shows both."""
+    return (
+        safety_factor(with_strength_cap(problem, False), method, **options),
+        safety_factor(with_strength_cap(problem, True), method, **options),
+    )

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 from .errors import ProblemError
 
-if TYPE_CHECKING:
-    from .problem import Domain
 
-
-def domain_polygon(dom: Domain):
-    """The shapely polygon of a 2D generated domain (a disc as a polygon of edge ~ mesh_size)."""
+def domain_polygon(dom):
+    """The shapely polygon of a 2D generated domain (an ``onset.model.problem.Domain``; a disc as a
+    polygon of edge ~ mesh_size)."""
     from shapely.geometry import Polygon
 
     if dom.shape == "rectangle":
@@ -28,7 +25,7 @@ def domain_polygon(dom: Domain):
     raise ProblemError(f"domain.shape: {dom.shape!r} has no polygon")
 
 
-def domain_scale(dom: Domain) -> float:
+def domain_scale(dom) -> float:
     vals = [v for v in (dom.length, dom.width, dom.radius) if v]
     for p in dom.vertices:
         vals.extend(abs(c) for c in p)

@@ -29,7 +29,10 @@ from .geometry import domain_polygon
 from .problem import Domain, Inflow, Thickness, Wall
 from .site import PlaneFit, SiteFrame, fit_plane
 from .survey import check_crs, read_grid, same_crs
-from .toml import _no_unknown, _num, _point, _str
+from .toml_values import no_unknown as _no_unknown
+from .toml_values import num as _num
+from .toml_values import point as _point
+from .toml_values import string as _str
 from .validate import check_positive, check_range
 
 SITE_KEYS = {"azimuth", "origin", "crs", "elevation"}

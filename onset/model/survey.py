@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ProblemError
+from .geometry import domain_polygon
 
 OUTSIDE_RULES = ("error", "zero")
 
@@ -260,8 +261,6 @@ def domain_samples(domain, max_points: int = 40000) -> np.ndarray:
         x = domain.origin[0] + np.linspace(0.0, domain.length, min(n, max_points))
         return np.stack([x, np.zeros_like(x)], axis=1)
     import shapely
-
-    from .geometry import domain_polygon
 
     poly = domain_polygon(domain)
     x0, y0, x1, y1 = poly.bounds

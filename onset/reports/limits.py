@@ -90,7 +90,7 @@ def closed_form_limits(problem, disc=None, held_by_walls: bool | None = None) ->
     else:
         raise ValueError("closed_form_limits: a plan-view domain needs its discretisation")
     yield_lower = SQRT3 * float(law.shallow_yield_limit(h_max) / law.depth_integrated_pressure(h_max))
-    coulomb = math.inf if law.angle_radians == 0 else law.basal_friction / math.tan(law.angle_radians)
+    coulomb = law.with_strength_cap(False).sliding_factor()  # mu_f / tan(theta), never capped
     capped = bool(getattr(law, "basal_strength_cap", False))
     return ClosedFormLimits(
         sliding=_whole_layer_sliding(law, problem, disc) if capped else coulomb,
