@@ -142,6 +142,8 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
     P1 operators, the velocity solver, the finite-volume geometry and the dual cells of the transport."""
     settings = problem.dynamics or DynamicsSettings()
     solver = velocity_solver(settings.velocity)
+    if hasattr(solver, "check_problem"):
+        solver.check_problem(problem)
     disc = discretise(problem, mesh)
     mesh = disc.mesh
     ops = mesh_operators(mesh, problem.walls)

@@ -6,9 +6,10 @@ from __future__ import annotations
 from onset.model import ProblemError, VelocitySettings
 
 from .alg2 import Alg2Solver
+from .interior_point import InteriorPointSolver
 from .velocity import VelocitySolver
 
-SOLVERS = {"alg2": Alg2Solver}
+SOLVERS = {"alg2": Alg2Solver, "interior-point": InteriorPointSolver}
 
 
 def velocity_solver(settings: VelocitySettings) -> VelocitySolver:

@@ -55,3 +55,28 @@ def shipped_example(tmp_path, name, edits=None):
 def tree(root) -> dict:
     """Every file under ``root``: relative name -> bytes (what a test compares byte for byte)."""
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+# the velocity solvers the dynamics tests run with: ALG2 (the reference) and the interior point;
+# the interior point's slower cases are marked slow (``pytest -m slow`` runs them)
+def velocity_solvers(slow_interior_point: bool = False) -> list:
+    import pytest
+
+    marks = [pytest.mark.slow] if slow_interior_point else []
+    return ["alg2", pytest.param("interior-point", marks=marks)]
+
+
+# the interior point certifies its error by the duality gap, an energy bound whose square root
+# reaches about 1e-5 g dt in double precision on steps of a few hundred nodes (dynamics/interior_point.py)
+INTERIOR_POINT_TOLERANCE = 1e-5
+
+
+def with_solver(problem, solver: str, floor: bool = True):
+    """The problem with its [dynamics.velocity] solver set (options dropped); for the interior
+    point the tolerance is at least INTERIOR_POINT_TOLERANCE unless ``floor`` is False."""
+    import dataclasses as dc
+
+    v = dc.replace(problem.dynamics.velocity, solver=solver, options=())
+    if solver == "interior-point" and floor:
+        v = dc.replace(v, tolerance=max(v.tolerance, INTERIOR_POINT_TOLERANCE))
+    return dc.replace(problem, dynamics=dc.replace(problem.dynamics, velocity=v))

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import velocity_solvers, with_solver
 
 from dynamics.exact import dam_break, dam_break_errors, dam_break_problem, level_position
 from dynamics.simulate import simulate
@@ -18,11 +19,11 @@ from dynamics.simulate import simulate
 CASES = {"ritter": (0.0, 0.0), "mangeney": (30.0, 0.3)}
 
 
-def _errors(case, mesh_sizes, order, t_end=1.0):
+def _errors(case, mesh_sizes, order, t_end=1.0, solver="alg2"):
     angle, friction = CASES[case]
     out = []
     for dx in mesh_sizes:
-        res = simulate(dam_break_problem(dx, angle, friction, t_end, order), final_factor=False)
+        res = simulate(with_solver(dam_break_problem(dx, angle, friction, t_end, order), solver), final_factor=False)
         s = res.summary
         assert abs(s["mass_balance_error"]) <= 1e-12 * s["mass_initial"] and s["min_thickness"] >= 0.0
         out.append(dam_break_errors(res))
@@ -59,12 +60,13 @@ def test_exact_solution_is_the_fan_in_the_accelerated_frame():
     assert np.all(u0[behind] == pytest.approx(m * t))
 
 
+@pytest.mark.parametrize("solver", velocity_solvers(slow_interior_point=True))
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_first_order_converges(case):
+def test_first_order_converges(case, solver):
     """Measured (docs/dynamics_scheme.md): rates h 0.57-0.67, u 0.61-0.82, rear 0.64-0.86; the
     front at the 1e-3 level stays within a metre (first-order smearing of the thin tip; the
     standard HLL scheme on the same meshes does the same)."""
-    e = _errors(case, (0.2, 0.1, 0.05), 1)
+    e = _errors(case, (0.2, 0.1, 0.05), 1, solver=solver)
     assert min(_rate(e, "h_l1")) > 0.5
     assert min(_rate(e, "u_l1")) > 0.55
     assert min(_rate(e, "rear")) > 0.55
@@ -72,11 +74,12 @@ def test_first_order_converges(case):
     assert all(abs(x["front"]) < 1.0 for x in e)
 
 
+@pytest.mark.parametrize("solver", velocity_solvers(slow_interior_point=True))
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_second_order_converges_fronts_included(case):
+def test_second_order_converges_fronts_included(case, solver):
     """Order 2 (limited reconstruction + Heun): rate >= 0.9 for h, the front converging (rate
     measured 0.5-0.85 on these meshes, about 1 further down), errors 2 to 3 times below first order."""
-    e = _errors(case, (0.2, 0.1), 2)
+    e = _errors(case, (0.2, 0.1), 2, solver=solver)
     assert _rate(e, "h_l1")[0] > 0.9
     assert _rate(e, "u_l1")[0] > 1.0
     assert _rate(e, "front")[0] > 0.4 and _rate(e, "rear")[0] > 0.6

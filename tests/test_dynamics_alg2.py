@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_problem
+from conftest import make_problem, velocity_solvers, with_solver
 
 from dynamics.alg2 import Alg2NotConverged, Alg2Solver
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
@@ -71,8 +71,9 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("solver", velocity_solvers())
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_exact_blocking_both_sides_of_one(case):
+def test_exact_blocking_both_sides_of_one(case, solver):
     base = make_problem(**CASES[case])
     setup = setup_flow(_with_dynamics(base))
     h = initial_state(setup).h
@@ -84,6 +85,7 @@ def test_exact_blocking_both_sides_of_one(case):
         pb = _with_dynamics(
             _scaled(base, target / lam0.safety_factor), t_end=1.0, dt_max=0.01, stop_at_arrest=False, dry_threshold=1e-4
         )
+        pb = with_solver(pb, solver, floor=False)
         sf = safety_factor(pb, "p1", mesh=setup.mesh, thickness=th)
         assert sf.safety_factor == pytest.approx(target, rel=1e-5)
         steps = []
@@ -102,7 +104,8 @@ def test_exact_blocking_both_sides_of_one(case):
             # ... so the run declares it arrested, h does not move and the factorisation is reused
             assert run.state.arrest_time is not None
             np.testing.assert_array_equal(run.state.h, h)
-            assert run.state.factorisations < 15 and any(s.factorisations == 0 for _, s in steps)
+            if solver == "alg2":
+                assert run.state.factorisations < 15 and any(s.factorisations == 0 for _, s in steps)
         else:
             u, status = steps[0]
             assert np.abs(u).max() > 1e3 * TOL * status.velocity_scale  # it flows
@@ -113,7 +116,8 @@ def test_exact_blocking_both_sides_of_one(case):
             # stopping test promises (measured 2.4 and 1.5 times on the domes: the first step from rest
             # just below onset is where ALG2 converges sublinearly; docs/dynamics_scheme.md, section 6)
             st = run.state
-            error = _velocity_error(run.setup, h, st.last_dt, np.zeros_like(u), u, TOL / 100, st.warm)
+            warm = st.warm if solver == "alg2" else None
+            error = _velocity_error(run.setup, h, st.last_dt, np.zeros_like(u), u, TOL / 100, warm)
             assert error <= 3 * TOL * status.velocity_scale
 
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_problem
+from conftest import make_problem, velocity_solvers, with_solver
 
 from dynamics.output import SnapshotWriter, last_state, write_summary
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
@@ -32,13 +32,15 @@ def _centroid(setup, h):
     return float(np.sum(h * setup.ops.area * xc) / np.sum(h * setup.ops.area))
 
 
-def test_rigid_sliding_acceleration():
+@pytest.mark.parametrize("solver", velocity_solvers())
+def test_rigid_sliding_acceleration(solver):
     """A stiff sheet (edge collapse excluded) with mu_f < tan(theta): u = g (sin - mu_f cos) t."""
     pb = _dyn(
         make_problem(length=20.0, mesh_size=0.1, basal=0.2, yield_stress=1e5, thickness=SHEET),
         t_end=1.0,
         output_interval=0.25,
     )
+    pb = with_solver(pb, solver)
     res = simulate(pb, final_factor=False)
     th = math.radians(20.0)
     a = 9.81 * (math.sin(th) - 0.2 * math.cos(th))
@@ -48,7 +50,8 @@ def test_rigid_sliding_acceleration():
     assert res.summary["arrest_time"] is None
 
 
-def test_stopping_time_and_distance():
+@pytest.mark.parametrize("solver", velocity_solvers())
+def test_stopping_time_and_distance(solver):
     """Started at U0 with mu_f > tan(theta): stops at U0/a, after U0^2/(2a), a = g (mu_f cos - sin)."""
     U0 = 3.0
     pb = _dyn(
@@ -57,6 +60,7 @@ def test_stopping_time_and_distance():
         output_interval=0.5,
         initial_velocity=(U0, 0.0),
     )
+    pb = with_solver(pb, solver)
     setup = setup_flow(pb)
     dts = []
     res = simulate(pb, setup=setup, final_factor=False, on_step=lambda st, s: dts.append(st.last_dt))
@@ -136,7 +140,8 @@ def test_inflow_segment_off_the_mesh_is_rejected():
         setup_flow(pb)
 
 
-def test_bingham_release_arrests_with_factor_at_least_one():
+@pytest.mark.parametrize("solver", velocity_solvers(slow_interior_point=True))
+def test_bingham_release_arrests_with_factor_at_least_one(solver):
     pb = _dyn(
         make_problem(
             length=12.0,
@@ -149,7 +154,7 @@ def test_bingham_release_arrests_with_factor_at_least_one():
         tolerance=1e-6,
         dry_threshold=1e-3,
     )
-    res = simulate(pb)
+    res = simulate(with_solver(pb, solver))
     s = res.summary
     assert s["history"][1]["max_speed"] > 0.05  # it was released (factor < 1 at the start)
     assert s["arrest_time"] is not None and s["arrest_time"] < 20.0

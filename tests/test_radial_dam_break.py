@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import velocity_solvers, with_solver
 
 from dynamics.simulate import simulate
 from onset.model import parse_problem
@@ -137,20 +138,21 @@ def test_radial_reference_is_converged_and_conserves_mass(reference):
 RATES = {1: (0.4, 0.6), 2: (0.7, 0.9)}  # (h, u) lower bounds of the observed rates
 
 
-def _errors(order, mesh_sizes, reference):
+def _errors(order, mesh_sizes, reference, solver="alg2"):
     errors = []
     for ms in mesh_sizes:
-        res = simulate(_problem(ms, order), final_factor=False)
+        res = simulate(with_solver(_problem(ms, order), solver), final_factor=False)
         assert abs(res.summary["mass_balance_error"]) <= 1e-12 * res.summary["mass_initial"]
         assert res.summary["mass_outflow"] < 1e-3 * res.summary["mass_initial"]  # a thin film at most
         errors.append(_l1_error(res, reference))
     return errors
 
 
+@pytest.mark.parametrize("solver", velocity_solvers(slow_interior_point=True))
 @pytest.mark.parametrize("order", [1, 2])
-def test_2d_collapse_converges_to_the_radial_reference(reference, order):
+def test_2d_collapse_converges_to_the_radial_reference(reference, order, solver):
     """L1 errors of h and of the radial velocity fall at the observed rates from 0.4 to 0.2 m."""
-    e = _errors(order, (0.4, 0.2), reference)
+    e = _errors(order, (0.4, 0.2), reference, solver=solver)
     assert math.log2(e[0][0] / e[1][0]) > RATES[order][0]
     assert math.log2(e[0][1] / e[1][1]) > RATES[order][1]
 

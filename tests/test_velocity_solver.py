@@ -12,6 +12,7 @@ import pytest
 from conftest import make_problem
 
 from dynamics.alg2 import Alg2Solver
+from dynamics.interior_point import InteriorPointSolver
 from dynamics.output import read_state, save_state
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
 from onset import Thickness, Wall
@@ -85,7 +86,10 @@ def _flowing_dome():
     return dc.replace(pb, dynamics=DynamicsSettings(t_end=0.3, dry_threshold=1e-3, velocity=v))
 
 
-def test_result_satisfies_the_momentum_balance_of_the_step():
+@pytest.mark.parametrize(
+    "solver", [Alg2Solver(1e-10, 50000), InteriorPointSolver(1e-5)], ids=["alg2", "interior-point"]
+)
+def test_result_satisfies_the_momentum_balance_of_the_step(solver):
     """On every free node, M (u - u*) / dt = l - S^T (|T| n) - b (dynamics.velocity) for the
     physical result of a flowing step with viscosity, dry cells and a wall: the membrane stress
     and the basal shear are the forces of the step, whatever the solver's internals. The residual
@@ -97,7 +101,7 @@ def test_result_satisfies_the_momentum_balance_of_the_step():
     u_star = rng.uniform(-0.2, 0.6, st.u.shape)
     step = step_on(setup, st.h, 0.01, u_star)
     assert np.any(~step.wet) and np.any(setup.ops.wall)
-    res = Alg2Solver(1e-10, 50000).solve(step)
+    res = solver.solve(step)
     dim, n = setup.ops.dim, setup.ops.n_nodes
     inertia = (step.mass[None, :] * (res.velocity - step.u_star).T / step.dt).ravel()
     forces = step.load - res.internal_force(step) - res.basal.ravel()
@@ -110,6 +114,41 @@ def test_result_satisfies_the_momentum_balance_of_the_step():
     # the membrane stress of a dry cell is zero; the viscous part is in it (eta > 0)
     np.testing.assert_array_equal(res.membrane[:, ~step.wet], 0.0)
     assert res.velocity.shape == (n, dim) and res.status.converged
+
+
+def test_two_solvers_give_the_same_step():
+    """ALG2 (augmented Lagrangian, its own stopping estimate) and the interior point (the conic
+    program, a certified gap) are two independent methods for the same minimiser: their
+    velocities agree to the tolerances, and the stress and basal shear the step selects agree
+    where the layer flows (the stress of a flowing step is unique where it yields)."""
+    setup = setup_flow(_flowing_dome())
+    st = initial_state(setup)
+    rng = np.random.default_rng(5)
+    step = step_on(setup, st.h, 0.01, rng.uniform(-0.2, 0.6, st.u.shape))
+    a = Alg2Solver(1e-9, 50000).solve(step)
+    b = InteriorPointSolver(1e-5).solve(step)
+    d = a.velocity - b.velocity
+    rms = np.sqrt(np.sum(step.mass * np.sum(d * d, axis=1)) / step.mass[step.active].sum())
+    assert rms <= 1e-5 * step.velocity_scale and b.status.error_estimate <= 1e-5
+    assert np.abs(a.basal - b.basal).max() <= 1e-4 * np.abs(a.basal).max()
+    assert np.abs(a.membrane - b.membrane).max() <= 1e-4 * np.abs(a.membrane).max()
+
+
+def test_interior_point_refuses_a_power_law_before_the_run():
+    pb = parse_problem(
+        {
+            **BASE,
+            "material": {
+                "law": "bingham",
+                "density": 1800.0,
+                "yield_stress": 100.0,
+                "viscosity_law": {"kind": "power-law", "consistency": 20.0, "exponent": 0.5},
+            },
+            "dynamics": {"velocity": {"solver": "interior-point"}},
+        }
+    )
+    with pytest.raises(ProblemError, match="^dynamics.velocity.solver: 'interior-point' needs a constant viscosity"):
+        setup_flow(pb)
 
 
 def test_restart_stores_the_solver_state_as_its_arrays_and_continues_bit_for_bit(tmp_path):
