@@ -98,16 +98,16 @@ class InteriorPointSolver:
         prog = _program(step, act)
         total_mass = float(step.mass[act].sum())
         gap_target = (self.tolerance * U) ** 2 * total_mass / (2.0 * step.dt)
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        settings.max_iter = int(self.max_iterations)
-        settings.tol_gap_abs = 0.5 * gap_target
-        settings.tol_gap_rel = 1e-13
-        settings.tol_feas = 1e-12
-        sol = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, prog.cones, settings).solve()
+        for attempt in SETTINGS:  # the second: shorter steps and less regularisation, if the first stalls
+            sol = clarabel.DefaultSolver(
+                prog.P, prog.q, prog.A, prog.b, prog.cones, _settings(self, gap_target, attempt)
+            )
+            sol = sol.solve()
+            gap = max(float(sol.obj_val) - float(sol.obj_val_dual), 0.0)
+            error = float(np.sqrt(2.0 * step.dt * gap / max(total_mass, 1e-300)) / U)
+            if error <= self.tolerance:
+                break
         x = np.asarray(sol.x)
-        gap = max(float(sol.obj_val) - float(sol.obj_val_dual), 0.0)
-        error = float(np.sqrt(2.0 * step.dt * gap / max(total_mass, 1e-300)) / U)
         v = prog.v_fixed.copy()
         v[prog.free] = prog.u_star[prog.free] + x[: len(prog.free)]
         V = v.reshape(dim, len(act))
@@ -129,6 +129,22 @@ class InteriorPointSolver:
                 status,
             )
         return _result(step, act, prog, v, np.asarray(sol.z), status)
+
+
+# Clarabel settings beyond the defaults, tried in turn: a feasibility tolerance of 1e-12 stalls
+# ("almost solved") on steps with rigid zones, 1e-10 does not (measured on a Bingham release)
+SETTINGS = ({"tol_feas": 1e-10}, {"tol_feas": 1e-10, "max_step_fraction": 0.9, "static_regularization_constant": 1e-10})
+
+
+def _settings(solver: InteriorPointSolver, gap_target: float, extra: dict):
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    s.max_iter = int(solver.max_iterations)
+    s.tol_gap_abs = 0.5 * gap_target
+    s.tol_gap_rel = 1e-13
+    for k, v in extra.items():
+        setattr(s, k, v)
+    return s
 
 
 def _program(step: VelocityStep, act: np.ndarray) -> _Program:
