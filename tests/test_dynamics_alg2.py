@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_problem, velocity_solvers, with_solver
+from conftest import make_problem, with_solver
 
 from dynamics.alg2 import Alg2NotConverged, Alg2Solver
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
@@ -71,8 +71,13 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("solver", velocity_solvers())
-@pytest.mark.parametrize("case", sorted(CASES))
+# ALG2 on every case; the interior point on the interval in the default suite, the domes slow
+BLOCKING = [(c, "alg2") for c in sorted(CASES)] + [
+    pytest.param(c, "interior-point", marks=[] if c == "interval" else [pytest.mark.slow]) for c in sorted(CASES)
+]
+
+
+@pytest.mark.parametrize("case, solver", BLOCKING)
 def test_exact_blocking_both_sides_of_one(case, solver):
     base = make_problem(**CASES[case])
     setup = setup_flow(_with_dynamics(base))
