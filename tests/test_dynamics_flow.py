@@ -9,14 +9,13 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_problem
+from conftest import make_problem, velocity_solvers, with_solver
 
-from dynamics.alg2 import layer_weights
 from dynamics.output import SnapshotWriter, last_state, write_summary
-from dynamics.simulate import initial_state, setup_flow, simulate
+from dynamics.simulate import initial_state, setup_flow, simulate, step_on
 from dynamics.wall_force import wall_forces
 from onset import Thickness, Wall
-from onset.model import Alg2Settings, DynamicsSettings, Inflow, ProblemError, ViscosityLaw, parse_problem
+from onset.model import DynamicsSettings, Inflow, ProblemError, VelocitySettings, ViscosityLaw, parse_problem
 from onset.reports.flow_figures import plot_run
 
 SHEET = Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)")
@@ -24,7 +23,7 @@ SHEET = Thickness("expression", expression="heaviside(x - 2) * heaviside(8 - x)"
 
 def _dyn(problem, tolerance=1e-6, **kw):
     return dc.replace(
-        problem, dynamics=DynamicsSettings(alg2=Alg2Settings(tolerance=tolerance, max_iterations=20000), **kw)
+        problem, dynamics=DynamicsSettings(velocity=VelocitySettings(tolerance=tolerance, max_iterations=20000), **kw)
     )
 
 
@@ -33,13 +32,15 @@ def _centroid(setup, h):
     return float(np.sum(h * setup.ops.area * xc) / np.sum(h * setup.ops.area))
 
 
-def test_rigid_sliding_acceleration():
+@pytest.mark.parametrize("solver", velocity_solvers())
+def test_rigid_sliding_acceleration(solver):
     """A stiff sheet (edge collapse excluded) with mu_f < tan(theta): u = g (sin - mu_f cos) t."""
     pb = _dyn(
         make_problem(length=20.0, mesh_size=0.1, basal=0.2, yield_stress=1e5, thickness=SHEET),
         t_end=1.0,
         output_interval=0.25,
     )
+    pb = with_solver(pb, solver)
     res = simulate(pb, final_factor=False)
     th = math.radians(20.0)
     a = 9.81 * (math.sin(th) - 0.2 * math.cos(th))
@@ -49,7 +50,8 @@ def test_rigid_sliding_acceleration():
     assert res.summary["arrest_time"] is None
 
 
-def test_stopping_time_and_distance():
+@pytest.mark.parametrize("solver", velocity_solvers())
+def test_stopping_time_and_distance(solver):
     """Started at U0 with mu_f > tan(theta): stops at U0/a, after U0^2/(2a), a = g (mu_f cos - sin)."""
     U0 = 3.0
     pb = _dyn(
@@ -58,6 +60,7 @@ def test_stopping_time_and_distance():
         output_interval=0.5,
         initial_velocity=(U0, 0.0),
     )
+    pb = with_solver(pb, solver)
     setup = setup_flow(pb)
     dts = []
     res = simulate(pb, setup=setup, final_factor=False, on_step=lambda st, s: dts.append(st.last_dt))
@@ -137,7 +140,8 @@ def test_inflow_segment_off_the_mesh_is_rejected():
         setup_flow(pb)
 
 
-def test_bingham_release_arrests_with_factor_at_least_one():
+@pytest.mark.parametrize("solver", velocity_solvers(slow_interior_point=True))
+def test_bingham_release_arrests_with_factor_at_least_one(solver):
     pb = _dyn(
         make_problem(
             length=12.0,
@@ -150,7 +154,7 @@ def test_bingham_release_arrests_with_factor_at_least_one():
         tolerance=1e-6,
         dry_threshold=1e-3,
     )
-    res = simulate(pb)
+    res = simulate(with_solver(pb, solver))
     s = res.summary
     assert s["history"][1]["max_speed"] > 0.05  # it was released (factor < 1 at the start)
     assert s["arrest_time"] is not None and s["arrest_time"] < 20.0
@@ -293,7 +297,8 @@ def test_wall_force_of_a_sheet_held_by_a_wall_in_1d():
     setup = setup_flow(_dyn(pb, t_end=1.0, dt_max=0.01))
     st = initial_state(setup)
     wf = wall_forces(setup, st)
-    _, _, G, F = layer_weights(setup.ops, setup.mesh, st.h, setup.law)
+    step = step_on(setup, st.h, 0.01)
+    G, F = step.gravity_load, step.friction
     wall = setup.ops.wall
     assert wf.max_speed <= 1e-6
     np.testing.assert_allclose(wf.nodal - wf.traction, G[wall].sum(), rtol=1e-9)
