@@ -52,6 +52,7 @@ from .validate import (
 )
 
 SURVEY_KINDS = ("raster", "points")  # thickness kinds read from survey files
+FILE_KINDS = (*SURVEY_KINDS, "release")  # thickness kinds whose files are in map coordinates on a site
 
 
 @dataclass(frozen=True)
@@ -226,6 +227,14 @@ class Thickness:
     on nodata; ``measured`` = "normal" (default: h normal to the slope) or "vertical" (depths
     measured vertically, h = depth * cos(theta); needs a site). ``frame`` is the site frame of
     the file's coordinates, set by the ``Problem`` from its ``site`` (None: slope coordinates).
+    ``coordinates`` = "map" (default: on a site the file is in map coordinates) or "slope" (a
+    local survey whose x, y are the slope coordinates x1, x2 of the site); ``transform`` =
+    (a, b, c, d, e, f): a local survey whose (x, y) are placed on the map by E = a x + b y + c,
+    N = d x + e y + f (m).
+
+    kind = "release": release areas, the polygons of the vector ``file`` (``layer``), each with
+    the uniform thickness of its attribute ``field`` (m, default "thickness"), or, with ``raster``,
+    the survey raster (``band``, ``outside``, ``measured``) inside the polygons and 0 outside.
     """
 
     kind: str
@@ -239,9 +248,14 @@ class Thickness:
     measured: str = "normal"
     band: int = 1
     frame: SiteFrame | None = None
+    layer: str | None = None
+    field: str = "thickness"
+    raster: str | None = None
+    coordinates: str = "map"
+    transform: tuple[float, ...] | None = None
 
     def __post_init__(self):
-        kinds = ("uniform", "dome", "expression", "file", *SURVEY_KINDS)
+        kinds = ("uniform", "dome", "expression", "file", *FILE_KINDS)
         if self.kind not in kinds:
             raise ProblemError(f"thickness.kind: unknown kind {self.kind!r} (expected one of {kinds})")
         if self.kind == "uniform":
@@ -263,7 +277,7 @@ class Thickness:
             if not self.expression:
                 raise ProblemError("thickness.expression: required for kind = 'expression'")
             compile_expression(self.expression)  # raises ProblemError on bad syntax/names
-        if self.kind in ("file", *SURVEY_KINDS) and not self.file:
+        if self.kind in ("file", *FILE_KINDS) and not self.file:
             raise ProblemError(f"thickness.file: required for kind = {self.kind!r}")
         if self.outside not in OUTSIDE_RULES:
             raise ProblemError(f"thickness.outside: {self.outside!r} (expected one of {OUTSIDE_RULES})")
@@ -271,21 +285,38 @@ class Thickness:
             raise ProblemError(f"thickness.measured: {self.measured!r} (expected 'normal' or 'vertical')")
         if isinstance(self.band, bool) or not isinstance(self.band, int) or self.band < 1:
             raise ProblemError(f"thickness.band: must be an integer >= 1, got {self.band!r}")
+        if self.coordinates not in ("map", "slope"):
+            raise ProblemError(f"thickness.coordinates: {self.coordinates!r} (expected 'map' or 'slope')")
+        if self.transform is not None:
+            if len(self.transform) != 6:
+                raise ProblemError("thickness.transform: needs six numbers [a, b, c, d, e, f]")
+            a, b, _, d, e, _ = self.transform
+            if not abs(a * e - b * d) > 0:
+                raise ProblemError("thickness.transform: singular (a e - b d = 0)")
+            if self.coordinates == "slope":
+                raise ProblemError("thickness.transform: give coordinates = 'slope' or a transform, not both")
 
 
 @dataclass(frozen=True)
 class Wall:
     """A wall (barrier): the segment from ``start`` to ``end`` (m) where the velocity is zero.
 
-    On an interval domain a wall is a point: start == end == (x, 0).
+    On an interval domain a wall is a point: start == end == (x, 0). ``height`` (m, normal to
+    the bed; None: higher than any flow) is the wall's crest above the bed; ``label`` says where
+    the wall came from ("walls[0]", "walls[1] walls.gpkg feature 2 segment 1").
     """
 
     start: tuple[float, float]
     end: tuple[float, float]
+    height: float | None = None
+    label: str | None = None
 
     def __post_init__(self):
         for c in (*self.start, *self.end):
             check_finite("walls.segment", c)
+        if self.height is not None:
+            check_positive(f"{self.label or 'walls'}.height", self.height)
+            check_at_most(f"{self.label or 'walls'}.height", self.height, MAX_EXTENT, "m")
 
 
 @dataclass(frozen=True)
@@ -314,8 +345,10 @@ class Problem:
                 site = replace(site, angle_degrees=self.slope.angle_degrees)
                 object.__setattr__(self, "site", site)
         th = self.thickness
-        if th.kind in SURVEY_KINDS and th.frame != site:
+        if th.kind in FILE_KINDS and th.frame != site:
             object.__setattr__(self, "thickness", replace(th, frame=site))
+        if (th.coordinates != "map" or th.transform is not None) and site is None:
+            raise ProblemError("thickness.coordinates: a local survey is placed on the map by a [site]")
         if th.measured == "vertical" and site is None:
             raise ProblemError("thickness.measured: 'vertical' needs a [site] (depths measured vertically on a map)")
 

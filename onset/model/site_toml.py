@@ -158,7 +158,7 @@ def domain_to_slope(domain: Domain, frame: SiteFrame) -> Domain:
 
 def wall_to_slope(wall: Wall, frame: SiteFrame) -> Wall:
     a, b = frame.to_slope(np.array([wall.start, wall.end]))
-    return Wall(start=(float(a[0]), float(a[1])), end=(float(b[0]), float(b[1])))
+    return replace(wall, start=(float(a[0]), float(a[1])), end=(float(b[0]), float(b[1])))
 
 
 def inflow_to_slope(inflow: Inflow, frame: SiteFrame) -> Inflow:

@@ -147,6 +147,10 @@ def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
         return ThicknessFunction(compile_expression(spec.expression), f"expression {spec.expression!r}")
     if spec.kind in SURVEY_KINDS:
         return survey_thickness(spec, resolve)
+    if spec.kind == "release":
+        from .release import release_thickness
+
+        return release_thickness(spec, resolve)
     if spec.kind == "file":
         path = resolve(spec.file) if resolve else spec.file
         return MeshThickness(read_thickness_file(path), "auto")
@@ -192,73 +196,101 @@ def read_thickness_file(path) -> np.ndarray:
     return vals.astype(float)
 
 
-def survey_thickness(spec: Thickness, resolve=None) -> ThicknessFunction:
+def survey_thickness(spec: Thickness, resolve=None, key: str = "thickness.file") -> ThicknessFunction:
     """h(x) interpolated from a survey file (kind "raster": bilinear, "points": linear on the
-    Delaunay triangulation); slope points are taken to the file's map coordinates by
-    ``spec.frame`` when there is one. ``outside`` = "error": a point outside the data (or on
-    nodata) is a ProblemError; "zero": h = 0 there. ``measured`` = "vertical": h = cos(theta) *
-    the file's vertical depth."""
-    path = resolve(spec.file) if resolve else spec.file
+    Delaunay triangulation); slope points are taken to the file's coordinates by
+    ``survey_coordinates`` (the site's map, the slope frame itself, or a local grid placed by
+    ``spec.transform``). ``outside`` = "error": a point outside the data (or on nodata) is a
+    ProblemError; "zero": h = 0 there. ``measured`` = "vertical": h = cos(theta) * the file's
+    vertical depth. ``key`` names the file's key in messages."""
+    name = spec.raster if spec.kind == "release" else spec.file
+    path = resolve(name) if resolve else name
     frame = spec.frame
-    if spec.kind == "raster":
-        data = read_grid(path, "thickness.file", spec.band)
+    raster = spec.kind in ("raster", "release")
+    if raster:
+        data = read_grid(path, key, spec.band)
         interpolate = bilinear
     else:
-        data = read_points(path, "thickness.file")
+        data = read_points(path, key)
         interpolate = scattered_linear
     values = data.values if isinstance(data, GridData) else data.h
-    _check_survey_values(path, values, getattr(data, "crs", None), frame)
+    local = spec.coordinates == "slope" or spec.transform is not None
+    _check_survey_values(path, values, getattr(data, "crs", None), frame, key, local)
     factor = math.cos(frame.theta) if spec.measured == "vertical" else 1.0
+    to_file = survey_coordinates(spec)
+    on_map = frame is not None and not local
 
     def h(x, y):
         pts = np.stack(np.broadcast_arrays(x, y), axis=-1)
-        q = frame.to_map(pts) if frame is not None else pts
+        q = to_file(pts)
         val, missing = interpolate(data, q[..., 0], q[..., 1])
         if spec.outside == "error" and np.any(missing):
-            _raise_outside(path, q[missing], missing.size, frame is not None)
+            _raise_outside(path, q[missing], missing.size, on_map, key)
         return factor * val
 
     def cells(verts):
-        q = _map_cells(verts, frame)
-        lo, hi = (grid_range if spec.kind == "raster" else points_range)(data, q[..., 0], q[..., 1])
+        q = to_file(_planar(verts))
+        lo, hi = (grid_range if raster else points_range)(data, q[..., 0], q[..., 1])
         return factor * lo, factor * hi
 
     def remainders(verts, hv):
-        q = _map_cells(verts, frame)
-        lo, hi = (grid_remainder_range if spec.kind == "raster" else points_remainder_range)(data, q, hv / factor)
+        q = to_file(_planar(verts))
+        lo, hi = (grid_remainder_range if raster else points_remainder_range)(data, q, hv / factor)
         return factor * lo, factor * hi
 
     return ThicknessFunction(h, f"{spec.kind} {Path(path).name}", cells, remainders, None, interpolates_data=True)
 
 
-def _map_cells(verts, frame) -> np.ndarray:
-    """Cell vertices (m, nv, dim) of the slope frame as map points (m, nv, 2) (an interval: y = 0)."""
+def survey_coordinates(spec: Thickness):
+    """The map from slope points (..., 2) to the coordinates of the survey file (..., 2): the
+    site's map (``frame.to_map``) by default; the identity for ``coordinates = "slope"`` or
+    without a site; with ``transform`` = (a, b, c, d, e, f) the local (x, y) of the file with
+    (E, N) = A (x, y) + (c, f), A = [[a, b], [d, e]], so (x, y) = A^-1 ((E, N) - (c, f)). Every
+    one is affine, so a convex cell stays convex in the file's coordinates."""
+    frame = spec.frame
+    if frame is None or spec.coordinates == "slope":
+        return lambda p: np.asarray(p, dtype=float)
+    if spec.transform is None:
+        return frame.to_map
+    a, b, c, d, e, f = spec.transform
+    inverse = np.linalg.inv(np.array([[a, b], [d, e]]))
+    shift = np.array([c, f])
+    return lambda p: (frame.to_map(p) - shift) @ inverse.T
+
+
+def _planar(verts) -> np.ndarray:
+    """Cell vertices (m, nv, dim) as points (m, nv, 2) (an interval: y = 0)."""
     v = np.asarray(verts, dtype=float)
     if v.shape[-1] == 1:
         v = np.concatenate([v, np.zeros_like(v)], axis=-1)
-    return frame.to_map(v) if frame is not None else v
+    return v
 
 
-def _check_survey_values(path, values, crs, frame) -> None:
+def _check_survey_values(path, values, crs, frame, key: str = "thickness.file", local: bool = False) -> None:
     finite = values[np.isfinite(values)]
     if finite.size == 0:
-        raise ProblemError(f"thickness.file: {path} has no data (every value is nodata)")
+        raise ProblemError(f"{key}: {path} has no data (every value is nodata)")
     if finite.min() < 0:
-        raise ProblemError(f"thickness.file: {path} has a negative thickness ({finite.min():.4g} m)")
+        raise ProblemError(f"{key}: {path} has a negative thickness ({finite.min():.4g} m)")
     if crs is not None:
+        if local:
+            raise ProblemError(
+                f"{key}: {path} is georeferenced ({crs}), but thickness.coordinates / thickness.transform "
+                "say it is a local survey: remove them to read it in map coordinates"
+            )
         if frame is None:
             raise ProblemError(
-                f"thickness.file: {path} is georeferenced ({crs}): add a [site] (azimuth, origin) "
+                f"{key}: {path} is georeferenced ({crs}): add a [site] (azimuth, origin) "
                 "to place the slope frame on the map"
             )
         if frame.crs is not None and not same_crs(crs, frame.crs):
-            raise ProblemError(f"thickness.file: {path} is in {crs}, the site in {frame.crs} (site.crs)")
+            raise ProblemError(f"{key}: {path} is in {crs}, the site in {frame.crs} (site.crs)")
 
 
-def _raise_outside(path, points, total: int, on_map: bool):
+def _raise_outside(path, points, total: int, on_map: bool, key: str = "thickness.file"):
     e, n = points[0]
-    where = f"(E, N) = ({e:.2f}, {n:.2f})" if on_map else f"(x1, x2) = ({e:.4g}, {n:.4g})"
+    where = f"(E, N) = ({e:.2f}, {n:.2f})" if on_map else f"(x, y) = ({e:.4g}, {n:.4g})"
     raise ProblemError(
-        f"thickness.file: {len(points)} of {total} points of the domain are outside the data of {path} "
+        f"{key}: {len(points)} of {total} points of the domain are outside the data of {path} "
         f"or on nodata, e.g. {where}; set thickness.outside = 'zero' to take h = 0 there"
     )

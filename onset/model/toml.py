@@ -14,7 +14,7 @@ from typing import Any
 
 from .errors import ProblemError
 from .geometry import domain_polygon, domain_scale
-from .problem import SURVEY_KINDS, Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
+from .problem import FILE_KINDS, SURVEY_KINDS, Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
 from .settings import Alg2Settings, DynamicsSettings, Inflow
 from .validate import check_finite, check_range
 
@@ -84,7 +84,9 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
         raise ProblemError(f"base.strength_cap: must be true or false, got {cap!r}")
     base = Base(friction=_num("base.friction", b, default=0.0), strength_cap=cap)
 
-    domain = _parse_domain(data["domain"])
+    resolve = _resolver(source)
+    sources = []  # the vector files read (their CRS is checked once the site is known)
+    domain = _parse_domain(data["domain"], resolve, sources)
     thickness = _parse_thickness(data["thickness"])
     site = None
     if "site" in data:  # map coordinates: the frame, then the geometry in the slope frame
@@ -103,13 +105,19 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     walls_raw = data.get("walls", [])
     if not isinstance(walls_raw, list):
         raise ProblemError("walls: must be an array of tables ([[walls]])")
-    walls = tuple(_parse_wall(w, i, domain) for i, w in enumerate(walls_raw))
+    walls = tuple(w for i, raw in enumerate(walls_raw) for w in _parse_walls(raw, i, domain, resolve, sources))
 
     dynamics = _parse_dynamics(data["dynamics"]) if "dynamics" in data else None
     inflow_raw = data.get("inflow", [])
     if not isinstance(inflow_raw, list):
         raise ProblemError("inflow: must be an array of tables ([[inflow]])")
-    inflow = tuple(_parse_inflow(w, i) for i, w in enumerate(inflow_raw))
+    inflow = tuple(f for i, raw in enumerate(inflow_raw) for f in _parse_inflow(raw, i, resolve, sources))
+    from .vector_toml import check_sources, release_source
+
+    release = release_source(data["thickness"], resolve)
+    site = check_sources(sources + ([release] if release else []), site)
+    if thickness.kind == "release" and domain.dim != 2:
+        raise ProblemError("thickness.kind: 'release' needs a 2D domain")
     if site is not None:
         walls = tuple(site_toml.wall_to_slope(w, site) for w in walls)
         inflow = tuple(site_toml.inflow_to_slope(f, site) for f in inflow)
@@ -142,7 +150,7 @@ def _resolver(source: str | None):
 def _check_survey_covers(problem: Problem) -> None:
     """Read a survey thickness now (bad files fail before anything runs) and, with
     thickness.outside = 'error', evaluate it on points of the domain spaced by mesh_size."""
-    if problem.thickness.kind not in SURVEY_KINDS:
+    if problem.thickness.kind not in FILE_KINDS:
         return
     from .survey import domain_samples
     from .thickness import thickness_from_spec
@@ -203,7 +211,7 @@ def _parse_material(m) -> Material:
     )
 
 
-def _parse_domain(d) -> Domain:
+def _parse_domain(d, resolve=None, sources=None) -> Domain:
     _no_unknown(
         "domain",
         d,
@@ -218,6 +226,7 @@ def _parse_domain(d) -> Domain:
             "vertices",
             "holes",
             "file",
+            "layer",
             "max_cells",
         },
     )
@@ -228,6 +237,18 @@ def _parse_domain(d) -> Domain:
     if not isinstance(holes_raw, list):
         raise ProblemError("domain.holes: must be a list of polygons")
     holes = tuple(_points(f"domain.holes[{i}]", h) for i, h in enumerate(holes_raw))
+    file = _str("domain.file", d)
+    if "layer" in d and not (shape == "polygon" and file):
+        raise ProblemError("domain.layer: only with shape = 'polygon' and domain.file (a vector file)")
+    if shape == "polygon" and file:  # the outline from a vector file
+        if "vertices" in d or "holes" in d:
+            raise ProblemError("domain.file: give the polygon as domain.vertices (+ holes) or in a file, not both")
+        from .vector_toml import domain_rings
+
+        vertices, holes, src = domain_rings(d, resolve or _resolver(None))
+        if sources is not None:
+            sources.append(src)
+        file = None
     return Domain(
         shape=shape,
         mesh_size=mesh_size,
@@ -238,18 +259,35 @@ def _parse_domain(d) -> Domain:
         origin=_point("domain.origin", d.get("origin", (0.0, 0.0))),
         vertices=vertices,
         holes=holes,
-        file=_str("domain.file", d),
+        file=file,
         max_cells=_int("domain.max_cells", d),
     )
 
 
 def _parse_thickness(t) -> Thickness:
     survey_keys = {"outside", "measured", "band"}
-    _no_unknown("thickness", t, {"kind", "value", "center", "radius", "height", "expression", "file"} | survey_keys)
+    local_keys = {"coordinates", "transform"}
+    release_keys = {"layer", "field", "raster"}
+    base_keys = {"kind", "value", "center", "radius", "height", "expression", "file"}
+    _no_unknown("thickness", t, base_keys | survey_keys | local_keys | release_keys)
     kind = _str("thickness.kind", t, required=True)
     for key in survey_keys & set(t):
+        if kind not in SURVEY_KINDS and not (kind == "release" and "raster" in t):
+            raise ProblemError(f"thickness.{key}: only for kind = 'raster' or 'points' (or 'release' with a raster)")
+    for key in local_keys & set(t):
         if kind not in SURVEY_KINDS:
             raise ProblemError(f"thickness.{key}: only for kind = 'raster' or 'points'")
+    for key in release_keys & set(t):
+        if kind != "release":
+            raise ProblemError(f"thickness.{key}: only for kind = 'release'")
+    if kind == "release" and "raster" in t and "field" in t:
+        raise ProblemError("thickness.field: give a thickness field or a raster, not both")
+    transform = None
+    if "transform" in t:
+        v = t["transform"]
+        if not isinstance(v, list) or len(v) != 6:
+            raise ProblemError("thickness.transform: needs six numbers [a, b, c, d, e, f]")
+        transform = tuple(_as_float("thickness.transform", x) for x in v)
     band = t.get("band", 1)
     if isinstance(band, bool) or not isinstance(band, int):
         raise ProblemError(f"thickness.band: must be an integer, got {band!r}")
@@ -264,27 +302,52 @@ def _parse_thickness(t) -> Thickness:
         height=_num("thickness.height", t),
         expression=_str("thickness.expression", t),
         file=_str("thickness.file", t),
+        layer=_str("thickness.layer", t),
+        field=_str("thickness.field", t, default="thickness"),
+        raster=_str("thickness.raster", t),
+        coordinates=_str("thickness.coordinates", t, default="map"),
+        transform=transform,
     )
 
 
-def _parse_wall(w, i, domain: Domain) -> Wall:
+def _parse_walls(w, i, domain: Domain, resolve, sources) -> list[Wall]:
+    """The walls of one [[walls]] table: a segment, a position (interval), or every straight piece
+    of the lines of a vector file (``onset.model.vector_toml``)."""
     key = f"walls[{i}]"
     if not isinstance(w, Mapping):
         raise ProblemError(f"{key}: must be a table")
-    _no_unknown(key, w, {"segment", "position"})
-    if ("segment" in w) == ("position" in w):
-        raise ProblemError(f"{key}.segment: give segment = [[x, y], [x, y]] (or position = x on an interval)")
+    _no_unknown(key, w, {"segment", "position", "height", "file", "layer", "height_field"})
+    given = [k for k in ("segment", "position", "file") if k in w]
+    if len(given) != 1:
+        raise ProblemError(
+            f"{key}.segment: give segment = [[x, y], [x, y]], file = 'walls.gpkg' (or position = x on an interval)"
+        )
+    height = _num(f"{key}.height", w)
+    if height is not None:
+        check_range(f"{key}.height", height, 0.0, 1e7, lo_open=True)
+    if "height_field" in w and "file" not in w:
+        raise ProblemError(f"{key}.height_field: only with {key}.file")
+    if "layer" in w and "file" not in w:
+        raise ProblemError(f"{key}.layer: only with {key}.file")
+    if "file" in w:
+        if domain.dim != 2:
+            raise ProblemError(f"{key}.file: only for a 2D domain")
+        from .vector_toml import walls_from_file
+
+        walls, src = walls_from_file(w, key, resolve, height)
+        sources.append(src)
+        return walls
     if "position" in w:
         if domain.dim != 1:
             raise ProblemError(f"{key}.position: only for shape = 'interval' (use segment)")
         x = _num(f"{key}.position", w)
-        return Wall(start=(x, 0.0), end=(x, 0.0))
+        return [Wall(start=(x, 0.0), end=(x, 0.0), height=height, label=key)]
     seg = _points(f"{key}.segment", w["segment"])
     if len(seg) != 2:
         raise ProblemError(f"{key}.segment: needs exactly two points")
     if domain.dim == 2 and seg[0] == seg[1]:
         raise ProblemError(f"{key}.segment: the two end points coincide")
-    return Wall(start=seg[0], end=seg[1])
+    return [Wall(start=seg[0], end=seg[1], height=height, label=key)]
 
 
 def _order(value) -> int:
@@ -341,16 +404,28 @@ def _parse_dynamics(d) -> DynamicsSettings:
     )
 
 
-def _parse_inflow(w, i) -> Inflow:
+def _parse_inflow(w, i, resolve=None, sources=None) -> list[Inflow]:
+    """The inflow edges of one [[inflow]] table: its segment, or every straight piece of the lines
+    of a vector file (all with the table's series)."""
     key = f"inflow[{i}]"
     if not isinstance(w, Mapping):
         raise ProblemError(f"{key}: must be a table")
-    _no_unknown(key, w, {"segment", "thickness", "velocity", "discharge", "times"})
-    if "segment" not in w:
-        raise ProblemError(f"{key}.segment: required")
-    seg = _points(f"{key}.segment", w["segment"])
-    if len(seg) != 2:
-        raise ProblemError(f"{key}.segment: needs exactly two points")
+    _no_unknown(key, w, {"segment", "thickness", "velocity", "discharge", "times", "file", "layer"})
+    if ("segment" in w) == ("file" in w):
+        raise ProblemError(f"{key}.segment: give segment = [[x, y], [x, y]] or file = 'inflow.gpkg', one of them")
+    if "layer" in w and "file" not in w:
+        raise ProblemError(f"{key}.layer: only with {key}.file")
+    if "file" in w:
+        from .vector_toml import inflow_segments
+
+        segs, src = inflow_segments(w, key, resolve or _resolver(None))
+        if sources is not None:
+            sources.append(src)
+    else:
+        seg = _points(f"{key}.segment", w["segment"])
+        if len(seg) != 2:
+            raise ProblemError(f"{key}.segment: needs exactly two points")
+        segs = [(seg[0], seg[1])]
     series = "times" in w
 
     def scalars(name):
@@ -367,13 +442,16 @@ def _parse_inflow(w, i) -> Inflow:
             vel = tuple(_point(f"{key}.velocity", p) for p in v)
         else:
             vel = (_point(f"{key}.velocity", v),)
-    return Inflow(
-        segment=(seg[0], seg[1]),
-        thickness=scalars("thickness"),
-        velocity=vel,
-        discharge=scalars("discharge"),
-        times=scalars("times"),
-    )
+    return [
+        Inflow(
+            segment=(a, b),
+            thickness=scalars("thickness"),
+            velocity=vel,
+            discharge=scalars("discharge"),
+            times=scalars("times"),
+        )
+        for a, b in segs
+    ]
 
 
 def _check_walls_inside(problem: Problem) -> None:
@@ -394,9 +472,12 @@ def _check_walls_inside(problem: Problem) -> None:
     poly = domain_polygon(dom).buffer(tol)
     for i, w in enumerate(problem.walls):
         if not poly.covers(LineString([w.start, w.end])):
-            raise ProblemError(f"walls[{i}].segment: {list(w.start)} -> {list(w.end)} is not inside the domain")
+            raise ProblemError(
+                f"{w.label or f'walls[{i}]'}.segment: {list(w.start)} -> {list(w.end)} is not inside the domain"
+            )
+    edge = domain_polygon(dom).boundary.buffer(tol)  # the outline's own boundary, not the buffered one's
     for i, f in enumerate(problem.inflow):
-        if not poly.boundary.buffer(tol).covers(LineString(f.segment)):
+        if not edge.covers(LineString(f.segment)):
             raise ProblemError(f"inflow[{i}].segment: not on the domain boundary")
 
 
