@@ -69,6 +69,7 @@ class Front:
     segments: np.ndarray
     position: float
     at_boundary: bool
+    point: tuple[float, ...] | None = None  # the furthest point itself (x1[, x2]) (m); None: no flow region
 
 
 def front_geometry(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> FrontGeometry:
@@ -136,7 +137,7 @@ def front_contour(mesh: Mesh, geom: FrontGeometry, h: np.ndarray, level: float) 
     above = hv > level
     t = mesh.t.T
     x1 = mesh.p[0]
-    cand = [x1[t[above]]]
+    cand = [mesh.p.T[t[above]]]
     on_b = [geom.boundary_node[t[above]]]
     if mesh.p.shape[0] == 1:
         ha, hb = hv[:, 0], hv[:, 1]
@@ -145,17 +146,17 @@ def front_contour(mesh: Mesh, geom: FrontGeometry, h: np.ndarray, level: float) 
         xa, xb = x1[t[cross, 0]], x1[t[cross, 1]]
         pts = (xa + s * (xb - xa))[:, None]
         segs = np.stack([pts, pts], axis=1)
-        cand.append(pts[:, 0])
+        cand.append(pts)
         on_b.append(np.zeros(len(pts), dtype=bool))
     else:
         segs, pts, pb = _marching_triangles(mesh, geom, hv, level)
-        cand.append(pts[:, 0])
+        cand.append(pts)
         on_b.append(pb)
-    xs, bs = np.concatenate(cand), np.concatenate(on_b)
-    if xs.size == 0:
+    ps, bs = np.concatenate(cand), np.concatenate(on_b)
+    if ps.size == 0:
         return Front(level, segs, -math.inf, False)
-    k = int(np.argmax(xs))
-    return Front(level, segs, float(xs[k]), bool(bs[k]))
+    k = int(np.argmax(ps[:, 0]))
+    return Front(level, segs, float(ps[k, 0]), bool(bs[k]), tuple(float(c) for c in ps[k]))
 
 
 def _marching_triangles(mesh: Mesh, geom: FrontGeometry, hv: np.ndarray, level: float):

@@ -155,14 +155,23 @@ class OutflowTracker:
             seg["edges"] = int(sel.sum())
             segs.append(seg)
         segs.sort(key=lambda d: -d["mass_kg"])
+        fraction = total / mass_reference if mass_reference > 0 else None
         return {
             "mass_left_domain": bool(total > 0.0),
             "mass_kg": total,
-            "fraction": total / mass_reference if mass_reference > 0 else None,
+            "fraction": fraction,
+            "warning": bool(total > 0.0 and (fraction is None or fraction > OUTFLOW_WARNING_FRACTION)),
+            "warning_threshold_fraction": OUTFLOW_WARNING_FRACTION,
             "first_time_s": float(np.nanmin(self.first_time)) if np.any(passed) else None,
             "unattributed_kg": self.unattributed,
             "segments": segs,
         }
+
+
+# An outflow is a warning when it carries more than this fraction of the mass (initial + inflow):
+# below it, it is round-off and the film the dry threshold leaves (5.7e-10 kg out of 1e6 kg, say),
+# reported as a number, not as a warning.
+OUTFLOW_WARNING_FRACTION = 1e-6
 
 
 def describe_segment(seg: dict) -> str:

@@ -145,18 +145,21 @@ def write_envelopes_vtu(path: Path, setup: FlowSetup, envelopes) -> None:
     )
 
 
-# GeoTIFFs of a run on a site: name -> (field, location, description)
+# GeoTIFFs of a run on a site: name -> (field, location, description, units)
 MAP_RASTERS = {
-    "final_thickness.tif": ("h", "cell", "final thickness h (m)"),
-    "max_thickness.tif": ("max_thickness", "cell", "maximum thickness over the run (m)"),
-    "max_speed.tif": ("max_speed", "node", "maximum speed over the run (m/s)"),
-    "max_dynamic_pressure.tif": ("max_dynamic_pressure", "node", "maximum dynamic pressure rho |u|^2 (Pa)"),
-    "arrival_time.tif": ("arrival_time", "cell", "time of arrival of the front (s; nodata: never reached)"),
+    "final_thickness.tif": ("h", "cell", "final thickness h (m)", "m"),
+    "max_thickness.tif": ("max_thickness", "cell", "maximum thickness over the run (m)", "m"),
+    "max_speed.tif": ("max_speed", "node", "maximum speed over the run (m/s)", "m/s"),
+    "max_dynamic_pressure.tif": ("max_dynamic_pressure", "node", "maximum dynamic pressure rho |u|^2 (Pa)", "Pa"),
+    "arrival_time.tif": ("arrival_time", "cell", "time of arrival of the front (s; nodata: never reached)", "s"),
 }
 
 
-def write_map_rasters(out_dir: Path, setup: FlowSetup, state: FlowState, envelopes) -> list[Path]:
-    """The final thickness and the envelopes as GeoTIFFs in map coordinates (only on a site)."""
+def write_map_rasters(
+    out_dir: Path, setup: FlowSetup, state: FlowState, envelopes, pixel_size: float | None = None
+) -> list[Path]:
+    """The final thickness and the envelopes as GeoTIFFs in map coordinates (only on a site), of
+    pixel ``pixel_size`` (map m; default ``site.pixel_size``, else ``onset.fem.georef``'s)."""
     site = setup.problem.site
     if site is None or setup.mesh.p.shape[0] != 2:
         return []
@@ -167,9 +170,10 @@ def write_map_rasters(out_dir: Path, setup: FlowSetup, state: FlowState, envelop
         **{k: getattr(envelopes, k) for k in ("max_thickness", "max_speed", "max_dynamic_pressure", "arrival_time")},
     }
     # NaN (an arrival that never came) is written as the raster's nodata
+    res = pixel_size if pixel_size is not None else site.pixel_size
     return [
-        write_geotiff(Path(out_dir) / name, setup.mesh, values[f], site, location=loc, description=desc)
-        for name, (f, loc, desc) in MAP_RASTERS.items()
+        write_geotiff(Path(out_dir) / name, setup.mesh, values[f], site, res, loc, desc, units)
+        for name, (f, loc, desc, units) in MAP_RASTERS.items()
     ]
 
 

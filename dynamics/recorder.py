@@ -22,9 +22,10 @@ import math
 import numpy as np
 
 from .envelopes import Envelopes
-from .front import front_contour, front_geometry, front_thickness
+from .front import front_contour, front_geometry, front_thickness, nodal_thickness
 from .outflow import OutflowTracker, open_edges
-from .wall_force import frame_components, momentum_balance, reaction_operators, wall_reaction
+from .wall_design import WallDesign, wall_lines
+from .wall_force import frame_components, momentum_balance, reaction_operators, wall_nodal_reaction
 
 
 class FlowRecorder:
@@ -39,6 +40,10 @@ class FlowRecorder:
         self.envelopes = Envelopes.empty(n_cells, n_nodes, setup.law.density, self.level)
         walls = setup.problem.walls
         self.walls = reaction_operators(setup.mesh, walls) if walls else None
+        self.design = None
+        if self.walls is not None:
+            fr = self.walls.frame
+            self.design = WallDesign(wall_lines(setup.mesh, walls, self.walls), fr.normal, fr.tangent)
         self.edges = open_edges(setup.mesh, walls)
         self.outflow = OutflowTracker(self.edges, setup.law.density, s.dry_threshold)
         self._open = None
@@ -71,13 +76,14 @@ class FlowRecorder:
             "dt": dt,
             "front_m": fr.position if math.isfinite(fr.position) else None,
             "front_at_boundary": fr.at_boundary,
+            "front_x2_m": fr.point[1] if fr.point is not None and len(fr.point) > 1 else None,
         }
         if self.walls is not None and dt > 0:
             R = getattr(state, "wall_reaction", None)  # the scheme's own, every stage included
-            if R is not None:
-                F = np.asarray(self.walls.share_wall @ R.T)
-            else:
-                F = wall_reaction(self.setup, self.walls, state.h, state.sigma, state.u)
+            if R is None:
+                R = wall_nodal_reaction(self.setup, self.walls, state.h, state.sigma, state.u)
+            F = np.asarray(self.walls.share_wall @ R.T)
+            self.design.update(float(state.t), R, nodal_thickness(self.front_geom, state.h)[self.walls.wall])
             fn, ft = frame_components(self.walls.frame, F)
             bal = momentum_balance(self.setup, self.walls, prev.h, prev.u, state, dt, self._open)
             row["wall_force_N"] = F.tolist()
@@ -100,20 +106,29 @@ class FlowRecorder:
     def arrays(self) -> dict[str, np.ndarray]:
         out = {f"env_{k}": v for k, v in self.envelopes.arrays().items()}
         out.update(self.outflow.arrays())
+        if self.design is not None:
+            out.update(self.design.arrays())
         return out
 
     def restore(self, arrays, state) -> None:
         """Continue from the arrays saved with ``state`` (a restart)."""
         self.envelopes.restore({k[4:]: v for k, v in arrays.items() if k.startswith("env_")})
         self.outflow.restore(arrays)
+        if self.design is not None:
+            self.design.restore(arrays)
         self.prev = state
 
     def report(self, rows: list[dict], initial_state, mass_reference: float) -> dict:
         """The summary sections of the whole run: front, envelopes, walls, outflow."""
         front0 = self.front(initial_state.h)
-        xs = [(r["front_m"], r["front_at_boundary"], r["t"]) for r in rows if r["front_m"] is not None]
+        xs = [
+            (r["front_m"], r["front_at_boundary"], r["t"], r.get("front_x2_m"))
+            for r in rows
+            if r["front_m"] is not None
+        ]
         if math.isfinite(front0.position):
-            xs.insert(0, (front0.position, front0.at_boundary, float(initial_state.t)))
+            x2 = front0.point[1] if len(front0.point) > 1 else None
+            xs.insert(0, (front0.position, front0.at_boundary, float(initial_state.t), x2))
         best = max(xs, key=lambda x: x[0]) if xs else None
         front = {
             "front_thickness_m": self.level,
@@ -121,17 +136,32 @@ class FlowRecorder:
             "runout_m": None if best is None or best[1] else best[0],
             "furthest_m": None if best is None else best[0],
             "furthest_time_s": None if best is None else best[2],
+            "furthest_x2_m": None if best is None else best[3],
             "reaches_boundary": bool(best is not None and best[1]),
         }
         out = {"front": front, "envelopes": self.envelopes.summary()}
         if self.walls is not None:
-            out["walls"] = wall_report(self.setup.problem.walls, self.walls.frame, rows)
+            reached = [bool(np.any(self.envelopes.max_thickness[c] > self.level)) for c in self.design.lines.touching]
+            out["walls"] = wall_report(
+                self.setup.problem.walls, self.walls.frame, rows, self.design, reached, self.setup.problem.site
+            )
+            if self.setup.problem.site is not None:
+                for w, e in zip(self.setup.problem.walls, out["walls"]["per_wall"]):
+                    e["map_ends"] = self.setup.problem.site.to_map(np.array([w.start, w.end])).tolist()
         out["outflow"] = self.outflow.summary(mass_reference)
+        site = self.setup.problem.site
+        if site is not None:  # every outflow segment's middle on the map too
+            for seg in out["outflow"]["segments"]:
+                if "x2_m" in seg:
+                    e, n = site.to_map(np.array([np.mean(seg["x1_m"]), np.mean(seg["x2_m"])]))
+                    seg["middle_map"] = {"east_m": float(e), "north_m": float(n)}
         return out
 
 
-def wall_report(walls, frame, rows: list[dict]) -> dict:
-    """Peaks and series of the wall forces (JSON-ready), and the momentum-balance check."""
+def wall_report(walls, frame, rows: list[dict], design=None, reached=None, site=None) -> dict:
+    """Peaks and series of the wall forces (JSON-ready), the design values of the walls the flow
+    reached (``dynamics.wall_design``; an untouched wall: "reached": false, no peak), and the
+    momentum-balance check."""
     rows = [r for r in rows if "wall_normal_N" in r]
     t = np.array([r["t"] for r in rows])
     dt = np.array([r["dt"] for r in rows])
@@ -147,8 +177,14 @@ def wall_report(walls, frame, rows: list[dict]) -> dict:
             "end": list(w.end),
             "normal": frame.normal[k].tolist(),
             "tangent": frame.tangent[k].tolist(),
+            "label": w.label,
+            "length_m": float(frame.length[k]),
         }
-        if len(rows):
+        hit = reached is None or reached[k]
+        entry["reached"] = bool(hit and len(rows) > 0)
+        if design is not None:
+            entry["design"] = design.summary(k, entry["reached"], site, w.start)
+        if len(rows) and hit:
             i, j = int(np.argmax(fn[:, k])), int(np.argmax(np.abs(ft[:, k])))
             entry.update(
                 peak_normal_N=float(fn[i, k]),

@@ -141,6 +141,12 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
     """The shared discretisation (``onset.fem.discretise``: mesh, law, layer integrals of h0), the
     P1 operators, the finite-volume geometry and the dual cells of the transport."""
     settings = problem.dynamics or DynamicsSettings()
+    for k, w in enumerate(problem.walls):
+        if w.height is not None:  # the scheme holds the flow at a wall whatever its depth
+            raise ProblemError(
+                f"{w.label or f'walls[{k}]'}.height: onset simulate does not model overtopping (a wall lower "
+                "than the flow) yet; remove the height to take the wall higher than any flow"
+            )
     disc = discretise(problem, mesh)
     mesh = disc.mesh
     ops = mesh_operators(mesh, problem.walls)

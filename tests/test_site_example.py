@@ -150,7 +150,8 @@ def test_default_report_brackets_the_site_to_its_target(tmp_path, capsys):
     segment = json.loads(toml.split("segment = ")[1].split("\n")[0])
     np.testing.assert_allclose(rep["walls"]["walls"][0]["map_ends"], segment, atol=1e-6)
     mech = rep["mechanism"]
-    east, north = (float(v) for v in mech["map_location"].split("E ")[1].split(" m on")[0].split(" m, N "))
+    east, north = mech["map_location"]["east_m"], mech["map_location"]["north_m"]
+    assert mech["map_location"]["crs"] == "EPSG:32632"
     frame = site_study.build_problem(quick=False).site
     x1, x2 = np.linalg.lstsq(
         np.column_stack(

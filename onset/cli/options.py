@@ -70,6 +70,32 @@ def add_out_option(parser, default_text: str) -> None:
     )
 
 
+def add_pixel_size_option(parser) -> None:
+    parser.add_argument(
+        "--pixel-size",
+        type=positive_float,
+        default=None,
+        help="cell of the GeoTIFF outputs on a site, in map metres (default [site] pixel_size, "
+        "else half the median mesh edge projected on the map)",
+    )
+
+
+def check_pixel_size(problem, mesh, pixel_size: float | None) -> None:
+    """Refuse, before anything runs, a raster grid of more than MAX_PIXELS cells (one line naming
+    --pixel-size or site.pixel_size)."""
+    from onset.fem.georef import MAX_PIXELS, map_grid
+    from onset.model import ProblemError
+
+    site = problem.site
+    if site is None or mesh.p.shape[0] != 2:
+        return
+    res = pixel_size if pixel_size is not None else site.pixel_size
+    *_, nx, ny = map_grid(mesh, site, res)
+    if nx * ny > MAX_PIXELS:
+        key = "--pixel-size" if pixel_size is not None else "site.pixel_size"
+        raise ProblemError(f"{key}: {res:g} m gives a {nx} x {ny} raster, more than {MAX_PIXELS} cells")
+
+
 def add_max_cells_option(parser, extra: str = "") -> None:
     parser.add_argument(
         "--max-cells",

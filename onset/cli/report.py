@@ -8,6 +8,8 @@ from pathlib import Path
 from .options import (
     add_max_cells_option,
     add_out_option,
+    add_pixel_size_option,
+    check_pixel_size,
     nonnegative_float,
     output_path,
     positive_float,
@@ -66,6 +68,7 @@ def add_parser(subparsers) -> None:
     )
     rp.add_argument("--target-gap", type=nonnegative_float, default=0.02, help="relative gap to reach (default 0.02)")
     add_max_cells_option(rp, f"; with --refine also its cell budget (default {REFINE_CELLS})")
+    add_pixel_size_option(rp)
     rp.add_argument(
         "--static-degree",
         type=int,
@@ -83,10 +86,11 @@ def add_parser(subparsers) -> None:
     rp.set_defaults(func=run)
 
 
-def _figures(result, problem, method: str, refine) -> dict:
-    from onset.reports.map_outputs import mechanism_rasters
+def _figures(result, problem, method: str, refine, pixel_size=None, content=None) -> dict:
+    from onset.reports.map_outputs import mechanism_rasters, mechanism_vectors
 
-    figures = mechanism_rasters(result, problem)  # GeoTIFFs in map coordinates on a site
+    figures = mechanism_rasters(result, problem, pixel_size)  # GeoTIFFs in map coordinates on a site
+    figures.update(mechanism_vectors(result, problem, content))  # mechanism.gpkg
     if method == "dvds":  # the best split over the thickness map
         from onset.reports.dvds_figures import report_figures
 
@@ -140,8 +144,16 @@ def run(args) -> int:
         )
         method = "bracket"
     result = safety_factor(problem, method=method, **options)
+    if result.discretisation is not None:
+        check_pixel_size(problem, result.discretisation.mesh, args.pixel_size)
     content = report_content(result, problem, options=options)  # may solve again without the walls
-    write_report(result, problem, out, figures=_figures(result, problem, method, refine), content=content)
+    write_report(
+        result,
+        problem,
+        out,
+        figures=_figures(result, problem, method, refine, args.pixel_size, content),
+        content=content,
+    )
     for line in summary_lines(result, content):
         print(line)
     print(f"report        : {out}/report.md")

@@ -18,7 +18,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .options import add_max_cells_option, add_out_option, output_path, with_max_cells
+from .options import (
+    add_max_cells_option,
+    add_out_option,
+    add_pixel_size_option,
+    check_pixel_size,
+    output_path,
+    with_max_cells,
+)
 
 INCOMPLETE = (
     "the run has not finished (it is still running, or it was killed); "
@@ -35,6 +42,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-steps", default="100000", help="refuse or stop a run above this many steps (100000)")
     p.add_argument("--max-snapshots", default="1000", help="refuse a run writing more snapshots (1000)")
     add_max_cells_option(p)
+    add_pixel_size_option(p)
     p.set_defaults(func=run)
 
 
@@ -80,6 +88,7 @@ def prepare(args):
             )
         check_restart(record[1].get("fingerprint"), fingerprint, str(out))
         out = output_path(args, default)
+    check_pixel_size(problem, setup.mesh, args.pixel_size)
     check_snapshots(setup, max_snapshots)
     check_steps(setup, record[0] if record else initial_state(setup), max_steps)
     return problem, out, setup, fingerprint, record, max_steps
@@ -88,10 +97,12 @@ def prepare(args):
 def run_files() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """What a run writes into its folder (for onset.outdir): its outputs (names and
     patterns), and the temporaries of its atomic writes (removed when the run ends or by the next)."""
+    from dynamics.flow_vectors import GPKG
     from dynamics.output import MAP_RASTERS, RUN_FILES, SNAPSHOT_GLOB, STATE_GLOB
     from onset.reports.flow_figures import FIGURES
 
-    return (*RUN_FILES, *FIGURES, *MAP_RASTERS, SNAPSHOT_GLOB, STATE_GLOB), ("*.tmp.vtu", "*.tmp.npz", ".tmp-*")
+    names = (*RUN_FILES, GPKG, *FIGURES, *MAP_RASTERS, SNAPSHOT_GLOB, STATE_GLOB)
+    return names, ("*.tmp.vtu", "*.tmp.npz", ".tmp-*")
 
 
 def run(args) -> int:
@@ -142,7 +153,7 @@ def _run(args, problem, out, setup, fingerprint, record, max_steps) -> int:
         raise
     finally:
         bar.close()
-    summary = finish(result, out, recorder, max_steps)
+    summary = finish(result, out, recorder, max_steps, args.pixel_size)
     print_summary(summary, out)
     return 0
 
@@ -169,8 +180,9 @@ def _write_partial(out: Path, recorder, exc: BaseException) -> None:
     write_tables(out, step_rows(out), len(recorder.setup.problem.walls))
 
 
-def finish(result, out: Path, recorder, max_steps: int) -> dict:
+def finish(result, out: Path, recorder, max_steps: int, pixel_size: float | None = None) -> dict:
     """The summary, tables, envelopes and figures of a finished run; returns the summary."""
+    from dynamics.flow_vectors import release_geometry, runout_point, write_flow_geopackage
     from dynamics.output import step_rows, write_envelopes_vtu, write_map_rasters, write_summary, write_tables
     from dynamics.simulate import initial_state
     from onset.reports.flow_figures import plot_run
@@ -178,20 +190,24 @@ def finish(result, out: Path, recorder, max_steps: int) -> dict:
     setup = result.setup
     rows = step_rows(out) + recorder.pending
     s = result.summary
+    h0 = initial_state(setup).h
     report = recorder.report(rows, initial_state(setup), s["mass_initial"] + s["mass_inflow"])
+    runout = runout_point(report["front"], release_geometry(recorder, h0), setup.problem.site)
     reason = stop_reason(result, max_steps)
     extra = {
         "status": "stopped" if reason == "step limit" else "complete",
         "reason": None,
         "stop_reason": reason,
         "reaches_boundary": s.get("reaches_boundary", report["front"]["reaches_boundary"]),
-        "runout": report["front"]["runout_m"],
+        "runout": runout,
         "runout_furthest_wet_vertex": s.get("runout"),
         **report,
     }
     write_tables(out, rows, len(setup.problem.walls))
     write_envelopes_vtu(out / "envelopes.vtu", setup, recorder.envelopes)
-    write_map_rasters(out, setup, result.state, recorder.envelopes)
+    write_map_rasters(out, setup, result.state, recorder.envelopes, pixel_size)
+    if setup.mesh.p.shape[0] == 2:
+        write_flow_geopackage(out, recorder, h0, result.state, report, runout)
     summary = {**s, **extra}
     write_summary(None, out, summary)
     plot_run(result, out, recorder=recorder, rows=rows, report=report)
@@ -229,35 +245,63 @@ def print_summary(s: dict, out: Path) -> None:
         print("final factor  : - (no wet cell left)")
     else:
         print(f"final factor  : {fs if isinstance(fs, str) or fs is None else f'{fs:.4g}'}")
-    fr = s["front"]
-    level = f"front: contour h = {fr['front_thickness_m'] * 100:g} cm"
-    if fr["reaches_boundary"]:
-        print(f"runout        : - ({level} reaches the domain boundary at x1 = {fr['furthest_m']:.4g} m)")
-    else:
-        rn = fr["runout_m"]
-        print(f"runout        : {'-' if rn is None else f'{rn:.4g} m'} ({level})")
+    print_runout(s["front"], s.get("runout"))
     e = s["envelopes"]
     print(
         f"envelopes     : max thickness {e['max_thickness_m']:.4g} m, max speed {e['max_speed_m_s']:.4g} m/s, "
         f"max dynamic pressure {e['max_dynamic_pressure_Pa'] / 1e3:.4g} kPa"
     )
     for w in s.get("walls", {}).get("per_wall", []):
-        if "peak_normal_N" in w:
-            print(
-                f"wall {w['wall']:<9}: peak normal force {w['peak_normal_N'] / 1e3:.4g} kN at t = "
-                f"{w['peak_normal_time_s']:.4g} s, final {w['final_normal_N'] / 1e3:.4g} kN"
-            )
+        print(f"wall {w['wall']:<9}: " + describe_wall(w))
     o = s["outflow"]
     if o["mass_left_domain"]:
         where = "; ".join(describe_segment(g) for g in o["segments"][:3])
         pct = 100 * o["fraction"] if o["fraction"] is not None else math.nan
-        print(
-            f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
-            f"t = {o['first_time_s']:.4g} s, through {where}"
-        )
+        if o.get("warning", True):
+            print(
+                f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
+                f"t = {o['first_time_s']:.4g} s, through {where}"
+            )
+        else:
+            print(
+                f"outflow       : {o['mass_kg']:.3g} kg ({pct:.2g} % of the mass, below the warning threshold of "
+                f"{100 * o['warning_threshold_fraction']:g} %)"
+            )
     print(
         f"mass          : initial {s['mass_initial']:.6g} kg, final {s['mass_final']:.6g} kg, "
         f"outflow {s['mass_outflow']:.4g} kg, inflow {s['mass_inflow']:.4g} kg"
     )
     print(f"wall time     : {s['wall_seconds']:.3g} s")
     print(f"output        : {out}/summary.json, {out}/flow.pvd")
+
+
+def print_runout(fr: dict, rn: dict | None) -> None:
+    """The run-out line: the travel distance from the release and the point (map coordinates on a site)."""
+    level = f"front: contour h = {fr['front_thickness_m'] * 100:g} cm"
+    if rn is None:
+        print(f"runout        : - (no flow region; {level})")
+        return
+    where = f"x1 = {rn['x1_m']:.4g} m, x2 = {rn['x2_m']:.4g} m"
+    if "east_m" in rn:
+        crs = f" {rn['crs']}" if rn.get("crs") else ""
+        where = f"E {rn['east_m']:.1f} m, N {rn['north_m']:.1f} m{crs} ({where})"
+    travel = "-" if rn["travel_m"] is None else f"{rn['travel_m']:.4g} m"
+    adv = "" if rn["downslope_travel_m"] is None else f", {rn['downslope_travel_m']:.4g} m downslope of the release"
+    if rn["reaches_boundary"]:
+        print(f"runout        : at least {travel} ({level} reaches the domain boundary at {where})")
+    else:
+        print(f"runout        : {travel} from the release{adv}, at {where} ({level})")
+
+
+def describe_wall(w: dict) -> str:
+    """One line of design values of a wall, or "not reached"."""
+    if not w.get("reached", "peak_normal_N" in w):
+        return "not reached by the flow"
+    d = w.get("design") or {}
+    text = f"peak normal force {w['peak_normal_N'] / 1e3:.4g} kN at t = {w['peak_normal_time_s']:.4g} s"
+    if d.get("max_force_per_metre_N_m") is not None:
+        text += (
+            f", max {d['max_force_per_metre_N_m'] / 1e3:.4g} kN/m at s = {d['max_force_per_metre_at_s_m']:.3g} m "
+            f"(t = {d['max_force_per_metre_time_s']:.4g} s)"
+        )
+    return text + f", impulse {w['impulse_normal_Ns'] / 1e3:.4g} kN s, final {w['final_normal_N'] / 1e3:.4g} kN"

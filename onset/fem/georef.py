@@ -29,6 +29,7 @@ from onset.model.site import SiteFrame, map_points, map_vectors
 from .quadrature import barycentric_coordinates
 
 NODATA = -9999.0
+MAX_PIXELS = 100_000_000  # one GeoTIFF of float32: 400 MB
 
 
 def field_location(mesh: Mesh, values: np.ndarray, location: str = "auto") -> str:
@@ -94,9 +95,13 @@ def write_geotiff(
     resolution: float | None = None,
     location: str = "auto",
     description: str = "",
+    units: str = "",
 ) -> Path:
     """Write a field on the mesh (P1 node values or P0 cell values) as a single-band float32
-    GeoTIFF on the map grid (nodata = -9999 outside the mesh), atomically; returns the path."""
+    GeoTIFF on the map grid (nodata = -9999 outside the mesh), atomically; returns the path.
+    ``description`` and ``units`` ("m", "m/s", "Pa", "s", "1" for a ratio) are written as the
+    band's description and unit type (GDAL's metadata, shown by QGIS), and as the tags
+    ``units`` and ``nodata`` of the band."""
     import rasterio
     from affine import Affine
 
@@ -118,6 +123,9 @@ def write_geotiff(
         ds.write(np.where(np.isnan(grid), NODATA, grid).astype("float32"), 1)
         if description:
             ds.set_band_description(1, description)
+        if units:
+            ds.units = (units,)
+        ds.update_tags(1, units=units or "unknown", nodata=repr(NODATA), quantity=description or "")
     os.replace(tmp, path)
     return path
 

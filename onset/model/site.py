@@ -68,6 +68,7 @@ class SiteFrame:
     crs: str | None = None
     angle_degrees: float | None = None
     plane_fit: PlaneFit | None = None
+    pixel_size: float | None = None  # map m: the cell of the GeoTIFF outputs (None: from the mesh)
 
     def __post_init__(self):
         check_range("site.azimuth", self.azimuth_degrees, -360.0, 360.0)
@@ -76,6 +77,8 @@ class SiteFrame:
         check_finite("site.origin", self.origin_elevation)
         if self.angle_degrees is not None:
             check_range("slope.angle", self.angle_degrees, 0.0, 90.0, hi_open=True)
+        if self.pixel_size is not None:
+            check_range("site.pixel_size", self.pixel_size, 0.0, 1e5, lo_open=True)
 
     @property
     def theta(self) -> float:

@@ -32,7 +32,7 @@ from .survey import check_crs, read_grid, same_crs
 from .toml import _no_unknown, _num, _point, _str
 from .validate import check_positive, check_range
 
-SITE_KEYS = {"azimuth", "origin", "crs", "elevation"}
+SITE_KEYS = {"azimuth", "origin", "crs", "elevation", "pixel_size"}
 DEFAULT_DEM_TOLERANCE = 1.0  # m
 AZIMUTH_TOLERANCE = 1.0  # degrees between a given site.azimuth and the DEM's fall line
 FLAT = 1e-3  # degrees: below this slope a DEM has no fall line
@@ -66,6 +66,12 @@ def read_site(site, slope, domain: Domain, resolve) -> SiteFrame:
     crs = _str("site.crs", site)
     if crs is not None:
         check_crs("site.crs", crs)
+    frame = _frame(site, slope, domain, azimuth, origin, crs, resolve)
+    pixel = _num("site.pixel_size", site)
+    return replace(frame, pixel_size=pixel) if pixel is not None else frame
+
+
+def _frame(site, slope, domain, azimuth, origin, crs, resolve) -> SiteFrame:
     if "dem" not in slope:
         if azimuth is None:
             raise ProblemError("site.azimuth: missing (required unless slope.dem gives the fall line)")

@@ -121,20 +121,31 @@ def superlevel_points(x: np.ndarray, s: np.ndarray, c: float) -> np.ndarray:
     return np.concatenate(pts, axis=0)
 
 
+def relative_speed(disc, mechanism):
+    """(s, material, vel, vmax): the speed at every cell vertex relative to its maximum over the
+    material, s (m, nv); the cells carrying material (h >= MATERIAL_FRACTION h_max); the vertex
+    velocities (m, nv, dim); the maximum speed. None when nothing moves."""
+    layer = disc.layer
+    if mechanism is None or not np.any(layer.h_mean * layer.area > 0):
+        return None
+    material = layer.h_mean >= MATERIAL_FRACTION * layer.h_mean.max()
+    vel = cell_vertex_velocities(disc.mesh, mechanism)
+    speed = np.linalg.norm(vel, axis=2)
+    vmax = float(speed[material].max())
+    if not vmax > 0:
+        return None
+    return speed / vmax, material, vel, vmax
+
+
 def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> MovingRegion | None:
     """The moving region of a discrete mechanism on its discretisation (None: nothing moves)."""
     mesh, layer = disc.mesh, disc.layer
     dim = mesh.p.shape[0]
     volume_cells = layer.h_mean * layer.area
-    if mechanism is None or not np.any(volume_cells > 0):
+    rel = relative_speed(disc, mechanism)
+    if rel is None:
         return None
-    material = layer.h_mean >= MATERIAL_FRACTION * layer.h_mean.max()
-    vel = cell_vertex_velocities(mesh, mechanism)
-    speed = np.linalg.norm(vel, axis=2)
-    vmax = float(speed[material].max())
-    if not vmax > 0:
-        return None
-    s = speed / vmax
+    s, material, vel, vmax = rel
     frac = np.where(material, superlevel_fraction(s, threshold), 0.0)
     x = cell_vertices(mesh)
     moving = frac > 0

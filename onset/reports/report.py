@@ -23,6 +23,7 @@ from onset.outdir import write_output
 from .content import ReportContent, mechanism_words, report_content
 from .dvds_pieces import split_lines
 from .limits import closed_form_verdict, limit_lines
+from .map_outputs import map_centre
 from .markdown import markdown_sections
 from .mechanism import plot_mechanism
 from .mechanism_summary import MOVING_THRESHOLD
@@ -56,16 +57,18 @@ def report_dict(result: SafetyFactor, problem: Problem, content: ReportContent |
     if result.lower is not None and result.upper is not None and result.upper > 0:
         d["bounds"]["relative_gap"] = float((result.upper - result.lower) / result.upper)
     if content is not None:
-        d.update(_content_dict(content, result))
+        d.update(_content_dict(content, result, problem))
     if result.details:
         d["details"] = jsonable(result.details)
     return d
 
 
-def _content_dict(c: ReportContent, result: SafetyFactor) -> dict:
+def _content_dict(c: ReportContent, result: SafetyFactor, problem: Problem) -> dict:
     return {
         "size": c.size,
-        "mechanism": None if c.region is None else {**c.region.to_dict(), "map_location": c.map_location or None},
+        "mechanism": None
+        if c.region is None
+        else {**c.region.to_dict(), "map_location": map_centre(problem, c.region)},
         "mechanism_note": c.region_note,
         "limits": None if c.limits is None else c.limits.to_dict(),
         "closed_form_verdict": None if c.limits is None else closed_form_verdict(c.limits, result),
