@@ -232,7 +232,6 @@ def stop_reason(result, max_steps: int) -> str:
 
 
 def print_summary(s: dict, out: Path) -> None:
-    from dynamics.outflow import describe_segment
 
     at, why = s["arrest_time"], s["stop_reason"]
     print(f"stop reason   : {why}" + (f" at t = {at:.4g} s" if why == "arrested" else f" (t = {s['t_final']:.4g} s)"))
@@ -253,26 +252,34 @@ def print_summary(s: dict, out: Path) -> None:
     )
     for w in s.get("walls", {}).get("per_wall", []):
         print(f"wall {w['wall']:<9}: " + describe_wall(w))
-    o = s["outflow"]
-    if o["mass_left_domain"]:
-        where = "; ".join(describe_segment(g) for g in o["segments"][:3])
-        pct = 100 * o["fraction"] if o["fraction"] is not None else math.nan
-        if o.get("warning", True):
-            print(
-                f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
-                f"t = {o['first_time_s']:.4g} s, through {where}"
-            )
-        else:
-            print(
-                f"outflow       : {o['mass_kg']:.3g} kg ({pct:.2g} % of the mass, below the warning threshold of "
-                f"{100 * o['warning_threshold_fraction']:g} %)"
-            )
+    line = outflow_line(s["outflow"])
+    if line:
+        print(line)
     print(
         f"mass          : initial {s['mass_initial']:.6g} kg, final {s['mass_final']:.6g} kg, "
         f"outflow {s['mass_outflow']:.4g} kg, inflow {s['mass_inflow']:.4g} kg"
     )
     print(f"wall time     : {s['wall_seconds']:.3g} s")
     print(f"output        : {out}/summary.json, {out}/flow.pvd")
+
+
+def outflow_line(o: dict) -> str | None:
+    """The outflow line: a WARNING above the threshold fraction of the mass, a plain number below."""
+    from dynamics.outflow import describe_segment
+
+    if not o["mass_left_domain"]:
+        return None
+    pct = 100 * o["fraction"] if o["fraction"] is not None else math.nan
+    if not o.get("warning", True):
+        return (
+            f"outflow       : {o['mass_kg']:.3g} kg ({pct:.2g} % of the mass, below the warning threshold of "
+            f"{100 * o['warning_threshold_fraction']:g} %)"
+        )
+    where = "; ".join(describe_segment(g) for g in o["segments"][:3])
+    return (
+        f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
+        f"t = {o['first_time_s']:.4g} s, through {where}"
+    )
 
 
 def print_runout(fr: dict, rn: dict | None) -> None:
