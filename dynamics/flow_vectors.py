@@ -6,7 +6,8 @@ Every region is a super-level set {h > h_f} of the P1 interpolant of a cell fiel
 uses (``dynamics.front``: the nodal mean on each side of walls), at the front's level h_f, made
 exact per triangle by ``onset.fem.vector_out.superlevel_region``:
 
-- release: the initial thickness (the flow region at t = 0), with the inflow edges;
+- release: the initial thickness (the flow region at t = 0); the inflow edges are the layer
+  "inflow" (lines);
 - deposit: the final thickness;
 - reached: the maximum thickness over the run (the envelope: every point the flow covered);
 - front: the level line {h = h_f} at every output time (the snapshots' states);
@@ -107,7 +108,7 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
     site = setup.problem.site
     theta = site.theta if site is not None else None
     level = recorder.level
-    release = release_geometry(recorder, h0)
+    release = level_region(recorder, h0)  # the polygons (the inflow edges are their own layer)
     deposit = level_region(recorder, h_final)
     reached = level_region(recorder, recorder.envelopes.max_thickness)
     layers = []
@@ -116,6 +117,11 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
             continue
         fields = {"level_m": [level], "t_s": [t], **{k: v.tolist() for k, v in _area_fields([geom], theta).items()}}
         layers.append(OutLayer(name, (geom,), fields))
+    inflow = setup.problem.inflow
+    if inflow:
+        layers.append(
+            OutLayer("inflow", tuple(shapely.LineString(f.segment) for f in inflow), {"edge": list(range(len(inflow)))})
+        )
     fronts, times, pos = [], [], []
     from .front import front_contour
 
