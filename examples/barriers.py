@@ -100,8 +100,8 @@ def run(
             row["rest_solve_max_speed"] = wf.max_speed
         if walls:
             wr = fr.report["walls"]
-            row["peak_normal_force_N"] = [w["peak_normal_N"] for w in wr["per_wall"]]
-            row["peak_normal_time_s"] = [w["peak_normal_time_s"] for w in wr["per_wall"]]
+            row["peak_normal_force_N"] = [w.get("peak_normal_N") for w in wr["per_wall"]]  # None: not reached
+            row["peak_normal_time_s"] = [w.get("peak_normal_time_s") for w in wr["per_wall"]]
             row["peak_total_x1_N"] = wr["momentum_check"]["peak_walls_x1_N"]
             row["peak_balance_x1_N"] = wr["momentum_check"]["peak_balance_x1_N"]
         runs.append(fr)

@@ -266,3 +266,22 @@ def test_a_local_survey_in_slope_coordinates_or_placed_by_a_transform(tmp_path):
     with pytest.raises(ProblemError, match="^thickness.coordinates: a local survey is placed on the map by a"):
         (tmp_path / "x.toml").write_text(text.split("[slope]")[1].join(["[slope]", ""]))
         load_problem(tmp_path / "x.toml")
+
+
+def test_a_wall_lower_than_the_layer_is_refused_by_both_commands(tmp_path, capsys):
+    """The file's wall is 1.5 m high; the layer is 1 m thick: accepted by the report. At 0.5 m it is
+    refused (the factor would hold material above the crest); the flow refuses any height."""
+    from onset.cli.report import check_wall_heights
+    from onset.model import ProblemError as PE
+
+    pb = load_problem(_from_file(tmp_path))
+    check_wall_heights(pb)  # 1.5 m > 1 m: fine
+    import dataclasses
+
+    low = dataclasses.replace(pb, walls=tuple(dataclasses.replace(w, height=0.5) for w in pb.walls))
+    with pytest.raises(PE, match=r"^walls\[0\] site\.gpkg feature 0 segment 0\.height: the layer is 1 m thick"):
+        check_wall_heights(low)
+    from dynamics.simulate import setup_flow
+
+    with pytest.raises(PE, match=r"\.height: onset simulate does not model overtopping"):
+        setup_flow(pb)

@@ -102,6 +102,36 @@ def _figures(result, problem, method: str, refine, pixel_size=None, content=None
     return figures
 
 
+def check_wall_heights(problem) -> None:
+    """A wall with a height must stand above the layer along its whole length: the safety factor
+    takes a wall as holding the layer to its full depth (overtopping is not modelled), which a wall
+    lower than the layer does not. The thickness is sampled along the wall every mesh_size / 4;
+    a wall lower than it is refused (one line naming the wall's key)."""
+    import numpy as np
+
+    from onset.model import ProblemError
+    from onset.model.thickness import ThicknessFunction, thickness_from_spec
+
+    walls = [w for w in problem.walls if w.height is not None]
+    if not walls:
+        return
+    h = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+    if not isinstance(h, ThicknessFunction):
+        return  # values on a mesh: checked nowhere before the mesh exists
+    step = max(problem.domain.mesh_size, 1e-9) / 4
+    for k, w in enumerate(walls):
+        a, b = np.asarray(w.start), np.asarray(w.end)
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        top = float(h(pts[:, : problem.domain.dim]).max())
+        if top > w.height:
+            raise ProblemError(
+                f"{w.label or f'walls[{k}]'}.height: the layer is {top:.3g} m thick at the wall, above its "
+                f"height {w.height:g} m; the safety factor takes a wall as higher than the layer (overtopping "
+                "is not modelled): raise or remove the height"
+            )
+
+
 def run(args) -> int:
     from onset.methods import method_names, safety_factor
     from onset.model import ProblemError, load_problem
@@ -109,6 +139,7 @@ def run(args) -> int:
 
     problem = with_max_cells(load_problem(args.problem), args.max_cells)
     out = output_path(args, Path("out") / Path(args.problem).stem)
+    check_wall_heights(problem)
     if args.model == "section":
         return section_report(problem, out, args)
     method = args.method or "bracket"
