@@ -63,6 +63,18 @@ def report_dict(result: SafetyFactor, problem: Problem, content: ReportContent |
     return d
 
 
+def _limits_dict(limits, problem: Problem) -> dict:
+    """The closed-form limits, with the weakest free edge's midpoint on the map on a site."""
+    d = limits.to_dict()
+    at = limits.edge_at
+    if problem.site is not None and at is not None and len(at) == 2:
+        import numpy as np
+
+        e, n = problem.site.to_map(np.asarray(at, dtype=float))
+        d["edge_at_map"] = {"east_m": float(e), "north_m": float(n), "crs": problem.site.crs}
+    return d
+
+
 def _content_dict(c: ReportContent, result: SafetyFactor, problem: Problem) -> dict:
     return {
         "size": c.size,
@@ -70,7 +82,7 @@ def _content_dict(c: ReportContent, result: SafetyFactor, problem: Problem) -> d
         if c.region is None
         else {**c.region.to_dict(), "map_location": map_centre(problem, c.region)},
         "mechanism_note": c.region_note,
-        "limits": None if c.limits is None else c.limits.to_dict(),
+        "limits": None if c.limits is None else _limits_dict(c.limits, problem),
         "closed_form_verdict": None if c.limits is None else closed_form_verdict(c.limits, result),
         "walls": None
         if not c.contacts
