@@ -1,6 +1,8 @@
 """``onset simulate PROBLEM.toml --out DIR [--restart] [--no-progress] [--max-steps N]
-[--max-snapshots N]``: run the [dynamics] of a problem (dynamics.simulate) with a progress bar,
-writing snapshots, the run log, summary.json, tables and plots (dynamics.output).
+[--max-snapshots N] [--pixel-size M]``: run the [dynamics] of a problem (dynamics.simulate) with a
+progress bar on a terminal (one plain line per output on stderr when it is not a terminal, so a
+log holds no carriage returns), writing snapshots, the run log, summary.json, tables, plots,
+flow.gpkg and, on a site, GeoTIFFs (dynamics.output, dynamics.flow_vectors).
 
 - ``--restart`` continues from the last state in DIR. It is refused (exit 2, one line naming the
   key) if the problem changed in anything but ``dynamics.fingerprint.RESTART_MAY_CHANGE``.
@@ -16,6 +18,7 @@ writing snapshots, the run log, summary.json, tables and plots (dynamics.output)
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 from .options import (
@@ -133,10 +136,11 @@ def _run(args, problem, out, setup, fingerprint, record, max_steps) -> int:
     writer = SnapshotWriter(out, keep_existing=record is not None, recorder=recorder, fingerprint=fingerprint)
     write_summary(None, out, {"status": "incomplete", "reason": INCOMPLETE})
     t_end = setup.settings.t_end
+    plain = not args.no_progress and not sys.stderr.isatty()  # a log: one line per output, no bar
     bar = tqdm(
         total=t_end,
         unit="s",
-        disable=args.no_progress,
+        disable=args.no_progress or plain,
         bar_format="{l_bar}{bar}| t={n:.3g}/{total:.3g} s [{elapsed}<{remaining}{postfix}]",
     )
     bar.update(state.t if state is not None else 0.0)
@@ -146,8 +150,13 @@ def _run(args, problem, out, setup, fingerprint, record, max_steps) -> int:
         bar.update(st.t - bar.n)
         bar.set_postfix(step=st.step, alg2=status.iterations, refresh=False)
 
+    def on_output(st_setup, st):
+        writer(st_setup, st)
+        if plain:
+            print(progress_line(st, t_end, len(writer.entries) - 1), file=sys.stderr, flush=True)
+
     try:
-        result = simulate(problem, setup=setup, state=state, on_step=on_step, on_output=writer, max_steps=max_steps)
+        result = simulate(problem, setup=setup, state=state, on_step=on_step, on_output=on_output, max_steps=max_steps)
     except (SolverError, KeyboardInterrupt) as exc:
         _write_partial(out, recorder, exc)
         raise
@@ -261,6 +270,16 @@ def print_summary(s: dict, out: Path) -> None:
     )
     print(f"wall time     : {s['wall_seconds']:.3g} s")
     print(f"output        : {out}/summary.json, {out}/flow.pvd")
+
+
+def progress_line(state, t_end: float, output: int) -> str:
+    """One line of progress for a log (stderr not a terminal): written at every output."""
+    import numpy as np
+
+    return (
+        f"output {output:4d}: t = {state.t:.4g} / {t_end:.4g} s, step {state.step}, "
+        f"max speed {float(np.linalg.norm(state.u, axis=1).max(initial=0.0)):.3g} m/s"
+    )
 
 
 def outflow_line(o: dict) -> str | None:

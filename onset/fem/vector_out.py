@@ -110,7 +110,9 @@ def write_geopackage(path, layers: list[OutLayer], frame: SiteFrame | None) -> P
     for lay in layers:
         geoms = np.array([to_map_geometry(g, frame) for g in lay.geometries], dtype=object)
         kinds = {g.geom_type for g in geoms}
-        kind = kinds.pop() if len(kinds) == 1 else "Unknown"
+        multi = {k.removeprefix("Multi") for k in kinds}
+        promote = len(kinds) > 1 and len(multi) == 1  # LineString and MultiLineString: all Multi
+        kind = kinds.pop() if len(kinds) == 1 else "Multi" + multi.pop() if promote else "Unknown"
         names = list(lay.fields)
         data = [np.asarray(lay.fields[n]) for n in names]
         for n, d in zip(names, data):
@@ -126,6 +128,7 @@ def write_geopackage(path, layers: list[OutLayer], frame: SiteFrame | None) -> P
             geometry_type=kind if len(geoms) else "Unknown",
             crs=frame.crs if frame is not None else None,
             append=tmp.exists(),
+            promote_to_multi=promote or None,
         )
     os.replace(tmp, path)
     return path
