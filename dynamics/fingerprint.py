@@ -6,7 +6,9 @@ canonical JSON text of its value, after the defaults are filled in, plus
 
 - ``mesh``: a SHA-256 of the node coordinates and the cells (a mesh file's contents, or the
   generator's output, changed);
-- ``thickness.file (contents)``, ``domain.file (contents)``: a SHA-256 of the files named there.
+- ``thickness.file (contents)``, ``thickness.raster (contents)``, ``domain.file (contents)``: a
+  SHA-256 of the files named there (the vector files of the domain, walls and inflow edges enter
+  through the geometry they give, which is in the problem's keys).
 
 ``dynamics.output_interval`` is the interval in use (t_end / 20 when the key is absent, so that a
 new t_end without an explicit interval is caught as a changed interval).
@@ -44,7 +46,12 @@ def run_fingerprint(problem: Problem, mesh) -> dict[str, str]:
     for key in RESTART_MAY_CHANGE:
         flat.pop(key, None)
     out = {k: json.dumps(v, sort_keys=True) for k, v in flat.items()}
-    for key, name in (("thickness.file", problem.thickness.file), ("domain.file", problem.domain.file)):
+    named = (
+        ("thickness.file", problem.thickness.file),
+        ("thickness.raster", problem.thickness.raster),
+        ("domain.file", problem.domain.file),
+    )
+    for key, name in named:
         if name:
             out[f"{key} (contents)"] = _file_hash(problem.resolve(name))
     h = hashlib.sha256()

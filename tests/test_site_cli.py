@@ -139,6 +139,18 @@ def test_simulate_writes_the_flow_layers_in_the_site_crs(site):
         assert crs == problem.site.crs
         assert geoms[0].area == pytest.approx(f["area_map_m2"][0], rel=1e-9)
         assert f["area_map_m2"][0] == pytest.approx(f["area_slope_m2"][0] * math.cos(theta), rel=1e-12)
+    # the deposit's area against the exact share of every cell above h_f of the last state
+    from dynamics.front import front_geometry, front_thickness, vertex_thickness
+    from dynamics.output import last_state
+    from dynamics.simulate import setup_flow
+    from onset.mesh import cell_measures
+    from onset.reports.mechanism_summary import superlevel_fraction
+
+    setup = setup_flow(problem)
+    hv = vertex_thickness(front_geometry(setup.mesh, problem.walls), last_state(out).h)
+    exact = float(superlevel_fraction(hv, front_thickness(setup.settings)) @ cell_measures(setup.mesh))
+    _, _, f = _gpkg(out / "flow.gpkg", "deposit")
+    assert f["area_slope_m2"][0] == pytest.approx(exact, rel=1e-9)
     # the deposit lies inside the area reached, which holds the release
     _, dep, _ = _gpkg(out / "flow.gpkg", "deposit")
     _, rea, _ = _gpkg(out / "flow.gpkg", "reached")
