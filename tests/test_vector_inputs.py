@@ -285,3 +285,17 @@ def test_a_wall_lower_than_the_layer_is_refused_by_both_commands(tmp_path, capsy
 
     with pytest.raises(PE, match=r"\.height: onset simulate does not model overtopping"):
         setup_flow(pb)
+
+
+def test_the_shipped_gis_site_example_is_the_site_example():
+    """examples/site_study_gis.toml reads its outline and wall from data/site.gpkg: the same
+    problem as examples/site_study.toml, to the 1 cm the files are written to."""
+    from pathlib import Path
+
+    ex = Path(__file__).resolve().parents[1] / "examples"
+    typed, gis = load_problem(ex / "site_study.toml"), load_problem(ex / "site_study_gis.toml")
+    assert np.allclose(gis.domain.vertices, typed.domain.vertices, atol=1e-9)
+    assert len(gis.walls) == 1 and np.allclose(
+        [gis.walls[0].start, gis.walls[0].end], [typed.walls[0].start, typed.walls[0].end], atol=1e-9
+    )
+    assert gis.site == typed.site and gis.site.crs == "EPSG:32632"

@@ -12,6 +12,9 @@
   ``kind = "points"``.
 - ``../site_study.toml``: the problem, its domain outline and wall in map coordinates (the
   slope-frame outline ``OUTLINE`` and wall ``WALL`` below, taken to the map and rounded to 1 cm).
+- ``site.gpkg`` and ``../site_study_gis.toml``: the same outline and wall as the layers "domain"
+  (polygon) and "walls" (line) of a GeoPackage in EPSG:32632, and the problem file that reads them
+  (``file = "data/site.gpkg"``, ``layer = ...``): the workflow of a GIS user.
 
 The deposit, in the slope frame of the site (x1 downslope from the origin, x2 across, m): a sum
 of three smooth bumps over 10 < x1 < 62, 6 < x2 < 34, up to about 2.5 m thick, 0 elsewhere.
@@ -156,19 +159,56 @@ tolerance = 1e-4
 """
 
 
-def write_toml(path: Path) -> None:
-    fr = frame()
+def _map_points(points) -> list[tuple[float, float]]:
+    """Slope points on the map, rounded to 1 cm (as written in the problem file)."""
+    return [(round(float(e), 2), round(float(n), 2)) for e, n in frame().to_map(np.array(points))]
 
+
+def write_toml(path: Path) -> None:
     def pairs(points):
-        return ", ".join(f"[{e:.2f}, {n:.2f}]" for e, n in fr.to_map(np.array(points)))
+        return ", ".join(f"[{e:.2f}, {n:.2f}]" for e, n in _map_points(points))
 
     path.write_text(TOML.format(o=ORIGIN, vertices=pairs(OUTLINE), wall=pairs(WALL)))
 
 
+def write_gpkg(path: Path, toml_path: Path) -> None:
+    """site.gpkg (layers "domain", "walls") and the problem file that reads them."""
+    import pyogrio.raw
+    import shapely
+
+    if path.exists():
+        path.unlink()
+    for layer, geom in (
+        ("domain", shapely.Polygon(_map_points(OUTLINE))),
+        ("walls", shapely.LineString(_map_points(WALL))),
+    ):
+        wkb = shapely.to_wkb(np.array([geom], dtype=object))
+        pyogrio.raw.write(
+            str(path), wkb, [np.array(["site"])], ["name"], layer=layer, driver="GPKG",
+            geometry_type=geom.geom_type, crs=CRS, append=path.exists(),
+        )  # fmt: skip
+    text = TOML.format(o=ORIGIN, vertices="", wall="")
+    text = text.replace(
+        "vertices = []\n",
+        'file = "data/site.gpkg"         # the outline: layer "domain" of a GeoPackage\nlayer = "domain"\n',
+    )
+    text = text.replace(
+        "[[walls]]\nsegment = []\n",
+        '[[walls]]\nfile = "data/site.gpkg"         # the wall: layer "walls"\nlayer = "walls"\n',
+    )
+    text = text.replace(
+        "# The site study of examples/site_study.py (written",
+        "# The site study of examples/site_study.py, its outline and wall read from data/site.gpkg\n# (written",
+    )
+    text = text.replace("examples/site_study.toml", "examples/site_study_gis.toml")
+    toml_path.write_text(text)
+
+
 if __name__ == "__main__":
     write_toml(HERE.parent / "site_study.toml")
+    write_gpkg(HERE / "site.gpkg", HERE.parent / "site_study_gis.toml")
     write_deposit(HERE / "site_deposit.asc")
     write_bed(HERE / "site_bed.tif")
     write_points(HERE / "site_points.csv")
-    for f in ("site_deposit.asc", "site_bed.tif", "site_points.csv"):
+    for f in ("site_deposit.asc", "site_bed.tif", "site_points.csv", "site.gpkg"):
         print(f"{f}: {(HERE / f).stat().st_size} bytes")
