@@ -102,25 +102,8 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
         check_range("slope.angle", angle, 0.0, 90.0, hi_open=True)
     slope = Slope(angle_degrees=angle, gravity=_num("slope.gravity", s, default=9.81))
 
-    walls_raw = data.get("walls", [])
-    if not isinstance(walls_raw, list):
-        raise ProblemError("walls: must be an array of tables ([[walls]])")
-    walls = tuple(w for i, raw in enumerate(walls_raw) for w in _parse_walls(raw, i, domain, resolve, sources))
-
+    walls, inflow, site = _parse_edges(data, domain, thickness, site, resolve, sources)
     dynamics = _parse_dynamics(data["dynamics"]) if "dynamics" in data else None
-    inflow_raw = data.get("inflow", [])
-    if not isinstance(inflow_raw, list):
-        raise ProblemError("inflow: must be an array of tables ([[inflow]])")
-    inflow = tuple(f for i, raw in enumerate(inflow_raw) for f in _parse_inflow(raw, i, resolve, sources))
-    from .vector_toml import check_sources, release_source
-
-    release = release_source(data["thickness"], resolve)
-    site = check_sources(sources + ([release] if release else []), site)
-    if thickness.kind == "release" and domain.dim != 2:
-        raise ProblemError("thickness.kind: 'release' needs a 2D domain")
-    if site is not None:
-        walls = tuple(site_toml.wall_to_slope(w, site) for w in walls)
-        inflow = tuple(site_toml.inflow_to_slope(f, site) for f in inflow)
 
     problem = Problem(
         slope=slope,
@@ -137,6 +120,30 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     _check_walls_inside(problem)
     _check_survey_covers(problem)
     return problem
+
+
+def _parse_edges(data, domain: Domain, thickness: Thickness, site, resolve, sources):
+    """(walls, inflow edges, site) of the file, in the slope frame; every vector file's CRS
+    checked against the site's (which takes the first file's when it has none)."""
+    from . import site_toml
+    from .vector_toml import check_sources, release_source
+
+    walls_raw = data.get("walls", [])
+    if not isinstance(walls_raw, list):
+        raise ProblemError("walls: must be an array of tables ([[walls]])")
+    walls = tuple(w for i, raw in enumerate(walls_raw) for w in _parse_walls(raw, i, domain, resolve, sources))
+    inflow_raw = data.get("inflow", [])
+    if not isinstance(inflow_raw, list):
+        raise ProblemError("inflow: must be an array of tables ([[inflow]])")
+    inflow = tuple(f for i, raw in enumerate(inflow_raw) for f in _parse_inflow(raw, i, resolve, sources))
+    release = release_source(data["thickness"], resolve)
+    site = check_sources(sources + ([release] if release else []), site)
+    if thickness.kind == "release" and domain.dim != 2:
+        raise ProblemError("thickness.kind: 'release' needs a 2D domain")
+    if site is not None:
+        walls = tuple(site_toml.wall_to_slope(w, site) for w in walls)
+        inflow = tuple(site_toml.inflow_to_slope(f, site) for f in inflow)
+    return walls, inflow, site
 
 
 def _resolver(source: str | None):
