@@ -26,16 +26,19 @@ def markdown_sections(result, problem, content: ReportContent, figures: list[str
     lines += _problem_section(problem)
     lines += _solver_section(result)
     lines += _details_section(result)
-    other = [f for f in figures if f != "dvds_split.png" and not f.endswith(".tif")]
+    maps = (".tif", ".gpkg")
+    other = [f for f in figures if f != "dvds_split.png" and not f.endswith(maps)]
     if other:
         lines += ["## Figures", ""]
         for name in other:
             lines += [f"![{name}]({name})", ""]
     rasters = [f for f in figures if f.endswith(".tif")]
-    if rasters:
+    vectors = [f for f in figures if f.endswith(".gpkg")]
+    if rasters or vectors:
         crs = problem.site.crs if problem.site is not None else None
-        lines += ["## Map outputs", "", f"GeoTIFF rasters in map coordinates (CRS {crs or 'not given'}):", ""]
-        lines += [f"- `{name}`" for name in rasters] + [""]
+        lines += ["## Map outputs", "", f"In map coordinates (CRS {crs or 'not given'}):", ""]
+        lines += [f"- `{name}` (GeoTIFF raster)" for name in rasters]
+        lines += [f"- `{name}` (GeoPackage: layers moving_region, centre)" for name in vectors] + [""]
     return lines
 
 
