@@ -99,6 +99,27 @@ class FlowRecorder:
         self.pending.append(row)
         self.prev = state
 
+    def _envelope_points(self) -> dict:
+        """Where each envelope peaks: the cell's centroid (thickness) or the node (speed, dynamic
+        pressure), {"x1_m", "x2_m"} in the slope frame and {"east_m", "north_m"} on a site."""
+        mesh, env, site = self.setup.mesh, self.envelopes, self.setup.problem.site
+        centroids = mesh.p[:, mesh.t].mean(axis=1).T
+        pts = {
+            "max_thickness": centroids[int(np.argmax(env.max_thickness))],
+            "max_speed": mesh.p.T[int(np.argmax(env.max_speed))],
+            "max_dynamic_pressure": mesh.p.T[int(np.argmax(env.max_dynamic_pressure))],
+        }
+        out = {}
+        for name, x in pts.items():
+            d = {"x1_m": float(x[0])}
+            if len(x) > 1:
+                d["x2_m"] = float(x[1])
+            if site is not None:
+                e, n = site.to_map(np.asarray(x, dtype=float))
+                d.update(east_m=float(e), north_m=float(n))
+            out[name] = d
+        return out
+
     def take_pending(self) -> list[dict]:
         rows, self.pending = self.pending, []
         return rows
@@ -139,7 +160,7 @@ class FlowRecorder:
             "furthest_x2_m": None if best is None else best[3],
             "reaches_boundary": bool(best is not None and best[1]),
         }
-        out = {"front": front, "envelopes": self.envelopes.summary()}
+        out = {"front": front, "envelopes": {**self.envelopes.summary(), "where": self._envelope_points()}}
         if self.walls is not None:
             reached = [bool(np.any(self.envelopes.max_thickness[c] > self.level)) for c in self.design.lines.touching]
             out["walls"] = wall_report(

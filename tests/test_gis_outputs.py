@@ -137,3 +137,14 @@ def test_an_outflow_below_the_threshold_is_a_number_not_a_warning():
     big = outflow_line({**base, "mass_kg": 10.0, "fraction": 1e-3, "warning": True})
     assert big.startswith("outflow       : WARNING 10 kg (0.1 %)")
     assert OUTFLOW_WARNING_FRACTION == 1e-6
+
+
+def test_the_envelopes_say_where_they_peak(wall_run):
+    from onset.fem.georef import sample_at
+
+    setup, rec, report, _ = wall_run
+    env, where = report["envelopes"], report["envelopes"]["where"]
+    p = np.array([[where["max_thickness"]["x1_m"], where["max_thickness"]["x2_m"]]])
+    assert sample_at(setup.mesh, rec.envelopes.max_thickness, p)[0] == pytest.approx(env["max_thickness_m"])
+    q = np.array([[where["max_speed"]["x1_m"], where["max_speed"]["x2_m"]]])
+    assert sample_at(setup.mesh, rec.envelopes.max_speed, q)[0] == pytest.approx(env["max_speed_m_s"])

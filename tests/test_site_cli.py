@@ -100,6 +100,8 @@ def test_report_outputs_carry_units_and_the_moving_region_as_a_polygon(site):
     assert _tags(out / "thickness.tif")[:2] == ("m", -9999.0)
     assert _tags(out / "mechanism_speed.tif")[0] == "1"
     rep = json.loads((out / "report.json").read_text())
+    md = (out / "report.md").read_text()
+    assert "`mechanism.gpkg` (GeoPackage" in md and "![mechanism.gpkg]" not in md
     problem = load_problem(site / "site.toml")
     crs, geoms, f = _gpkg(out / "mechanism.gpkg", "moving_region")
     assert crs == problem.site.crs
