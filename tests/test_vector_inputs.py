@@ -299,3 +299,14 @@ def test_the_shipped_gis_site_example_is_the_site_example():
         [gis.walls[0].start, gis.walls[0].end], [typed.walls[0].start, typed.walls[0].end], atol=1e-9
     )
     assert gis.site == typed.site and gis.site.crs == "EPSG:32632"
+
+
+def test_a_directory_or_a_missing_file_is_refused_naming_the_key(tmp_path):
+    p = _from_file(tmp_path)
+    (tmp_path / "dir.gpkg").mkdir()
+    for name, msg in (("dir.gpkg", "is not a regular file"), ("none.gpkg", "does not exist")):
+        (tmp_path / "m.toml").write_text(
+            p.read_text().replace('file = "site.gpkg"\nlayer = "domain"', f'file = "{name}"')
+        )
+        with pytest.raises(ProblemError, match=f"^domain\\.file: .*{name} {msg}"):
+            load_problem(tmp_path / "m.toml")

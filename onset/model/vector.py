@@ -24,6 +24,7 @@ from .survey import same_crs
 POLYGONS = ("Polygon", "MultiPolygon")
 LINES = ("LineString", "MultiLineString")
 MAX_FEATURES = 100_000  # a domain, walls or release areas: a few; more is the wrong file or layer
+MAX_VECTOR_FILE_BYTES = 512 * 2**20  # far above any outline or wall layer: a larger file is not one
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,9 @@ class VectorLayer:
 
 def read_layer(path, key: str, layer: str | None, kinds) -> VectorLayer:
     """The features of ``layer`` (default: the file's only or first layer) of a vector file."""
+    import os
+    import stat
+
     import pyogrio
     import shapely
     from pyogrio.errors import DataLayerError, DataSourceError
@@ -45,6 +49,12 @@ def read_layer(path, key: str, layer: str | None, kinds) -> VectorLayer:
     path = Path(path)
     if not path.exists():
         raise ProblemError(f"{key}: {path} does not exist")
+    st = os.stat(path)
+    gdb = stat.S_ISDIR(st.st_mode) and path.suffix.lower() == ".gdb"  # an ESRI file geodatabase is a folder
+    if not stat.S_ISREG(st.st_mode) and not gdb:
+        raise ProblemError(f"{key}: {path} is not a regular file")
+    if st.st_size > MAX_VECTOR_FILE_BYTES:
+        raise ProblemError(f"{key}: {path} is {st.st_size} bytes, larger than a vector input ({MAX_VECTOR_FILE_BYTES})")
     try:
         layers = [str(n) for n in pyogrio.list_layers(path)[:, 0]]
         name = layer if layer is not None else (layers[0] if layers else None)
