@@ -28,7 +28,7 @@ import numpy as np
 from onset.fem.vector_out import OutLayer, superlevel_region, write_geopackage
 from onset.mesh import cell_vertices
 
-from .front import vertex_thickness
+from .front import front_contour, vertex_thickness
 
 GPKG = "flow.gpkg"
 
@@ -123,13 +123,11 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
             OutLayer("inflow", tuple(shapely.LineString(f.segment) for f in inflow), {"edge": list(range(len(inflow)))})
         )
     fronts, times, pos = [], [], []
-    from .front import front_contour
-
     for t, h in states:
         fr = front_contour(setup.mesh, recorder.front_geom, h, level)
         if len(fr.segments) == 0:
             continue
-        lines = shapely.line_merge(shapely.multilinestrings([shapely.LineString(s) for s in fr.segments]))
+        lines = shapely.line_merge(shapely.multilinestrings(shapely.linestrings(fr.segments)))
         fronts.append(lines)
         times.append(float(t))
         pos.append(fr.position)
