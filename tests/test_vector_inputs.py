@@ -310,3 +310,49 @@ def test_a_directory_or_a_missing_file_is_refused_naming_the_key(tmp_path):
         )
         with pytest.raises(ProblemError, match=f"^domain\\.file: .*{name} {msg}"):
             load_problem(tmp_path / "m.toml")
+
+
+def test_a_problem_in_slope_coordinates_placed_on_the_map_by_the_site(tmp_path):
+    """site.coordinates = 'slope': outline, hole, walls and a local survey grid in slope coordinates,
+    placed on the map by site.origin and site.azimuth; the same problem as the one typed on the map."""
+    from onset.model.thickness import thickness_from_spec
+
+    cell, n = 0.5, 60
+    xs = cell * (np.arange(n) + 0.5) - 2.0
+    X, Y = np.meshgrid(xs, xs[::-1])
+    head = "ncols 60\nnrows 60\nxllcorner -2.0\nyllcorner -2.0\ncellsize 0.5\nNODATA_value -9999\n"
+    rows = "\n".join(" ".join(f"{v:.6f}" for v in r) for r in 0.5 + 0.02 * X + 0.01 * Y)
+    (tmp_path / "local.asc").write_text(head + rows)
+
+    def ring(pts):
+        return ", ".join(f"[{float(a)!r}, {float(b)!r}]" for a, b in pts)
+
+    square = [(0, 0), (20, 0), (20, 20), (0, 20)]
+    walls = "[[walls]]\nsegment = [{}]\n"
+    local = TOML.format(
+        crs='coordinates = "slope"',
+        domain=f"vertices = [{ring(square)}]\nholes = [[{ring(HOLE)}]]",
+        walls=walls.format(ring(WALL[:2])),
+    ).replace('kind = "uniform"\nvalue = 1.0', 'kind = "raster"\nfile = "local.asc"')
+    (tmp_path / "local.toml").write_text(local)
+    on_map = TOML.format(
+        crs="",
+        domain=f"vertices = [{ring(_map(square))}]\nholes = [[{ring(_map(HOLE))}]]",
+        walls=walls.format(ring(_map(WALL[:2]))),
+    ).replace('kind = "uniform"\nvalue = 1.0', 'kind = "raster"\nfile = "local.asc"\ncoordinates = "slope"')
+    (tmp_path / "map.toml").write_text(on_map)
+    a, b = load_problem(tmp_path / "local.toml"), load_problem(tmp_path / "map.toml")
+    assert np.allclose(a.domain.vertices, square) and np.allclose(a.domain.vertices, b.domain.vertices, atol=1e-6)
+    assert np.allclose(a.domain.holes, b.domain.holes, atol=1e-6)
+    assert np.allclose([a.walls[0].start, a.walls[0].end], [b.walls[0].start, b.walls[0].end], atol=1e-6)
+    assert a.site == b.site and a.thickness.coordinates == "slope"
+    pts = np.array([[3.0, 4.0], [17.0, 11.0]])
+    ha = thickness_from_spec(a.thickness, 2, resolve=a.resolve)(pts)
+    assert np.allclose(ha, 0.5 + 0.02 * pts[:, 0] + 0.01 * pts[:, 1], atol=1e-9)
+    # a georeferenced vector file says map coordinates: refused with site.coordinates = 'slope'
+    _site_file(tmp_path)
+    (tmp_path / "bad.toml").write_text(
+        local.replace(f"vertices = [{ring(square)}]\nholes = [[{ring(HOLE)}]]", 'file = "site.gpkg"')
+    )
+    with pytest.raises(ProblemError, match=r"^domain\.file: .*is georeferenced \(EPSG:32632\), but site\.coordinates"):
+        load_problem(tmp_path / "bad.toml")

@@ -63,7 +63,8 @@ def release_thickness(spec: Thickness, resolve=None):
 
     polys, t = release_polygons(spec, resolve)
     frame = spec.frame
-    to_vec = frame.to_map if frame is not None else (lambda p: np.asarray(p, dtype=float))
+    on_map = frame is not None and spec.coordinates == "map"  # site.coordinates = "slope": slope points
+    to_vec = frame.to_map if on_map else (lambda p: np.asarray(p, dtype=float))
     union = shapely.union_all(polys)
     shapely.prepare(union)
     for p in polys:

@@ -32,10 +32,27 @@ from .survey import check_crs, read_grid, same_crs
 from .toml import _no_unknown, _num, _point, _str
 from .validate import check_positive, check_range
 
-SITE_KEYS = {"azimuth", "origin", "crs", "elevation", "pixel_size"}
+SITE_KEYS = {"azimuth", "origin", "crs", "elevation", "pixel_size", "coordinates"}
 DEFAULT_DEM_TOLERANCE = 1.0  # m
 AZIMUTH_TOLERANCE = 1.0  # degrees between a given site.azimuth and the DEM's fall line
 FLAT = 1e-3  # degrees: below this slope a DEM has no fall line
+
+
+def local_site(site, slope) -> bool:
+    """``site.coordinates = "slope"``: the points of the file (domain, walls, inflow, survey files)
+    are slope coordinates (x1 downslope from site.origin, x2 across); the site only places them,
+    and the outputs, on the map. Needs site.origin and slope.angle (a DEM is in map coordinates)."""
+    if not isinstance(site, dict) or "coordinates" not in site:
+        return False
+    v = site["coordinates"]
+    if v not in ("map", "slope"):
+        raise ProblemError(f"site.coordinates: {v!r} (expected 'map' or 'slope')")
+    if v == "slope":
+        if "origin" not in site:
+            raise ProblemError("site.origin: required with site.coordinates = 'slope' (the map point of x = (0, 0))")
+        if "dem" in slope:
+            raise ProblemError("site.coordinates: 'slope' takes slope.angle (a DEM is in map coordinates)")
+    return v == "slope"
 
 
 def domain_on_map(site, raw_domain, domain: Domain) -> Domain:

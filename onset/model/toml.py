@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -92,17 +93,24 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     if "site" in data:  # map coordinates: the frame, then the geometry in the slope frame
         from . import site_toml
 
-        domain = site_toml.domain_on_map(data["site"], data["domain"], domain)
+        local = site_toml.local_site(data["site"], s)
+        if not local:
+            domain = site_toml.domain_on_map(data["site"], data["domain"], domain)
         site = site_toml.read_site(data["site"], s, domain, _resolver(source))
-        domain = site_toml.domain_to_slope(domain, site)
-        site = site_toml.adopt_survey_crs(site, thickness, _resolver(source))
+        if local:  # the file's points are slope points already; its survey files too
+            if thickness.kind in FILE_KINDS and thickness.transform is None:
+                thickness = replace(thickness, coordinates="slope")
+        else:
+            domain = site_toml.domain_to_slope(domain, site)
+            site = site_toml.adopt_survey_crs(site, thickness, _resolver(source))
         angle = site.angle_degrees
     else:
         angle = _num("slope.angle", s, required=True)
         check_range("slope.angle", angle, 0.0, 90.0, hi_open=True)
     slope = Slope(angle_degrees=angle, gravity=_num("slope.gravity", s, default=9.81))
 
-    walls, inflow, site = _parse_edges(data, domain, thickness, site, resolve, sources)
+    local = site is not None and data["site"].get("coordinates") == "slope"
+    walls, inflow, site = _parse_edges(data, domain, thickness, site, resolve, sources, local)
     dynamics = _parse_dynamics(data["dynamics"]) if "dynamics" in data else None
 
     problem = Problem(
@@ -122,9 +130,10 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     return problem
 
 
-def _parse_edges(data, domain: Domain, thickness: Thickness, site, resolve, sources):
+def _parse_edges(data, domain: Domain, thickness: Thickness, site, resolve, sources, local: bool = False):
     """(walls, inflow edges, site) of the file, in the slope frame; every vector file's CRS
-    checked against the site's (which takes the first file's when it has none)."""
+    checked against the site's (which takes the first file's when it has none; ``local``: the
+    file's points are slope points, and a georeferenced vector file is refused)."""
     from . import site_toml
     from .vector_toml import check_sources, release_source
 
@@ -137,10 +146,10 @@ def _parse_edges(data, domain: Domain, thickness: Thickness, site, resolve, sour
         raise ProblemError("inflow: must be an array of tables ([[inflow]])")
     inflow = tuple(f for i, raw in enumerate(inflow_raw) for f in _parse_inflow(raw, i, resolve, sources))
     release = release_source(data["thickness"], resolve)
-    site = check_sources(sources + ([release] if release else []), site)
+    site = check_sources(sources + ([release] if release else []), site, local)
     if thickness.kind == "release" and domain.dim != 2:
         raise ProblemError("thickness.kind: 'release' needs a 2D domain")
-    if site is not None:
+    if site is not None and not local:
         walls = tuple(site_toml.wall_to_slope(w, site) for w in walls)
         inflow = tuple(site_toml.inflow_to_slope(f, site) for f in inflow)
     return walls, inflow, site

@@ -106,9 +106,18 @@ def release_source(t, resolve) -> VectorSource | None:
     return VectorSource("thickness.file", str(path), crs)
 
 
-def check_sources(sources: list[VectorSource], site):
+def check_sources(sources: list[VectorSource], site, local: bool = False):
     """Every vector file's CRS against the site's (``check_vector_crs``); a site without a CRS
-    takes the first file's. Returns the site (None without one)."""
+    takes the first file's. With ``local`` (site.coordinates = "slope") the files hold slope
+    coordinates and a georeferenced one is refused. Returns the site (None without one)."""
+    if local:
+        for s in sources:
+            if s.crs is not None:
+                raise ProblemError(
+                    f"{s.key}: {s.path} is georeferenced ({s.crs}), but site.coordinates = 'slope' says the "
+                    "problem's points are slope coordinates"
+                )
+        return site
     if site is not None and site.crs is None:
         first = next((s.crs for s in sources if s.crs), None)
         if first is not None:
