@@ -29,6 +29,7 @@ from onset.conic import SolverError
 from onset.model import Problem, ProblemError
 
 from .fingerprint import check_restart, run_fingerprint
+from .flow_vectors import release_geometry, runout_point, write_flow_geopackage
 from .guards import MAX_SNAPSHOTS, MAX_STEPS, check_snapshots, check_steps
 from .output import (
     SnapshotWriter,
@@ -66,6 +67,7 @@ class RunPlan:
     fingerprint: dict | None = None
     restored: dict = field(default_factory=dict)  # the recorder's arrays of the restart state
     max_steps: int = MAX_STEPS
+    pixel_size: float | None = None  # the map rasters' pixel (m; None: from the mesh)
 
 
 @dataclass(frozen=True)
@@ -93,8 +95,10 @@ def plan_run(
     max_snapshots: int = MAX_SNAPSHOTS,
     h0=None,
     mesh=None,
+    pixel_size: float | None = None,
 ) -> RunPlan:
-    """The checks made before anything is written (module docstring); h0: initial cell values."""
+    """The checks made before anything is written (module docstring); h0: initial cell values;
+    pixel_size: the map rasters' pixel (m)."""
     if problem.dynamics is None:
         raise ProblemError(f"{problem.source or 'the problem'}: no [dynamics] section (needed for a flow run)")
     setup = setup_flow(problem, mesh)
@@ -113,7 +117,7 @@ def plan_run(
     if out is not None:
         check_snapshots(setup, max_snapshots)
     check_steps(setup, state, max_steps)
-    return RunPlan(problem, setup, out, state, restart, fingerprint, restored, max_steps)
+    return RunPlan(problem, setup, out, state, restart, fingerprint, restored, max_steps, pixel_size)
 
 
 def run_flow(plan: RunPlan, progress=None, final_factor: bool = True) -> FlowRun:
@@ -168,6 +172,8 @@ def _finish(plan: RunPlan, result: SimulationResult, recorder: FlowRecorder, sna
     s = result.summary
     first = initial_state(setup) if plan.restart else plan.state
     report = recorder.report(rows, first, s["mass_initial"] + s["mass_inflow"])
+    h0 = initial_state(setup).h
+    runout = runout_point(report["front"], release_geometry(recorder, h0), setup.problem.site)
     reason = result.stop_reason
     summary = {
         **s,
@@ -175,14 +181,16 @@ def _finish(plan: RunPlan, result: SimulationResult, recorder: FlowRecorder, sna
         "reason": None,
         "stop_reason": reason,
         "reaches_boundary": s.get("reaches_boundary", report["front"]["reaches_boundary"]),
-        "runout": report["front"]["runout_m"],
+        "runout": runout,
         "runout_furthest_wet_vertex": s.get("runout"),
         **report,
     }
     if out is not None:
         write_tables(out, rows, len(setup.problem.walls))
         write_envelopes_vtu(out / "envelopes.vtu", setup, recorder.envelopes)
-        write_map_rasters(out, setup, result.state, recorder.envelopes)
+        write_map_rasters(out, setup, result.state, recorder.envelopes, plan.pixel_size)
+        if setup.mesh.p.shape[0] == 2:
+            write_flow_geopackage(out, recorder, h0, result.state, report, runout)
         write_summary(None, out, summary)
     return FlowRun(plan, result, recorder, tuple(rows), report, summary, snaps)
 

@@ -1,6 +1,7 @@
 """``onset simulate PROBLEM.toml --out DIR [--restart] [--no-progress] [--max-steps N]
-[--max-snapshots N]``: run the [dynamics] of a problem (dynamics.simulate) with a progress bar,
-writing snapshots, the run log, summary.json, tables and plots (dynamics.output).
+[--max-snapshots N] [--pixel-size M]``: run the [dynamics] of a problem (dynamics.simulate),
+writing snapshots, the run log, summary.json, tables, plots, flow.gpkg and, on a site, GeoTIFFs
+(dynamics.output, dynamics.flow_vectors).
 
 - ``--restart`` continues from the last state in DIR. It is refused (exit 2, one line naming the
   key) if the problem changed in anything but ``dynamics.fingerprint.RESTART_MAY_CHANGE``.
@@ -20,7 +21,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .options import add_max_cells_option, add_out_option, output_path, with_max_cells
+from .options import (
+    add_max_cells_option,
+    add_out_option,
+    add_pixel_size_option,
+    check_pixel_size,
+    output_path,
+    with_max_cells,
+)
 
 
 def add_parser(subparsers) -> None:
@@ -32,6 +40,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-steps", default="100000", help="refuse or stop a run above this many steps (100000)")
     p.add_argument("--max-snapshots", default="1000", help="refuse a run writing more snapshots (1000)")
     add_max_cells_option(p)
+    add_pixel_size_option(p)
     p.set_defaults(func=run)
 
 
@@ -60,7 +69,8 @@ def prepare(args):
     default = Path("out") / (Path(args.problem).stem + "-flow")
     # a restart reads its state first, so that a damaged state file is named as such
     out = output_path(args, default) if not args.restart else Path(args.out) if args.out else default
-    plan = plan_run(problem, out, args.restart, max_steps, max_snapshots)
+    plan = plan_run(problem, out, args.restart, max_steps, max_snapshots, pixel_size=args.pixel_size)
+    check_pixel_size(problem, plan.setup.mesh, args.pixel_size)
     if args.restart:
         output_path(args, default)
     return plan
@@ -69,10 +79,12 @@ def prepare(args):
 def run_files() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """What a run writes into its folder (for onset.outdir): its outputs (names and
     patterns), and the temporaries of its atomic writes (removed when the run ends or by the next)."""
+    from dynamics.flow_vectors import GPKG
     from dynamics.output import MAP_RASTERS, RUN_FILES, SNAPSHOT_GLOB, STATE_GLOB
     from onset.reports.flow_figures import FIGURES
 
-    return (*RUN_FILES, *FIGURES, *MAP_RASTERS, SNAPSHOT_GLOB, STATE_GLOB), ("*.tmp.vtu", "*.tmp.npz", ".tmp-*")
+    names = (*RUN_FILES, GPKG, *FIGURES, *MAP_RASTERS, SNAPSHOT_GLOB, STATE_GLOB)
+    return names, ("*.tmp.vtu", "*.tmp.npz", ".tmp-*")
 
 
 def run(args) -> int:
@@ -100,12 +112,10 @@ def _run(args, plan) -> int:
 
 
 def print_summary(s: dict, out: Path) -> None:
-    from dynamics.outflow import describe_segment
-
     at, why = s["arrest_time"], s["stop_reason"]
     print(f"stop reason   : {why}" + (f" at t = {at:.4g} s" if why == "arrested" else f" (t = {s['t_final']:.4g} s)"))
     print(
-        f"steps         : {s['steps']} (velocity solver iterations {s['alg2_iterations_total']}, "
+        f"steps         : {s['steps']} (ALG2 iterations {s['alg2_iterations_total']}, "
         f"{s['alg2_iterations_per_step']:.1f} per step)"
     )
     fs = s["final_safety_factor"]
@@ -113,35 +123,71 @@ def print_summary(s: dict, out: Path) -> None:
         print("final factor  : - (no wet cell left)")
     else:
         print(f"final factor  : {fs if isinstance(fs, str) or fs is None else f'{fs:.4g}'}")
-    fr = s["front"]
-    level = f"front: contour h = {fr['front_thickness_m'] * 100:g} cm"
-    if fr["reaches_boundary"]:
-        print(f"runout        : - ({level} reaches the domain boundary at x1 = {fr['furthest_m']:.4g} m)")
-    else:
-        rn = fr["runout_m"]
-        print(f"runout        : {'-' if rn is None else f'{rn:.4g} m'} ({level})")
+    print_runout(s["front"], s.get("runout"))
     e = s["envelopes"]
     print(
         f"envelopes     : max thickness {e['max_thickness_m']:.4g} m, max speed {e['max_speed_m_s']:.4g} m/s, "
         f"max dynamic pressure {e['max_dynamic_pressure_Pa'] / 1e3:.4g} kPa"
     )
     for w in s.get("walls", {}).get("per_wall", []):
-        if "peak_normal_N" in w:
-            print(
-                f"wall {w['wall']:<9}: peak normal force {w['peak_normal_N'] / 1e3:.4g} kN at t = "
-                f"{w['peak_normal_time_s']:.4g} s, final {w['final_normal_N'] / 1e3:.4g} kN"
-            )
-    o = s["outflow"]
-    if o["mass_left_domain"]:
-        where = "; ".join(describe_segment(g) for g in o["segments"][:3])
-        pct = 100 * o["fraction"] if o["fraction"] is not None else math.nan
-        print(
-            f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
-            f"t = {o['first_time_s']:.4g} s, through {where}"
-        )
+        print(f"wall {w['wall']:<9}: " + describe_wall(w))
+    line = outflow_line(s["outflow"])
+    if line:
+        print(line)
     print(
         f"mass          : initial {s['mass_initial']:.6g} kg, final {s['mass_final']:.6g} kg, "
         f"outflow {s['mass_outflow']:.4g} kg, inflow {s['mass_inflow']:.4g} kg"
     )
     print(f"wall time     : {s['wall_seconds']:.3g} s")
     print(f"output        : {out}/summary.json, {out}/flow.pvd")
+
+
+def outflow_line(o: dict) -> str | None:
+    """The outflow line: a WARNING above the threshold fraction of the mass, a plain number below."""
+    from dynamics.outflow import describe_segment
+
+    if not o["mass_left_domain"]:
+        return None
+    pct = 100 * o["fraction"] if o["fraction"] is not None else math.nan
+    if not o.get("warning", True):
+        return (
+            f"outflow       : {o['mass_kg']:.3g} kg ({pct:.2g} % of the mass, below the warning threshold of "
+            f"{100 * o['warning_threshold_fraction']:g} %)"
+        )
+    where = "; ".join(describe_segment(g) for g in o["segments"][:3])
+    return (
+        f"outflow       : WARNING {o['mass_kg']:.4g} kg ({pct:.3g} %) left the domain from "
+        f"t = {o['first_time_s']:.4g} s, through {where}"
+    )
+
+
+def print_runout(fr: dict, rn: dict | None) -> None:
+    """The run-out line: the travel distance from the release and the point (map coordinates on a site)."""
+    level = f"front: contour h = {fr['front_thickness_m'] * 100:g} cm"
+    if rn is None:
+        print(f"runout        : - (no flow region; {level})")
+        return
+    where = f"x1 = {rn['x1_m']:.4g} m, x2 = {rn['x2_m']:.4g} m"
+    if "east_m" in rn:
+        crs = f" {rn['crs']}" if rn.get("crs") else ""
+        where = f"E {rn['east_m']:.1f} m, N {rn['north_m']:.1f} m{crs} ({where})"
+    travel = "-" if rn["travel_m"] is None else f"{rn['travel_m']:.4g} m"
+    adv = "" if rn["downslope_travel_m"] is None else f", {rn['downslope_travel_m']:.4g} m downslope of the release"
+    if rn["reaches_boundary"]:
+        print(f"runout        : at least {travel} ({level} reaches the domain boundary at {where})")
+    else:
+        print(f"runout        : {travel} from the release{adv}, at {where} ({level})")
+
+
+def describe_wall(w: dict) -> str:
+    """One line of design values of a wall, or "not reached"."""
+    if not w.get("reached", "peak_normal_N" in w):
+        return "not reached by the flow"
+    d = w.get("design") or {}
+    text = f"peak normal force {w['peak_normal_N'] / 1e3:.4g} kN at t = {w['peak_normal_time_s']:.4g} s"
+    if d.get("max_force_per_metre_N_m") is not None:
+        text += (
+            f", max {d['max_force_per_metre_N_m'] / 1e3:.4g} kN/m at s = {d['max_force_per_metre_at_s_m']:.3g} m "
+            f"(t = {d['max_force_per_metre_time_s']:.4g} s)"
+        )
+    return text + f", impulse {w['impulse_normal_Ns'] / 1e3:.4g} kN s, final {w['final_normal_N'] / 1e3:.4g} kN"

@@ -35,10 +35,27 @@ from .toml_values import point as _point
 from .toml_values import string as _str
 from .validate import check_positive, check_range
 
-SITE_KEYS = {"azimuth", "origin", "crs", "elevation"}
+SITE_KEYS = {"azimuth", "origin", "crs", "elevation", "pixel_size", "coordinates"}
 DEFAULT_DEM_TOLERANCE = 1.0  # m
 AZIMUTH_TOLERANCE = 1.0  # degrees between a given site.azimuth and the DEM's fall line
 FLAT = 1e-3  # degrees: below this slope a DEM has no fall line
+
+
+def local_site(site, slope) -> bool:
+    """``site.coordinates = "slope"``: the points of the file (domain, walls, inflow, survey files)
+    are slope coordinates (x1 downslope from site.origin, x2 across); the site only places them,
+    and the outputs, on the map. Needs site.origin and slope.angle (a DEM is in map coordinates)."""
+    if not isinstance(site, dict) or "coordinates" not in site:
+        return False
+    v = site["coordinates"]
+    if v not in ("map", "slope"):
+        raise ProblemError(f"site.coordinates: {v!r} (expected 'map' or 'slope')")
+    if v == "slope":
+        if "origin" not in site:
+            raise ProblemError("site.origin: required with site.coordinates = 'slope' (the map point of x = (0, 0))")
+        if "dem" in slope:
+            raise ProblemError("site.coordinates: 'slope' takes slope.angle (a DEM is in map coordinates)")
+    return v == "slope"
 
 
 def domain_on_map(site, raw_domain, domain: Domain) -> Domain:
@@ -69,6 +86,12 @@ def read_site(site, slope, domain: Domain, resolve) -> SiteFrame:
     crs = _str("site.crs", site)
     if crs is not None:
         check_crs("site.crs", crs)
+    frame = _frame(site, slope, domain, azimuth, origin, crs, resolve)
+    pixel = _num("site.pixel_size", site)
+    return replace(frame, pixel_size=pixel) if pixel is not None else frame
+
+
+def _frame(site, slope, domain, azimuth, origin, crs, resolve) -> SiteFrame:
     if "dem" not in slope:
         if azimuth is None:
             raise ProblemError("site.azimuth: missing (required unless slope.dem gives the fall line)")
@@ -161,7 +184,7 @@ def domain_to_slope(domain: Domain, frame: SiteFrame) -> Domain:
 
 def wall_to_slope(wall: Wall, frame: SiteFrame) -> Wall:
     a, b = frame.to_slope(np.array([wall.start, wall.end]))
-    return Wall(start=(float(a[0]), float(a[1])), end=(float(b[0]), float(b[1])))
+    return replace(wall, start=(float(a[0]), float(a[1])), end=(float(b[0]), float(b[1])))
 
 
 def inflow_to_slope(inflow: Inflow, frame: SiteFrame) -> Inflow:
