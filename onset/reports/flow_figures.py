@@ -1,10 +1,13 @@
 """Pictures of a flow run: thickness maps, envelopes, front and energy, forces on the walls.
 
-Thickness is drawn on a log scale from the dry threshold up (``thickness_norm``), so that a thin
-film and the initial deposit are both visible; dry ground (h <= dry threshold) is grey, distinct
-from the thinnest film (the darkest colour). Plan views carry the outline of the initial deposit
-(dashed, the contour h = h_f of the initial thickness), the front (red, h = h_f now), the walls
-and the downslope arrow; every colour bar names its quantity and unit.
+Thickness and the envelopes are drawn on a perceptual colour map (viridis, magma) whose scale,
+linear or logarithmic, is chosen by the data's range (``onset.reports.colour_scale``) and written
+on the colour bar, so that a thin film and a pile-up at a wall are both visible; dry ground
+(h <= dry threshold) is grey, distinct from the thinnest film (the darkest colour). Plan views
+carry the outline of the initial deposit (dashed, the contour h = h_f of the initial thickness),
+the front (red, h = h_f now), the walls and the downslope arrow, and on a site they are maps
+(E, N, scale bar, north arrow, the bed's hillshade and contours: ``onset.reports.map_frame``);
+every colour bar names its quantity and unit.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ from dynamics.front import front_contour, front_geometry, front_thickness
 from dynamics.output import load_state, state_files
 from dynamics.simulate import SimulationResult
 
-from .plan_view import plan_view_axes
+from .colour_scale import ColourScale, choose_scale
+from .map_frame import PlotFrame, plot_frame
+from .plan_view import SLOPE, draw_dashed, draw_domain_outline, plan_view_axes, set_extent, triangulation
 
 FIGURES = ("thickness.png", "front_energy.png", "envelopes.png", "wall_force.png")
 DRY_COLOUR = "0.85"  # grey: dry ground (h <= dry threshold)
@@ -43,42 +48,45 @@ def thickness_norm(dry_threshold: float, h_max: float):
     return LogNorm(vmin=lo, vmax=h_max, clip=True)
 
 
-def _triangulation(mesh):
-    from matplotlib.tri import Triangulation
-
-    return Triangulation(mesh.p[0], mesh.p[1], mesh.t.T)
-
-
-def draw_contours(ax, setup, h, h0=None, geom=None) -> None:
+def draw_contours(ax, setup, h, h0=None, geom=None, frame: PlotFrame = SLOPE) -> None:
     """The front (red, h = h_f of h) and, if h0 is given, the initial deposit outline (dashed)."""
     from matplotlib.collections import LineCollection
 
     mesh = setup.mesh
     geom = geom or front_geometry(mesh, setup.problem.walls)
     level = front_thickness(setup.settings)
-    for field, style in (
-        (h0, dict(colors="k", linestyles="--", linewidths=1.0)),
-        (h, dict(colors="red", linewidths=1.3)),
-    ):
-        if field is None:
-            continue
-        segs = front_contour(mesh, geom, field, level).segments
+    if h0 is not None:
+        draw_dashed(ax, front_contour(mesh, geom, h0, level).segments, frame, colors="k", linewidths=1.0)
+    if h is not None:
+        segs = front_contour(mesh, geom, h, level).segments
         if len(segs):
-            ax.add_collection(LineCollection(segs, **style))
+            ax.add_collection(LineCollection(frame.segments(segs), colors="red", linewidths=1.3))
 
 
-def thickness_map(ax, setup, h, norm, h0=None, walls=None, geom=None):
-    """h per cell on a plan view: log colours above the dry threshold, grey dry ground, the
-    front and the initial deposit outline, the walls. Returns the mappable for a colour bar."""
+def _dry_ground(ax, tri, dry, frame: PlotFrame) -> None:
+    """Dry cells in grey (translucent over the bed's hillshade on a map)."""
+    ax.tripcolor(
+        tri, facecolors=np.where(dry, 1.0, np.nan), cmap=_grey_map(), vmin=0, vmax=1, alpha=0.55 if frame.on_map else 1
+    )
+
+
+def thickness_map(ax, setup, h, norm, h0=None, walls=None, geom=None, frame: PlotFrame | None = None):
+    """h per cell on a plan view: colours above the dry threshold on ``norm`` (a matplotlib
+    normalisation or a ``ColourScale``), grey dry ground, the front and the initial deposit
+    outline, the walls; a map on a site. Returns the mappable for a colour bar."""
     mesh = setup.mesh
-    tri = _triangulation(mesh)
+    frame = plot_frame(setup.problem) if frame is None else frame
+    norm = norm.norm() if isinstance(norm, ColourScale) else norm
+    window = frame.extent(mesh)
+    frame.background(ax, window)
+    tri = triangulation(mesh, frame)
     dry = h <= setup.settings.dry_threshold
-    ax.tripcolor(tri, facecolors=np.where(dry, 1.0, np.nan), cmap=_grey_map(), vmin=0, vmax=1)
+    _dry_ground(ax, tri, dry, frame)
     c = ax.tripcolor(tri, facecolors=np.ma.masked_where(dry, np.maximum(h, norm.vmin)), cmap=THICKNESS_CMAP, norm=norm)
-    draw_contours(ax, setup, h, h0, geom)
-    ax.set_xlim(mesh.p[0].min(), mesh.p[0].max())
-    ax.set_ylim(mesh.p[1].min(), mesh.p[1].max())
-    plan_view_axes(ax, setup.problem.walls if walls is None else walls)
+    draw_contours(ax, setup, h, h0, geom, frame)
+    set_extent(ax, mesh, frame, window)
+    draw_domain_outline(ax, mesh, frame)
+    plan_view_axes(ax, setup.problem.walls if walls is None else walls, frame=frame)
     return c
 
 
@@ -88,8 +96,15 @@ def _grey_map():
     return ListedColormap([DRY_COLOUR])
 
 
-def thickness_colorbar(fig, mappable, axes, **kw):
-    return fig.colorbar(mappable, ax=axes, label="thickness h (m, log scale; grey: dry)", **kw)
+def thickness_colorbar(fig, mappable, axes, scale: ColourScale | None = None, **kw):
+    """The colour bar of a thickness map, naming the scale (``scale``; log without one)."""
+    what = scale.label("thickness h (m)") if scale is not None else "thickness h (m, log scale)"
+    return fig.colorbar(mappable, ax=axes, label=f"{what}; grey: dry", **kw)
+
+
+def _figure_aspect(frame: PlotFrame, mesh) -> float:
+    x0, x1, y0, y1 = frame.extent(mesh)
+    return (y1 - y0) / max(x1 - x0, 1e-300)
 
 
 def plot_thickness_panels(path: Path, panels, suptitle: str, ncol: int = 2) -> Path:
@@ -97,22 +112,21 @@ def plot_thickness_panels(path: Path, panels, suptitle: str, ncol: int = 2) -> P
     its front and (h0 given) the outline of its initial deposit."""
     plt = _plt()
     setup0 = panels[0][0]
-    x0, y0 = setup0.mesh.p.min(axis=1)
-    x1, y1 = setup0.mesh.p.max(axis=1)
-    aspect = (y1 - y0) / max(x1 - x0, 1e-300)
+    frame = plot_frame(setup0.problem)
+    aspect = _figure_aspect(frame, setup0.mesh)
     ncol = min(ncol, len(panels))
     nrow = int(math.ceil(len(panels) / ncol))
     fig, axs = plt.subplots(
         nrow, ncol, figsize=(4.8 * ncol + 1.2, 4.8 * aspect * nrow + 1.2), squeeze=False, layout="constrained"
     )
-    norm = thickness_norm(setup0.settings.dry_threshold, max(float(p[1].max()) for p in panels))
+    scale = choose_scale(np.concatenate([p[1] for p in panels]), floor=setup0.settings.dry_threshold)
     c = None
     for ax, (setup, h, title, walls, h0) in zip(axs.ravel(), panels):
-        c = thickness_map(ax, setup, h, norm, h0, walls)
+        c = thickness_map(ax, setup, h, scale, h0, walls, frame=plot_frame(setup.problem))
         ax.set_title(title, fontsize=9)
     for ax in axs.ravel()[len(panels) :]:
         ax.set_visible(False)
-    thickness_colorbar(fig, c, axs.ravel().tolist(), shrink=0.9)
+    thickness_colorbar(fig, c, axs.ravel().tolist(), scale, shrink=0.9)
     level = front_thickness(setup0.settings)
     fig.suptitle(f"{suptitle}\n(red: front, h = {level * 100:g} cm; dashed: initial deposit)", fontsize=10)
     fig.savefig(path, dpi=90)
@@ -142,49 +156,59 @@ def plot_profiles_1d(path: Path, setup, snapshots) -> Path:
     return path
 
 
-def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
-    """Four maps (2D) or profiles (1D): max thickness, max speed, max dynamic pressure, arrival."""
-    if setup.mesh.p.shape[0] == 1:
-        return _plot_envelopes_1d(path, setup, envelopes)
-    plt = _plt()
-    mesh = setup.mesh
-    x0, y0 = mesh.p.min(axis=1)
-    x1, y1 = mesh.p.max(axis=1)
-    aspect = (y1 - y0) / max(x1 - x0, 1e-300)
-    fig, axs = plt.subplots(2, 2, figsize=(11.5, 9.6 * aspect + 1.6), squeeze=False, layout="constrained")
-    tri = _triangulation(mesh)
-    reached = envelopes.max_thickness > setup.settings.dry_threshold
-    cell_mean = mesh.t.T
-    panels = [
-        ("maximum thickness", envelopes.max_thickness, "thickness (m, log scale)", "log"),
-        ("maximum speed", envelopes.max_speed[cell_mean].mean(axis=1), "speed |u| (m/s)", None),
+def _envelope_panels(setup, envelopes) -> list[tuple]:
+    """(title, cell values, quantity and unit, unit, colour map, fixed scale or None) per panel."""
+    cells = setup.mesh.t.T
+    return [
+        ("maximum thickness", envelopes.max_thickness, "thickness h (m)", "m", THICKNESS_CMAP, None),
+        ("maximum speed", envelopes.max_speed[cells].mean(axis=1), "speed |u| (m/s)", "m/s", "magma_r", None),
         (
             "maximum dynamic pressure",
-            envelopes.max_dynamic_pressure[cell_mean].mean(axis=1) / 1e3,
+            envelopes.max_dynamic_pressure[cells].mean(axis=1) / 1e3,
             "rho |u|^2 (kPa)",
+            "kPa",
+            "magma_r",
             None,
         ),
         (
             f"arrival of the front (h > {envelopes.level * 100:g} cm)",
             envelopes.arrival_time,
             "time of arrival t (s)",
-            None,
+            "s",
+            "magma_r",
+            "linear",
         ),
     ]
+
+
+def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
+    """Four maps (2D) or profiles (1D): max thickness, max speed, max dynamic pressure, arrival;
+    each on a colour scale chosen by its range (linear or log, on the bar)."""
+    if setup.mesh.p.shape[0] == 1:
+        return _plot_envelopes_1d(path, setup, envelopes)
+    plt = _plt()
+    mesh = setup.mesh
+    frame = plot_frame(setup.problem)
+    aspect = _figure_aspect(frame, mesh)
+    fig, axs = plt.subplots(2, 2, figsize=(11.5, 9.6 * aspect + 1.6), squeeze=False, layout="constrained")
+    tri = triangulation(mesh, frame)
+    reached = envelopes.max_thickness > setup.settings.dry_threshold
     geom = front_geometry(mesh, setup.problem.walls)
-    for ax, (title, val, label, scale) in zip(axs.ravel(), panels):
-        ax.tripcolor(tri, facecolors=np.where(reached, np.nan, 1.0), cmap=_grey_map(), vmin=0, vmax=1)
+    window = frame.extent(mesh)
+    for ax, (title, val, label, unit, cmap, fixed) in zip(axs.ravel(), _envelope_panels(setup, envelopes)):
+        frame.background(ax, window)
+        _dry_ground(ax, tri, ~reached, frame)
         show = reached & np.isfinite(val)
-        kw = {"norm": thickness_norm(setup.settings.dry_threshold, val[show].max(initial=1e-3))} if scale else {}
-        c = ax.tripcolor(
-            tri, facecolors=np.ma.masked_where(~show, val), cmap="magma_r" if not scale else THICKNESS_CMAP, **kw
-        )
-        draw_contours(ax, setup, None, h0, geom)
-        plan_view_axes(ax, setup.problem.walls)
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
+        floor = setup.settings.dry_threshold if unit == "m" else 0.0
+        top = float(val[show].max(initial=1.0))
+        scale = ColourScale("linear", 0.0, top) if fixed else choose_scale(val[show], floor)
+        c = ax.tripcolor(tri, facecolors=np.ma.masked_where(~show, val), cmap=cmap, norm=scale.norm())
+        draw_contours(ax, setup, None, h0, geom, frame)
+        set_extent(ax, mesh, frame, window)
+        draw_domain_outline(ax, mesh, frame)
+        plan_view_axes(ax, setup.problem.walls, frame=frame)
         ax.set_title(title, fontsize=10)
-        fig.colorbar(c, ax=ax, label=label, shrink=0.85)
+        fig.colorbar(c, ax=ax, label=scale.label(label, unit), shrink=0.85)
     fig.suptitle(
         "Envelopes over the whole run (grey: never wet; white in the arrival map: wet but never thicker "
         f"than {envelopes.level * 100:g} cm; dashed: initial deposit)",

@@ -16,6 +16,7 @@ from onset.methods import SafetyFactor
 from onset.model import Problem
 from onset.model.thickness import thickness_from_spec
 
+from .map_frame import PlotFrame, plot_frame
 from .mechanism_summary import MOVING_THRESHOLD, MovingRegion
 from .plan_view import (
     colorbar_below,
@@ -23,6 +24,7 @@ from .plan_view import (
     material_arrows,
     material_triangulation,
     plan_view_axes,
+    set_extent,
 )
 
 REGION_COLOR = "tab:red"
@@ -128,12 +130,11 @@ def _plot_profile(result: SafetyFactor, problem: Problem, path, region: MovingRe
     plt.close(fig)
 
 
-def _panel_size(mesh, n: int) -> tuple[float, float]:
-    x0, y0 = mesh.p.min(axis=1)
-    x1, y1 = mesh.p.max(axis=1)
+def _panel_size(frame: PlotFrame, mesh, n: int) -> tuple[float, float]:
+    x0, x1, y0, y1 = frame.extent(mesh)
     aspect = (y1 - y0) / max(x1 - x0, 1e-300)
     w = 5.2
-    return n * w, float(np.clip(0.95 * w * aspect, 1.8, 6.5)) + 1.45
+    return n * w, float(np.clip(0.95 * w * aspect, 1.8, 6.5)) + 1.45 + 0.4 * frame.on_map
 
 
 def zoom_window(region: MovingRegion | None, mesh) -> tuple[float, float, float, float] | None:
@@ -160,32 +161,35 @@ def _nodal_speed(mesh, mech):
 
 
 def _plot_plan(result: SafetyFactor, problem: Problem, path, region: MovingRegion | None) -> None:
-    """2D: thickness with the moving region, relative speed with arrows, relative dissipation."""
+    """2D: thickness with the moving region, relative speed with arrows, relative dissipation;
+    on a site in map coordinates over the bed (``onset.reports.map_frame``)."""
     plt = _pyplot()
     disc, mech = result.discretisation, result.mechanism
     mesh, layer = disc.mesh, disc.layer
-    fig, axs = plt.subplots(1, 3, figsize=_panel_size(mesh, 3), layout="constrained")
-    tri = material_triangulation(mesh, layer.h_mean)
+    frame = plot_frame(problem)
+    fig, axs = plt.subplots(1, 3, figsize=_panel_size(frame, mesh, 3), layout="constrained")
+    zoom = zoom_window(region, mesh)
+    window = frame.window(zoom) if zoom else None
+    full = frame.extent(mesh)
+    for k, ax in enumerate(axs):
+        frame.background(ax, window if window and k else full)
+    tri = material_triangulation(mesh, layer.h_mean, frame)
     c0 = axs[0].tripcolor(tri, facecolors=layer.h_mean, cmap="YlOrBr", vmin=0)
-    colorbar_below(fig, c0, axs[0], "thickness h (m)")
-    axs[0].set_title("thickness; red: moving region", fontsize=10)
-    window = zoom_window(region, mesh)
+    colorbar_below(fig, c0, axs[0], "thickness h (m); linear scale")
+    axs[0].set_title("thickness; red: moving region; dashed: deposit outline", fontsize=10)
     if mech is not None:
-        _speed_panel(fig, axs[1], tri, mesh, layer, mech, window, problem.walls)
+        _speed_panel(fig, axs[1], tri, mesh, layer, mech, window, problem.walls, frame)
         _dissipation_panel(fig, axs[2], tri, layer, mech, friction=result.method == "dvds")
     axs[1].set_title(_title(result) + (" (zoom on the moving region)" if window else ""), fontsize=10)
-    full = (mesh.p[0].min(), mesh.p[0].max(), mesh.p[1].min(), mesh.p[1].max())
     for k, ax in enumerate(axs):
-        x0, x1, y0, y1 = window if window and k else full
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
-        draw_deposit_outline(ax, mesh, layer.h_mean)
-        plan_view_axes(ax, problem.walls, arrow=not (window and k))
+        set_extent(ax, mesh, frame, window if window and k else full)
+        draw_deposit_outline(ax, mesh, layer.h_mean, frame=frame)
         if region is not None and mech is not None:
             _region_outline(ax, tri, mesh, layer, mech, region, fill=k == 0)
+        plan_view_axes(ax, problem.walls, arrow=not (window and k), frame=frame)
     if window:
         x0, x1, y0, y1 = window
-        axs[0].plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="tab:blue", lw=1, label="zoom")
+        axs[0].plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="tab:blue", lw=1)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -197,12 +201,12 @@ def _material_top_speed(mesh, layer, speed) -> float:
     return top or 1.0
 
 
-def _speed_panel(fig, ax, tri, mesh, layer, mech, window, walls) -> None:
+def _speed_panel(fig, ax, tri, mesh, layer, mech, window, walls, frame: PlotFrame) -> None:
     v, speed = _nodal_speed(mesh, mech)
     top = _material_top_speed(mesh, layer, speed)
     c = ax.tripcolor(tri, speed / top, shading="gouraud", cmap="viridis", vmin=0, vmax=1)
     colorbar_below(fig, c, ax, "relative speed |v| / max|v| (mechanism normalised: L(v) = 1)")
-    material_arrows(ax, tri, v / top, n_long=14 if window else 24, window=window, walls=walls)
+    material_arrows(ax, tri, v / top, n_long=14 if window else 24, window=window, walls=walls, frame=frame)
 
 
 def _dissipation_panel(fig, ax, tri, layer, mech, friction: bool = False) -> None:
