@@ -102,7 +102,7 @@ def _cells_to_reach(problem, refine, target, degree):
 
 @pytest.mark.parametrize("case, target, degree", [("corner", 0.14, 1), ("thin-edge", 0.30, 1), ("thin-edge", 0.30, 2)])
 def test_adaptive_beats_uniform(case, target, degree):
-    """Measured (see docs/notes/issue-3.md), start mesh 100 triangles: corner 0.14 -> uniform 1600
+    """Measured (see notes/issue-3.md), start mesh 100 triangles: corner 0.14 -> uniform 1600
     cells, adaptive ~170; thin edge 0.30 (linear S) -> uniform 1600, adaptive ~330; thin edge 0.30
     (quadratic S) -> uniform 1600, adaptive ~173."""
     p = make_problem(**(CORNER if case == "corner" else THIN_EDGE))

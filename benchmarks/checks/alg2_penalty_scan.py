@@ -1,5 +1,5 @@
 """ALG2 iterations of the first step from rest against the penalty, r = factor * rho l^2 / dt
-(docs/notes/issue-4.md, "ALG2 weights and penalties"; the default factor is 10). The 1D sheet of
+(notes/issue-4.md, "ALG2 weights and penalties"; the default factor is 10). The 1D sheet of
 benchmarks/dynamics_accuracy.py (100 cells), its resistances scaled so that the P1 factor is 0.97
 (flows) and 1.03 (blocked); dt is the step the solver chooses (CFL), read from a first run.
 Run from the repository root: python benchmarks/checks/alg2_penalty_scan.py"""

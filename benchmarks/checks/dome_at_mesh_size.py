@@ -1,4 +1,4 @@
-"""Example 3 dome at a given mesh size (docs/notes/issue-7-dynamics.md). Run from the repository root:
+"""Example 3 dome at a given mesh size (notes/issue-7-dynamics.md). Run from the repository root:
 python benchmarks/checks/dome_at_mesh_size.py 0.25"""
 
 import dataclasses as dc

@@ -1,4 +1,4 @@
-"""One-off check quoted in docs/notes/issue-4.md (inflow edges). Run from the repository root: python benchmarks/checks/inflow_series.py"""
+"""One-off check quoted in notes/issue-4.md (inflow edges). Run from the repository root: python benchmarks/checks/inflow_series.py"""
 
 import sys
 

@@ -1,4 +1,4 @@
-"""Primal-dual gap and time of the kinematic SOCPs on thin-edged domes (docs/notes/issue-2.md).
+"""Primal-dual gap and time of the kinematic SOCPs on thin-edged domes (notes/issue-2.md).
 Run from the repository root: python benchmarks/checks/kinematic_gap.py"""
 
 from onset import Base, Domain, Material, Problem, Slope, Thickness, safety_factor

@@ -1,4 +1,4 @@
-"""Wall force of example 4 against mesh size (docs/notes/issue-7-dynamics.md). Run from the repository root:
+"""Wall force of example 4 against mesh size (notes/issue-7-dynamics.md). Run from the repository root:
 python benchmarks/checks/wall_force_convergence.py 0.5 0.25 0.125"""
 
 import sys
