@@ -285,7 +285,8 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
                 f"{w['peak_normal_N'] / 1e3:.3g} kN",
                 (w["peak_normal_time_s"], w["peak_normal_N"] / 1e3),
                 textcoords="offset points",
-                xytext=(4, 4),
+                xytext=(-4, 6),
+                ha="right",
                 fontsize=8,
                 color=col,
             )
@@ -293,7 +294,8 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("force of the layer on the wall (kN)")
     ax.set_title("Force on the walls (▼: peak, the design value)", fontsize=10)
-    ax.legend(fontsize=7, ncol=2)
+    ax.margins(y=0.12)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -5,12 +5,15 @@ both, and the line lambda = 1. Two keys: a grid is drawn as a map of the factor 
 on 1) with the contour lambda = 1 of the method's number and, for a bracket, the contours
 upper = 1 and lower = 1 with the band between them (not decided) shaded grey; a sample is drawn as
 its points coloured by the factor, with the contour lambda = 1 interpolated between them.
-Markers: the verdict of each point.
+Markers: the verdict of each point, never cut by the axes' edge. Axes name the key with its unit
+(``onset.reports.key_labels``); the legend sits below the chart, off the cells.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .key_labels import key_label
 
 VERDICT_MARKERS = {"flows": ("v", "tab:red"), "at rest": ("^", "tab:blue"), "not decided": ("x", "black")}
 
@@ -39,7 +42,7 @@ def _markers(ax, x, y, verdicts) -> None:
     for verdict, (marker, color) in VERDICT_MARKERS.items():
         sel = verdicts == verdict
         if sel.any():
-            ax.scatter(x[sel], y[sel], marker=marker, color=color, s=28, zorder=3, label=verdict)
+            ax.scatter(x[sel], y[sel], marker=marker, color=color, s=28, zorder=3, label=verdict, clip_on=False)
 
 
 def _finite(a) -> np.ndarray:
@@ -58,9 +61,9 @@ def plot_line(df, key: str, ax) -> None:
     ax.plot(x, f, "-", color="0.3", lw=1)
     _markers(ax, x, f, d["verdict"].to_numpy())
     ax.axhline(1.0, color="black", ls="--", lw=1.2, label="lambda = 1")
-    ax.set_xlabel(key)
-    ax.set_ylabel("safety factor lambda")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_xlabel(key_label(key))
+    ax.set_ylabel("safety factor lambda (-)")
+    ax.margins(x=0.04, y=0.08)
 
 
 def _norm(values):
@@ -133,7 +136,9 @@ def plot_sample_map(df, kx: str, ky: str, ax, fig) -> None:
     for verdict, (marker, _) in VERDICT_MARKERS.items():
         sel = verdicts == verdict
         if sel.any():
-            sc = ax.scatter(x[sel], y[sel], c=f[sel], cmap="RdBu", norm=norm, marker=marker, s=30, label=verdict)
+            sc = ax.scatter(
+                x[sel], y[sel], c=f[sel], cmap="RdBu", norm=norm, marker=marker, s=30, label=verdict, clip_on=False
+            )
             sc.set_edgecolor("0.2")
     if sc is not None:
         fig.colorbar(sc, ax=ax, label="safety factor lambda (< 1: red)")
@@ -144,6 +149,16 @@ def plot_sample_map(df, kx: str, ky: str, ax, fig) -> None:
             ax.plot([], [], color="black", label="lambda = 1 (interpolated)")
         except (ValueError, RuntimeError):  # degenerate triangulation: the points alone
             pass
+
+
+def _pad_limits(ax, x, y, pad: float = 0.04) -> None:
+    """Limits 4 % beyond the points, so that no marker sits on the axes' edge (a contour set
+    before would have made them tight)."""
+    for values, setter in ((x, ax.set_xlim), (y, ax.set_ylim)):
+        v = values[np.isfinite(values)]
+        if v.size:
+            d = pad * (float(np.ptp(v)) or abs(float(v[0])) or 1.0)
+            setter(float(v.min()) - d, float(v.max()) + d)
 
 
 def _slice(df, sweep, keys):
@@ -161,7 +176,7 @@ def plot_sweep_chart(sweep, df, summary: dict, path) -> None:
     caption = ""
     if sweep.grid:
         df, caption = _slice(df, sweep, keys)
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    fig, ax = plt.subplots(figsize=(7.5, 6.2), layout="constrained")
     if len(keys) == 1:
         plot_line(df, keys[0], ax)
     elif sweep.grid:
@@ -169,12 +184,15 @@ def plot_sweep_chart(sweep, df, summary: dict, path) -> None:
     else:
         plot_sample_map(df, keys[0], keys[1], ax, fig)
     if len(keys) == 2:
-        ax.set_xlabel(keys[0])
-        ax.set_ylabel(keys[1])
-        ax.legend(loc="best", fontsize=8)
+        ax.set_xlabel(key_label(keys[0]))
+        ax.set_ylabel(key_label(keys[1]))
+        if not sweep.grid:
+            _pad_limits(ax, df[keys[0]].to_numpy(float), df[keys[1]].to_numpy(float))
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:  # below the axes, off the cells
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=min(len(handles), 3), fontsize=8)
     title = f"{sweep.name}: method {sweep.method}, {len(df)} points"
     ax.set_title(title + (f"\n({caption})" if caption else ""), fontsize=10)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
