@@ -6,7 +6,8 @@ import numpy as np
 
 from onset.bounds.bracket import BracketStep
 
-from .plan_view import plan_view_axes
+from .map_frame import plot_frame
+from .plan_view import draw_domain_outline, plan_view_axes, set_extent, triangulation
 
 
 def plot_history(history, path, title: str = "") -> None:
@@ -26,13 +27,13 @@ def plot_history(history, path, title: str = "") -> None:
         n, [nan if h.lower is None else h.lower for h in history], "^-", color="tab:blue", label="lower (static)"
     )
     axs[0].set_xscale("log")
-    axs[0].set_xlabel("cells")
-    axs[0].set_ylabel("safety factor")
+    axs[0].set_xlabel("cells (log scale)")
+    axs[0].set_ylabel("safety factor lambda (-)")
     axs[0].legend(loc="best")
     gaps = [nan if h.gap is None else max(h.gap, 1e-16) for h in history]
     axs[1].loglog(n, gaps, "o-", color="black")
-    axs[1].set_xlabel("cells")
-    axs[1].set_ylabel("relative gap (upper - lower) / upper")
+    axs[1].set_xlabel("cells (log scale)")
+    axs[1].set_ylabel("relative gap (upper - lower) / upper (-, log scale)")
     for ax in axs:
         ax.grid(True, which="both", alpha=0.3)
     if title:
@@ -48,7 +49,6 @@ def plot_stress(result, problem, path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
 
     stress = result.stress
     disc = result.discretisation
@@ -81,22 +81,27 @@ def plot_stress(result, problem, path) -> None:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         return
-    tri = Triangulation(mesh.p[0], mesh.p[1], mesh.t.T)
+    frame = plot_frame(problem)
+    tri = triangulation(mesh, frame)
     N = stress.membrane.mean(axis=1)
-    fig, axs = plt.subplots(1, 3, figsize=(16, 5))
+    x0, x1, y0, y1 = frame.extent(mesh)
+    fig, axs = plt.subplots(
+        1, 3, figsize=(16, float(np.clip(5.2 * (y1 - y0) / (x1 - x0), 2.5, 7.0)) + 1.6), layout="constrained"
+    )
     c0 = axs[0].tripcolor(tri, facecolors=stress.yield_utilisation, cmap="inferno", vmin=0, vmax=1)
-    fig.colorbar(c0, ax=axs[0], label="yield utilisation (1 = at yield)")
+    fig.colorbar(c0, ax=axs[0], label="yield utilisation (-; 1 = at yield); linear", location="bottom", shrink=0.8)
     axs[0].set_title(title)
     c1 = axs[1].tripcolor(tri, facecolors=0.5 * (N[:, 0] + N[:, 1]), cmap="coolwarm")
-    fig.colorbar(c1, ax=axs[1], label="(N'11 + N'22) / 2 (N/m)")
+    fig.colorbar(c1, ax=axs[1], label="(N'11 + N'22) / 2 (N/m); linear", location="bottom", shrink=0.8)
     axs[1].set_title("mean membrane stress")
     tb = np.linalg.norm(stress.basal_shear, axis=1)
     c2 = axs[2].tripcolor(tri, facecolors=tb, cmap="viridis")
-    fig.colorbar(c2, ax=axs[2], label="|tau_b| (Pa)")
+    fig.colorbar(c2, ax=axs[2], label="basal shear |tau_b| (Pa); linear", location="bottom", shrink=0.8)
     axs[2].set_title("basal shear")
     for ax in axs:
-        plan_view_axes(ax, problem.walls)
-    fig.tight_layout()
+        set_extent(ax, mesh, frame, (x0, x1, y0, y1))
+        draw_domain_outline(ax, mesh, frame)
+        plan_view_axes(ax, problem.walls, frame=frame)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -9,12 +9,15 @@ import numpy as np
 
 from onset.methods import SafetyFactor
 
+from .map_frame import PlotFrame, plot_frame
 from .plan_view import (
     colorbar_below,
     draw_deposit_outline,
+    draw_domain_outline,
     material_triangulation,
     plan_view_axes,
     quiver_clear_of_walls,
+    set_extent,
 )
 
 
@@ -106,8 +109,11 @@ def _piece_fields(pieces, G, ell):
     return fields
 
 
-def _piece_arrows(ax, fields, d: float, walls, colors) -> None:
-    """Arrows of each piece's rigid motion (the fastest 0.9 of the grid spacing d), none across walls."""
+def _piece_arrows(ax, fields, d: float, walls, colors, frame: PlotFrame) -> None:
+    """Arrows of each piece's rigid motion (the fastest 0.9 of the grid spacing d), none across
+    walls, in the plotted frame."""
+    fields = [(k, frame.xy(p), frame.vectors(v)) for k, p, v in fields]
+    walls = [frame.xy([w.start, w.end]) for w in walls]
     top = max([float(np.linalg.norm(v, axis=1).max()) for _, _, v in fields if len(v)] + [0.0])
     for k, pts, v in fields:
         moving = np.linalg.norm(v, axis=1) > 1e-6 * top if top > 0 else np.zeros(len(v), dtype=bool)
@@ -135,26 +141,27 @@ def _plot_pieces(result: SafetyFactor, problem, path) -> None:
     mesh, layer = result.discretisation.mesh, result.discretisation.layer
     det = result.details
     pieces = det.get("pieces", [])
-    x0, y0 = mesh.p.min(axis=1)
-    x1, y1 = mesh.p.max(axis=1)
+    frame = plot_frame(problem)
+    x0, x1, y0, y1 = frame.extent(mesh)
     aspect = (y1 - y0) / max(x1 - x0, 1e-300)
-    fig, ax = plt.subplots(figsize=(8, float(np.clip(7 * aspect, 2.5, 8)) + 1.4), layout="constrained")
-    tri = material_triangulation(mesh, layer.h_mean)
-    c0 = ax.tripcolor(tri, facecolors=layer.h_mean, cmap="YlOrBr", vmin=0)
-    colorbar_below(fig, c0, ax, "thickness h (m)")
+    fig, ax = plt.subplots(figsize=(9, float(np.clip(7 * aspect, 2.5, 8)) + 1.4), layout="constrained")
+    frame.background(ax, (x0, x1, y0, y1))
+    c0 = ax.tripcolor(material_triangulation(mesh, layer.h_mean, frame), facecolors=layer.h_mean, cmap="YlOrBr", vmin=0)
+    colorbar_below(fig, c0, ax, "thickness h (m); linear scale")
     colors = plt.cm.tab10.colors
     for k, pc in enumerate(pieces):
         for r in pc["rings"]:
-            r = np.asarray(r)
+            r = frame.xy(np.asarray(r))
             ax.plot(r[:, 0], r[:, 1], color=colors[k % 10], lw=2)
+    tri = material_triangulation(mesh, layer.h_mean)  # the slope frame: the pieces' own
     G, d = _grid_on_material(tri, mesh, layer.h_mean)
     fields = _piece_fields(pieces, G, float(det.get("ell", 1.0)))
-    _piece_arrows(ax, fields, d, problem.walls, colors)
-    draw_deposit_outline(ax, mesh, layer.h_mean)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.legend(loc="upper right", fontsize=8)
-    plan_view_axes(ax, problem.walls)
+    _piece_arrows(ax, fields, d * (math.cos(frame.site.theta) if frame.on_map else 1.0), problem.walls, colors, frame)
+    draw_deposit_outline(ax, mesh, layer.h_mean, frame=frame)
+    set_extent(ax, mesh, frame, (x0, x1, y0, y1))
+    draw_domain_outline(ax, mesh, frame)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)  # off the map
+    plan_view_axes(ax, problem.walls, frame=frame)
     ax.set_title(
         _title(result) + "\narrows: rigid motion of each piece on the material (longest = fastest)", fontsize=10
     )

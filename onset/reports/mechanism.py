@@ -16,11 +16,13 @@ from onset.methods import SafetyFactor
 from onset.model import Problem
 from onset.model.thickness import thickness_from_spec
 
+from .colour_scale import choose_scale
 from .map_frame import PlotFrame, plot_frame
 from .mechanism_summary import MOVING_THRESHOLD, MovingRegion
 from .plan_view import (
     colorbar_below,
     draw_deposit_outline,
+    draw_domain_outline,
     material_arrows,
     material_triangulation,
     plan_view_axes,
@@ -174,8 +176,9 @@ def _plot_plan(result: SafetyFactor, problem: Problem, path, region: MovingRegio
     for k, ax in enumerate(axs):
         frame.background(ax, window if window and k else full)
     tri = material_triangulation(mesh, layer.h_mean, frame)
-    c0 = axs[0].tripcolor(tri, facecolors=layer.h_mean, cmap="YlOrBr", vmin=0)
-    colorbar_below(fig, c0, axs[0], "thickness h (m); linear scale")
+    scale = choose_scale(layer.h_mean)
+    c0 = axs[0].tripcolor(tri, facecolors=np.maximum(layer.h_mean, scale.vmin), cmap="YlOrBr", norm=scale.norm())
+    colorbar_below(fig, c0, axs[0], scale.label("thickness h (m)"))
     axs[0].set_title("thickness; red: moving region; dashed: deposit outline", fontsize=10)
     if mech is not None:
         _speed_panel(fig, axs[1], tri, mesh, layer, mech, window, problem.walls, frame)
@@ -184,6 +187,8 @@ def _plot_plan(result: SafetyFactor, problem: Problem, path, region: MovingRegio
     for k, ax in enumerate(axs):
         set_extent(ax, mesh, frame, window if window and k else full)
         draw_deposit_outline(ax, mesh, layer.h_mean, frame=frame)
+        if frame.on_map:
+            draw_domain_outline(ax, mesh, frame)
         if region is not None and mech is not None:
             _region_outline(ax, tri, mesh, layer, mech, region, fill=k == 0)
         plan_view_axes(ax, problem.walls, arrow=not (window and k), frame=frame)
