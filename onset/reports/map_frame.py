@@ -64,8 +64,11 @@ class PlotFrame:
         s = np.asarray(segs, dtype=float)
         return self.xy(s.reshape(-1, 2)).reshape(s.shape) if s.size else s.reshape(0, 2, 2)
 
-    def extent(self, mesh, margin: float = 0.02) -> tuple[float, float, float, float]:
-        """(x0, x1, y0, y1) of the mesh in the plotted frame, grown by ``margin`` of its size."""
+    def extent(self, mesh, margin: float | None = None) -> tuple[float, float, float, float]:
+        """(x0, x1, y0, y1) of the mesh in the plotted frame, grown by ``margin`` of its size
+        (default 2 % on a map, where the domain's outline is drawn over the bed; none in the
+        slope frame, where the domain fills the axes)."""
+        margin = (0.02 if self.on_map else 0.0) if margin is None else margin
         x, y = self.nodes(mesh)
         dx, dy = np.ptp(x), np.ptp(y)
         m = margin * max(dx, dy)
