@@ -204,6 +204,7 @@ def decorate(ax, frame: PlotFrame, arrow: bool = True) -> None:
 def bed_grid(problem):
     """The DEM of the bed (``slope.dem``: an ``onset.model.survey.GridData`` in map
     coordinates) of a problem on a site, or None."""
+    from onset.model.errors import ProblemError
     from onset.model.survey import read_grid
 
     site = getattr(problem, "site", None)
@@ -212,7 +213,7 @@ def bed_grid(problem):
         return None
     try:
         return read_grid(problem.resolve(fit.file), "slope.dem")
-    except Exception:  # a figure without its background rather than no figure
+    except (ProblemError, OSError):  # the DEM moved or was removed since: a map without the bed
         return None
 
 
