@@ -175,3 +175,23 @@ def test_nice_lengths_and_key_units():
     assert key_unit("slope.angle") == "degrees" and key_unit("material.yield_stress") == "Pa"
     assert key_unit("domain.width") == "m" and key_unit("base.friction") == "-"
     assert key_label("material.density") == "material.density: rho (kg/m3)"
+
+
+def test_hillshade_is_lit_from_the_north_west():
+    """The bed's hillshade: a slope facing north-west (towards the light) is brighter than one
+    facing south-east, with the grid's rows stored from south to north."""
+    import matplotlib.pyplot as plt
+
+    from onset.model.survey import GridData
+    from onset.reports.map_frame import draw_bed
+
+    x, y = np.arange(0.5, 20.0), np.arange(0.5, 20.0)
+    X, Y = np.meshgrid(x, y)
+    brightness = []
+    for z in (0.3 * (X - Y), 0.3 * (Y - X)):  # rising to the south-east (faces NW), to the north-west
+        fig, ax = plt.subplots()
+        draw_bed(ax, GridData("bed", x, y, z, (1.0, 1.0)), (0.0, 20.0, 0.0, 20.0))
+        brightness.append(float(np.mean(ax.images[0].get_array())))
+        assert ax.collections, "elevation contours drawn"
+        plt.close(fig)
+    assert brightness[0] > brightness[1] + 0.2

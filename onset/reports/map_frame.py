@@ -233,9 +233,10 @@ def draw_bed(ax, grid, window) -> None:
     x, y = grid.x[ix], grid.y[iy]
     if not np.isfinite(z).any():
         return
+    # hillshade takes the first row as the north edge; the grid's rows run from south to north
     shade = LightSource(azdeg=315, altdeg=45).hillshade(
-        np.where(np.isfinite(z), z, np.nanmean(z)), dx=grid.cell[0], dy=grid.cell[1]
-    )
+        np.where(np.isfinite(z), z, np.nanmean(z))[::-1], dx=grid.cell[0], dy=grid.cell[1]
+    )[::-1]
     dx, dy = grid.cell
     ax.imshow(
         shade,
