@@ -135,7 +135,8 @@ def plot_thickness_panels(path: Path, panels, suptitle: str, ncol: int = 2) -> P
 
 
 def plot_profiles_1d(path: Path, setup, snapshots) -> Path:
-    """1D: h(x) of a few snapshots on a log axis, the dry threshold and the front level marked."""
+    """1D: h(x) of a few snapshots on a linear or log axis (chosen by the range, as the maps'
+    colours), the front level marked; the legend beside the plot."""
     plt = _plt()
     mesh = setup.mesh
     xc = mesh.p[0][mesh.t].mean(axis=0)
@@ -144,16 +145,27 @@ def plot_profiles_1d(path: Path, setup, snapshots) -> Path:
     dry = setup.settings.dry_threshold
     for title, h in snapshots:
         ax.plot(xc[order], np.where(h[order] > dry, h[order], np.nan), label=title)
-    top = max(float(h.max()) for _, h in snapshots)
-    ax.set_yscale("log")
-    ax.set_ylim(thickness_norm(dry, top).vmin, 1.5 * top)
-    ax.axhline(front_thickness(setup.settings), color="red", lw=0.8, ls=":", label="front level h_f")
+    if _thickness_axis(ax, np.concatenate([h for _, h in snapshots]), dry, "thickness h (m") == "log":
+        ax.axhline(front_thickness(setup.settings), color="red", lw=0.8, ls=":", label="front level h_f")
     ax.set_xlabel("x1, downslope (m)  →")
-    ax.set_ylabel("thickness h (m, log; gaps: dry)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _thickness_axis(ax, h, dry: float, what: str) -> str:
+    """A thickness axis on the scale ``choose_scale`` picks for h: log (clipped, from its vmin) or
+    linear from 0, said in the label ``what`` + "...; gaps: dry)"."""
+    scale = choose_scale(h, floor=dry)
+    if scale.kind == "log":
+        ax.set_yscale("log")
+        ax.set_ylim(scale.vmin, 1.5 * scale.vmax)
+        ax.set_ylabel(f"{what}, log; gaps: dry)")
+    else:
+        ax.set_ylim(0.0, 1.08 * scale.vmax)
+        ax.set_ylabel(f"{what}, linear; gaps: dry)")
+    return scale.kind
 
 
 def _envelope_panels(setup, envelopes) -> list[tuple]:
@@ -226,10 +238,9 @@ def _plot_envelopes_1d(path: Path, setup, env) -> Path:
     oc, xn = np.argsort(xc), mesh.p[0]
     on = np.argsort(xn)
     fig, axs = plt.subplots(4, 1, figsize=(8, 9), sharex=True, layout="constrained")
-    axs[0].semilogy(
-        xc[oc], np.where(env.max_thickness[oc] > setup.settings.dry_threshold, env.max_thickness[oc], np.nan)
-    )
-    axs[0].set_ylabel("max thickness (m, log)")
+    dry = setup.settings.dry_threshold
+    axs[0].plot(xc[oc], np.where(env.max_thickness[oc] > dry, env.max_thickness[oc], np.nan))
+    _thickness_axis(axs[0], env.max_thickness, dry, "max h (m")
     axs[1].plot(xn[on], env.max_speed[on])
     axs[1].set_ylabel("max speed (m/s)")
     axs[2].plot(xn[on], env.max_dynamic_pressure[on] / 1e3)
