@@ -169,6 +169,18 @@ def test_dashed_outline_is_joined():
     plt.close(fig)
 
 
+def test_isolines_give_a_pile_up_its_metres():
+    """On a log scale the thick part gets labelled lines at round levels: 1, 2, 3 m on a 3.95 m
+    pile-up, at most four, all below the top."""
+    from onset.reports.plan_view import isoline_levels
+
+    assert np.allclose(isoline_levels(3.95), [1.0, 2.0, 3.0])
+    assert np.allclose(isoline_levels(1.94), [0.5, 1.0, 1.5])
+    for top in (0.0123, 0.3, 7.7, 180.0):
+        lv = isoline_levels(top)
+        assert 1 <= len(lv) <= 4 and lv.max() < top and np.allclose(np.diff(lv), lv[0])
+
+
 def test_nice_lengths_and_key_units():
     assert nice_length(5.2) == 1.0 and nice_length(87.0) == 10.0 and nice_length(600.0) == 100.0
     assert nice_length(0.3) == pytest.approx(0.05)

@@ -23,7 +23,15 @@ from dynamics.simulate import SimulationResult
 
 from .colour_scale import ColourScale, choose_scale
 from .map_frame import PlotFrame, plot_frame
-from .plan_view import SLOPE, draw_dashed, draw_domain_outline, plan_view_axes, set_extent, triangulation
+from .plan_view import (
+    SLOPE,
+    draw_dashed,
+    draw_domain_outline,
+    draw_isolines,
+    plan_view_axes,
+    set_extent,
+    triangulation,
+)
 
 FIGURES = ("thickness.png", "front_energy.png", "envelopes.png", "wall_force.png")
 DRY_COLOUR = "0.85"  # grey: dry ground (h <= dry threshold)
@@ -83,6 +91,10 @@ def thickness_map(ax, setup, h, norm, h0=None, walls=None, geom=None, frame: Plo
     dry = h <= setup.settings.dry_threshold
     _dry_ground(ax, tri, dry, frame)
     c = ax.tripcolor(tri, facecolors=np.ma.masked_where(dry, np.maximum(h, norm.vmin)), cmap=THICKNESS_CMAP, norm=norm)
+    from matplotlib.colors import LogNorm
+
+    if isinstance(norm, LogNorm):  # the thick part's values back, in m
+        draw_isolines(ax, mesh, np.where(dry, 0.0, h), frame)
     draw_contours(ax, setup, h, h0, geom, frame)
     set_extent(ax, mesh, frame, window)
     draw_domain_outline(ax, mesh, frame)
@@ -99,6 +111,7 @@ def _grey_map():
 def thickness_colorbar(fig, mappable, axes, scale: ColourScale | None = None, **kw):
     """The colour bar of a thickness map, naming the scale (``scale``; log without one)."""
     what = scale.label("thickness h (m)") if scale is not None else "thickness h (m, log scale)"
+    what += "; white lines: h (m)" if scale is None or scale.kind == "log" else ""
     return fig.colorbar(mappable, ax=axes, label=f"{what}; grey: dry", **kw)
 
 
@@ -215,12 +228,16 @@ def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
         top = float(val[show].max(initial=1.0))
         scale = ColourScale("linear", 0.0, top) if fixed else choose_scale(val[show], floor)
         c = ax.tripcolor(tri, facecolors=np.ma.masked_where(~show, val), cmap=cmap, norm=scale.norm())
+        bar = scale.label(label, unit)
+        if unit == "m" and scale.kind == "log":
+            draw_isolines(ax, mesh, np.where(show, val, 0.0), frame)
+            bar += "; white lines: h (m)"
         draw_contours(ax, setup, None, h0, geom, frame)
         set_extent(ax, mesh, frame, window)
         draw_domain_outline(ax, mesh, frame)
         plan_view_axes(ax, setup.problem.walls, frame=frame)
         ax.set_title(title, fontsize=10)
-        fig.colorbar(c, ax=ax, label=scale.label(label, unit), shrink=0.85)
+        fig.colorbar(c, ax=ax, label=bar, shrink=0.85)
     fig.suptitle(
         "Envelopes over the whole run (grey: never wet; white in the arrival map: wet but never thicker "
         f"than {envelopes.level * 100:g} cm; dashed: initial deposit)",

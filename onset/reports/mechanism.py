@@ -23,6 +23,7 @@ from .plan_view import (
     colorbar_below,
     draw_deposit_outline,
     draw_domain_outline,
+    draw_isolines,
     material_arrows,
     material_triangulation,
     plan_view_axes,
@@ -178,7 +179,10 @@ def _plot_plan(result: SafetyFactor, problem: Problem, path, region: MovingRegio
     tri = material_triangulation(mesh, layer.h_mean, frame)
     scale = choose_scale(layer.h_mean)
     c0 = axs[0].tripcolor(tri, facecolors=np.maximum(layer.h_mean, scale.vmin), cmap="YlOrBr", norm=scale.norm())
-    colorbar_below(fig, c0, axs[0], scale.label("thickness h (m)"))
+    log = scale.kind == "log"
+    colorbar_below(fig, c0, axs[0], scale.label("thickness h (m)") + ("; white lines: h (m)" if log else ""))
+    if log:  # the thick part's values back
+        draw_isolines(axs[0], mesh, layer.h_mean, frame)
     axs[0].set_title("thickness; red: moving region; dashed: deposit outline", fontsize=10)
     if mech is not None:
         _speed_panel(fig, axs[1], tri, mesh, layer, mech, window, problem.walls, frame)

@@ -215,3 +215,36 @@ def material_arrows(
         linewidth=0.3,
         width=0.005,
     )
+
+
+def nodal_mean(mesh, cell_values: np.ndarray) -> np.ndarray:
+    """The mean of the cell values around each node (for contour lines of a P0 field)."""
+    t = mesh.t
+    total = np.bincount(t.ravel(), weights=np.repeat(np.asarray(cell_values, float)[None, :], t.shape[0], 0).ravel())
+    count = np.bincount(t.ravel(), minlength=mesh.p.shape[1])
+    return total / np.maximum(count, 1)
+
+
+def isoline_levels(top: float, n: int = 4) -> np.ndarray:
+    """At most ``n`` round levels below ``top``: multiples of the smallest step of 1, 2 or 5
+    times a power of ten that leaves no more than n of them (1.94 -> 0.5, 1, 1.5)."""
+    if not top > 0:
+        return np.zeros(0)
+    k = int(np.floor(np.log10(top / n)))
+    step = next(f * 10.0**e for e in (k, k + 1) for f in (1.0, 2.0, 5.0) if top / (f * 10.0**e) <= n + 1)
+    levels = np.arange(1, n + 1) * step
+    return levels[levels < top]
+
+
+def draw_isolines(ax, mesh, h_cells: np.ndarray, frame: PlotFrame = SLOPE, unit: str = "m") -> None:
+    """Labelled contour lines of a cell field at round levels (white, thin): on a log colour scale
+    they give the thick part its values back (a pile-up of 1.5 -> 3.95 m reads as 1, 2, 3 m)."""
+    h = np.asarray(h_cells, dtype=float)
+    if not np.any(h > 0):
+        return
+    levels = isoline_levels(float(h.max()))
+    if levels.size == 0:
+        return
+    tri = triangulation(mesh, frame)
+    cs = ax.tricontour(tri, nodal_mean(mesh, h), levels=levels, colors="white", linewidths=0.6)
+    ax.clabel(cs, fontsize=6, fmt=lambda v: f"{v:g} {unit}")
