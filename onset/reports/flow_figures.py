@@ -74,7 +74,13 @@ def draw_contours(ax, setup, h, h0=None, geom=None, frame: PlotFrame = SLOPE) ->
 def _dry_ground(ax, tri, dry, frame: PlotFrame) -> None:
     """Dry cells in grey (translucent over the bed's hillshade on a map)."""
     ax.tripcolor(
-        tri, facecolors=np.where(dry, 1.0, np.nan), cmap=_grey_map(), vmin=0, vmax=1, alpha=0.55 if frame.on_map else 1
+        tri,
+        facecolors=np.where(dry, 1.0, np.nan),
+        cmap=_grey_map(),
+        vmin=0,
+        vmax=1,
+        alpha=0.55 if frame.on_map else 1,
+        antialiased=False,  # translucent cells drawn antialiased show every mesh edge as a seam
     )
 
 
