@@ -100,7 +100,7 @@ def thickness_map(ax, setup, h, norm, h0=None, walls=None, geom=None, frame: Plo
     from matplotlib.colors import LogNorm
 
     if isinstance(norm, LogNorm):  # the thick part's values back, in m
-        draw_isolines(ax, mesh, np.where(dry, 0.0, h), frame)
+        draw_isolines(ax, mesh, np.where(dry, 0.0, h), frame, top=norm.vmax)
     draw_contours(ax, setup, h, h0, geom, frame)
     set_extent(ax, mesh, frame, window)
     draw_domain_outline(ax, mesh, frame)

@@ -236,13 +236,15 @@ def isoline_levels(top: float, n: int = 4) -> np.ndarray:
     return levels[levels < top]
 
 
-def draw_isolines(ax, mesh, h_cells: np.ndarray, frame: PlotFrame = SLOPE, unit: str = "m") -> None:
-    """Labelled contour lines of a cell field at round levels (white, thin): on a log colour scale
-    they give the thick part its values back (a pile-up of 1.5 -> 3.95 m reads as 1, 2, 3 m)."""
+def draw_isolines(ax, mesh, h_cells: np.ndarray, frame: PlotFrame = SLOPE, unit: str = "m", top=None) -> None:
+    """Labelled contour lines of a cell field at round levels below ``top`` (default its maximum;
+    give the colour scale's top so that panels sharing a scale share the levels), white and thin:
+    on a log colour scale they give the thick part its values back (a pile-up of 1.5 -> 3.95 m
+    reads as 1, 2, 3 m)."""
     h = np.asarray(h_cells, dtype=float)
     if not np.any(h > 0):
         return
-    levels = isoline_levels(float(h.max()))
+    levels = isoline_levels(float(h.max() if top is None else top))
     if levels.size == 0:
         return
     tri = triangulation(mesh, frame)
