@@ -278,6 +278,7 @@ def bracket_factor(
     solver_settings: dict | None = None,
     static_degree: int = 1,
     static_weight: str = "auto",
+    on_step=None,
 ) -> BracketRun:
     """Lower and upper bounds on ``disc``, refined as asked until the relative gap <= target_gap.
 
@@ -287,11 +288,18 @@ def bracket_factor(
     (see STALL). A static solve that gives no usable answer on a refined mesh is replaced by the
     previous mesh's field (the same function: the same bound) and the refinement goes on; a
     kinematic one ends it, keeping every bound reached. ``failure`` says what failed. On the first
-    mesh a SolverError is raised: there is nothing to keep."""
+    mesh a SolverError is raised: there is nothing to keep. ``on_step(step)`` is called with every
+    BracketStep as it is recorded (progress)."""
     _check_bracket_arguments(disc, upper_method, refine, target_gap, max_steps)
     history: list[BracketStep] = []
     last, notes, plan = None, [], _StaticPlan(static_degree)
     degree = static_degree
+
+    def record(step: BracketStep) -> None:
+        history.append(step)
+        if on_step is not None:
+            on_step(step)
+
     for _ in range(max_steps):
         st, kin, secs = solve_pair(disc, problem.walls, upper_method, solver_settings, degree, static_weight)
         n = int(disc.mesh.t.shape[1])
@@ -306,16 +314,16 @@ def bracket_factor(
             if last is None:
                 raise kin
             lower = None if isinstance(st, SolverError) else st.factor
-            history.append(BracketStep(n, lower, None, None, secs, static_solved=False))
+            record(BracketStep(n, lower, None, None, secs, static_solved=False))
             notes.append(f"refinement stopped at {n} cells: the kinematic solve failed ({kin})")
             break
         if isinstance(st, SolverError):
-            history.append(BracketStep(n, None, kin.factor, None, secs, static_solved=False))
+            record(BracketStep(n, None, kin.factor, None, secs, static_solved=False))
             notes.append(f"refinement stopped at {n} cells: the static field could not be carried over")
             break
         gap = relative_gap(st.factor, kin.factor)
         used = st.stress.degree if (solved and st.stress is not None) else degree
-        history.append(BracketStep(n, st.factor, kin.factor, gap, secs, static_solved=solved, static_degree=used))
+        record(BracketStep(n, st.factor, kin.factor, gap, secs, static_solved=solved, static_degree=used))
         if solved:
             plan.solved(degree, st.factor, kin.factor - st.factor)
         last = (disc, st, kin)

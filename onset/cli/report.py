@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from onset.methods.defaults import REFINE_CELLS, TARGET_GAP
+
 from .options import (
     add_max_cells_option,
     add_out_option,
@@ -13,8 +15,8 @@ from .options import (
     positive_float,
     with_max_cells,
 )
+from .progress import ReportProgress
 
-REFINE_CELLS = 20000  # the cell budget of --refine without --max-cells
 SECTION_BOUNDS = ("upper", "static", "bracket")
 
 
@@ -61,10 +63,13 @@ def add_parser(subparsers) -> None:
     rp.add_argument(
         "--refine",
         default=None,
-        choices=("adaptive", "uniform"),
-        help="refine until the bracket's relative gap <= --target-gap (static + upper bound)",
+        choices=("adaptive", "uniform", "none"),
+        help="refine until the bracket's relative gap <= --target-gap (static + upper bound); default adaptive "
+        "for --method bracket, none for the other methods",
     )
-    rp.add_argument("--target-gap", type=nonnegative_float, default=0.02, help="relative gap to reach (default 0.02)")
+    rp.add_argument(
+        "--target-gap", type=nonnegative_float, default=TARGET_GAP, help=f"relative gap to reach (default {TARGET_GAP})"
+    )
     add_max_cells_option(rp, f"; with --refine also its cell budget (default {REFINE_CELLS})")
     rp.add_argument(
         "--static-degree",
@@ -80,6 +85,14 @@ def add_parser(subparsers) -> None:
         choices=("p1", "p1-discontinuous"),
         help="upper bound of --method bracket (default p1)",
     )
+    rp.add_argument(
+        "--state",
+        default=None,
+        metavar="RUN",
+        help="the thickness of a flow's output instead of [thickness]: an `onset simulate` folder (its last "
+        "state), a state_NNNN.npz or a snapshot_NNNN.vtu; the problem must have the run's domain and mesh",
+    )
+    rp.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     rp.set_defaults(func=run)
 
 
@@ -98,54 +111,102 @@ def _figures(result, problem, method: str, refine) -> dict:
     return figures
 
 
-def run(args) -> int:
-    from onset.methods import method_names, safety_factor
-    from onset.model import ProblemError, load_problem
-    from onset.reports.report import report_content, summary_lines, write_report
+def method_and_options(args) -> tuple[str, dict]:
+    """The method and its options from the command line: a bracket is refined as
+    ``onset.methods.defaults`` says (``--refine none``: not at all); ``--refine`` with an upper-bound
+    method is the bracket with that method as its upper bound."""
+    from onset.methods import method_names
+    from onset.methods.defaults import REFINE_OFF, bracket_options
+    from onset.model import ProblemError
 
-    problem = with_max_cells(load_problem(args.problem), args.max_cells)
-    out = output_path(args, Path("out") / Path(args.problem).stem)
-    if args.model == "section":
-        return section_report(problem, out, args)
     method = args.method or "bracket"
-    refine = args.refine
-    if args.method is None and refine is None and problem.thickness.kind != "file":
-        refine = "adaptive"  # the default: a certified bracket, refined where the gap is
     if method not in method_names() or method == "section":
         raise ProblemError(
             f"--method {method!r}: not a shallow-model method "
             f"{tuple(m for m in method_names() if m != 'section')} "
             "(upper is a method of --model section)"
         )
-    options = {}
-    if method in ("static", "bracket"):
-        options = dict(
-            refine=refine,
-            target_gap=args.target_gap,
-            max_cells=args.max_cells or REFINE_CELLS,
-            upper_method=args.upper_method,
-            static_degree=args.static_degree,
+    refine = None if args.refine == REFINE_OFF else args.refine
+    common = dict(
+        target_gap=args.target_gap, max_cells=args.max_cells or REFINE_CELLS, static_degree=args.static_degree
+    )
+    if method == "bracket":
+        given = {} if args.refine is None else {"refine": args.refine}
+        return method, bracket_options({**given, **common, "upper_method": args.upper_method})
+    if method == "static":
+        return method, dict(refine=refine, upper_method=args.upper_method, **common)
+    if refine is None:
+        return method, {}
+    if method not in ("p1", "p1-discontinuous"):
+        raise ProblemError(
+            f"--refine: needs --method bracket (or p1 / p1-discontinuous as its upper bound), not {method!r}"
         )
-    elif refine is not None:
-        if method not in ("p1", "p1-discontinuous"):
-            raise ProblemError(
-                f"--refine: needs --method bracket (or p1 / p1-discontinuous as its upper bound), not {method!r}"
-            )
-        options = dict(
-            refine=refine,
-            target_gap=args.target_gap,
-            max_cells=args.max_cells or REFINE_CELLS,
-            upper_method=method,
-            static_degree=args.static_degree,
-        )
-        method = "bracket"
-    result = safety_factor(problem, method=method, **options)
-    content = report_content(result, problem, options=options)  # may solve again without the walls
-    write_report(result, problem, out, figures=_figures(result, problem, method, refine), content=content)
+    return "bracket", dict(refine=refine, upper_method=method, **common)
+
+
+def run(args) -> int:
+    from onset.methods import safety_factor
+    from onset.model import load_problem
+    from onset.reports.report import report_content, summary_lines, write_report
+
+    problem = with_max_cells(load_problem(args.problem), args.max_cells)
+    if args.state is not None:
+        problem = with_flow_state(problem, args.state)
+    out = output_path(args, Path("out") / Path(args.problem).stem)
+    if args.model == "section":
+        return section_report(problem, out, args)
+    method, options = method_and_options(args)
+    refine = options.get("refine")
+    target = options.get("target_gap") if refine is not None else None
+    with ReportProgress(enabled=not args.no_progress, target_gap=target) as progress:
+        progress.status(f"{method}: solving")
+        on_step = {"on_step": progress} if method in ("static", "bracket") else {}
+        result = safety_factor(problem, method=method, **options, **on_step)
+        progress.status("the report (limits, walls, figures)")
+        content = report_content(result, problem, options=options)  # may solve again without the walls
+        write_report(result, problem, out, figures=_figures(result, problem, method, refine), content=content)
     for line in summary_lines(result, content):
         print(line)
     print(f"report        : {out}/report.md")
     return 0
+
+
+def with_flow_state(problem, where: str):
+    """The problem with the thickness of a flow's output (``--state``): a run folder's last state
+    (``onset.model.flow_state``), a state file or a snapshot; the run's mesh must be the problem's."""
+    import dataclasses
+
+    from dynamics.output import state_files
+    from onset.model import ProblemError, Thickness
+    from onset.model.flow_state import is_flow_output
+
+    path = Path(where)
+    if path.is_dir():
+        files = state_files(path)
+        if not files:
+            raise ProblemError(f"--state: no state_NNNN.npz of `onset simulate` in {path}")
+        path = files[-1]
+    elif not (path.is_file() and is_flow_output(path)):
+        raise ProblemError(f"--state: {path} is not a run folder, a state_NNNN.npz or a snapshot_NNNN.vtu")
+    if path.suffix == ".npz":
+        _check_run_mesh(problem, path)
+    return dataclasses.replace(problem, thickness=Thickness(kind="file", file=str(path.resolve())))
+
+
+def _check_run_mesh(problem, path: Path) -> None:
+    """ProblemError unless the run of the state file ``path`` had the problem's mesh."""
+    from dynamics.fingerprint import run_fingerprint
+    from dynamics.output import read_state
+    from onset.mesh import build_mesh
+    from onset.model import ProblemError
+
+    saved = (read_state(path)[1].get("fingerprint") or {}).get("mesh")
+    mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
+    if saved is not None and saved != run_fingerprint(problem, mesh)["mesh"]:
+        raise ProblemError(
+            f"--state: {path} was computed on another mesh than the problem's ({mesh.t.shape[1]} cells); "
+            "give the problem file of the run (same domain, mesh size and walls)"
+        )
 
 
 def section_report(problem, out, args) -> int:

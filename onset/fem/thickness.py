@@ -13,6 +13,7 @@ import numpy as np
 from onset.mesh.generate import build_mesh
 from onset.mesh.geometry import Facets, Mesh, cell_measures, cell_vertices
 from onset.model import ProblemError
+from onset.model.mesh_function import mesh_function
 from onset.model.thickness import MeshThickness, ThicknessFunction, thickness_from_spec
 
 from .quadrature import cell_quadrature
@@ -35,7 +36,11 @@ def thickness_at_nodes(mesh: Mesh, thickness) -> np.ndarray:
     loc, vals = mesh_values(mesh, thickness)
     if loc == "node":
         return vals
-    # area-weighted average of the adjacent cells
+    return cell_to_node_mean(mesh, vals)
+
+
+def cell_to_node_mean(mesh: Mesh, vals: np.ndarray) -> np.ndarray:
+    """The area-weighted mean at every node of the values of its cells (the lumped P0 -> P1 map)."""
     meas = cell_measures(mesh)
     nv, n = mesh.t.shape[0], mesh.p.shape[1]
     num = np.bincount(mesh.t.ravel(), weights=np.tile(meas * vals, nv), minlength=n)
@@ -55,10 +60,18 @@ def thickness_at_facets(mesh, thickness, fac: Facets, pts, lam):
 
 
 def mesh_values(mesh: Mesh, thickness: MeshThickness):
-    """("cell" | "node", values) of a thickness attached to the mesh; a count that fits neither is an error."""
+    """("cell" | "node", values) of a thickness attached to the mesh ("cell-to-node": the nodes' means of
+    the cell values); a count that fits neither is an error."""
     vals = np.asarray(thickness.values, dtype=float)
     n_cells, n_nodes = mesh.t.shape[1], mesh.p.shape[1]
     loc = thickness.location
+    if loc == "cell-to-node":  # per cell, read as the mean at the nodes
+        if len(vals) != n_cells:
+            raise ProblemError(
+                f"thickness.file: {len(vals)} values per cell (a flow's output), but the mesh has {n_cells} cells: "
+                "the problem must have the domain, mesh size and walls of the run"
+            )
+        return "node", cell_to_node_mean(mesh, vals)
     if loc == "auto":
         if len(vals) == n_cells:
             loc = "cell"
@@ -84,6 +97,10 @@ def sheet_thickness(problem, thickness=None) -> Callable[[np.ndarray], np.ndarra
         return lambda x: th(np.asarray(x, dtype=float)[..., None])
     mesh = build_mesh(dom, problem.walls, resolve=problem.resolve)
     vals = np.asarray(th.values, dtype=float)
+    if th.location == "cell-to-node":  # a flow's output: values per cell, read at the nodes
+        loc, node_vals = mesh_values(mesh, th)
+        order = np.argsort(mesh.p[0])
+        return lambda x: np.interp(np.asarray(x, dtype=float), mesh.p[0, order], node_vals[order])
     nodes = np.sort(mesh.p[0])
     centres = np.sort(mesh.p[0, mesh.t].mean(axis=0))
     if len(vals) == len(nodes) and th.location in ("node", "auto"):
@@ -131,4 +148,28 @@ def local_vertex_thickness(mesh: Mesh, thickness) -> np.ndarray:
         if loc == "cell":
             return np.repeat(vals[:, None], mesh.t.shape[0], axis=1)
         return vals[mesh.t].T
-    return np.asarray(thickness(cell_vertices(mesh)), dtype=float)
+    return values_in_cells(mesh, thickness, np.eye(mesh.t.shape[0]))
+
+
+INWARD = 1e-7  # how far a discontinuous thickness is evaluated inside the cell (share of the way to its centre)
+
+
+def values_in_cells(mesh: Mesh, thickness: ThicknessFunction, bary: np.ndarray) -> np.ndarray:
+    """h (m, nq) at barycentric points bary (nq, nv) of every cell, as seen from the cell: a
+    ``discontinuous`` thickness (values per cell of a data mesh) is evaluated INWARD of the way
+    towards the cell's centre, so that a point on an edge of the data mesh takes the value of the
+    data cell the cell lies in (any values are admissible there: h has none of its own)."""
+    b = np.asarray(bary, dtype=float)
+    if thickness.discontinuous:
+        b = (1.0 - INWARD) * b + INWARD / b.shape[1]
+    return np.asarray(thickness(np.einsum("qv,dvm->mqd", b, mesh.p[:, mesh.t])), dtype=float)
+
+
+def as_function(mesh: Mesh, thickness):
+    """A thickness attached to ``mesh`` (MeshThickness) as a function of position on that mesh
+    (``onset.model.mesh_function``: piecewise constant or linear, with proved ranges on the cells of
+    any other mesh, so that a refinement can follow it); a function is returned as it is."""
+    if not isinstance(thickness, MeshThickness):
+        return thickness
+    loc, vals = mesh_values(mesh, thickness)
+    return mesh_function(mesh.p.T, mesh.t.T, vals, loc)

@@ -4,12 +4,15 @@ adaptive or uniform refinement (onset.bounds.static, onset.bounds.bracket)."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from onset.bounds.bracket import BracketRun, bracket_factor, relative_gap
 from onset.bounds.static import StaticResult, default_weight, solve_static_with_fallback
 from onset.conic import SolverError
 from onset.fem import discretise
+from onset.fem.thickness import as_function
+from onset.model import MeshThickness
 
 from .kinematic import unconverged_warning
 from .registry import Method, register
@@ -23,7 +26,7 @@ class BracketOptions:
     1 (linear per cell) or 2 (quadratic; the default with refine and on intervals);
     static_weight: "auto" (S = pbar(h) Q with refine and for a cohesionless layer, a polynomial S
     otherwise), "none" or "pressure" (``onset.bounds.static``); solver_settings: conic solver
-    settings (``onset.conic``)."""
+    settings (``onset.conic``); on_step: called with every level's ``BracketStep`` (progress)."""
 
     refine: str | None = None
     target_gap: float = 0.02
@@ -32,6 +35,7 @@ class BracketOptions:
     static_degree: int | None = None
     static_weight: str = "auto"
     solver_settings: dict | None = None
+    on_step: Callable | None = field(default=None, compare=False, repr=False)
 
     def degree(self, dim: int = 2) -> int:
         """Quadratic where the meshes stay small (refinement, intervals), linear otherwise."""
@@ -120,6 +124,8 @@ def bracket_safety_factor(
     is in ``.stress``, the kinematic mechanism in ``.mechanism``."""
     t0 = time.perf_counter()
     disc = discretisation or discretise(problem, mesh, thickness)
+    if options.refine is not None and isinstance(disc.thickness, MeshThickness):  # a function, to refine on
+        disc = discretise(problem, disc.mesh, as_function(disc.mesh, disc.thickness))
     if method == "static" and options.refine is None:
         return _static_only(problem, disc, options, t0)
     run = bracket_factor(
@@ -132,6 +138,7 @@ def bracket_safety_factor(
         solver_settings=options.solver_settings,
         static_degree=options.degree(disc.mesh.p.shape[0]),
         static_weight=options.weight(disc),
+        on_step=options.on_step,
     )
     st, kin = run.static, run.kinematic
     if kin.no_load != st.no_load:

@@ -65,13 +65,19 @@ def kinematic_safety_factor(
     t0 = time.perf_counter()
     disc = discretisation or discretise(problem, mesh, thickness)
     res = solve_kinematic(OPERATORS[method](disc.mesh, disc.layer, problem.walls), options.solver_settings)
+    return kinematic_result(disc, res, method, time.perf_counter() - t0)
+
+
+def kinematic_result(disc, res, method: str, seconds: float) -> SafetyFactor:
+    """The SafetyFactor of a kinematic solve ``res`` on ``disc``, with its warnings (the one place
+    that builds it: ``onset report`` and ``onset sweep`` print the same)."""
     return SafetyFactor(
         safety_factor=res.factor,
         method=method,
         status=res.status,
         n_cells=int(disc.mesh.t.shape[1]),
         n_dofs=res.n_dofs,
-        solve_seconds=time.perf_counter() - t0,
+        solve_seconds=seconds,
         upper=None if res.no_load else res.factor,
         lower=None,
         no_load=res.no_load,

@@ -27,6 +27,7 @@ from .enclosure import (
 )
 from .errors import ProblemError
 from .expression import compile_expression
+from .flow_state import is_flow_output, read_flow_thickness
 from .problem import SURVEY_KINDS, Thickness
 from .survey import GridData, bilinear, read_grid, read_points, same_crs, scattered_linear
 from .validate import MAX_THICKNESS
@@ -47,8 +48,10 @@ class ThicknessFunction:
     r = h - h_Q, h_Q the quadratic interpolant; None: bounded from ``remainder_range`` if any.
     ``positive_part_of``: where h = max(q, 0) with q one quadratic polynomial (a dome): vertices
     (m, nv, dim) -> q at the vertices (m, nv) and at the edge midpoints (m, ne); None otherwise.
-    ``interpolates_data``: h interpolates survey data (a raster, scattered points), so its gradient
-    jumps along every data cell or triangle edge."""
+    ``interpolates_data``: h interpolates survey data (a raster, scattered points, values on a
+    mesh), so its gradient jumps along every data cell or triangle edge. ``discontinuous``: h itself
+    jumps there (values per cell of a data mesh): a cell's vertices and edge points are evaluated
+    from inside the cell (``onset.fem.thickness.values_in_cells``)."""
 
     func: Callable[[np.ndarray, np.ndarray], np.ndarray]
     description: str = ""
@@ -57,6 +60,7 @@ class ThicknessFunction:
     quadratic_remainder_range: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
     positive_part_of: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     interpolates_data: bool = False
+    discontinuous: bool = False
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         points = np.asarray(points, dtype=float)
@@ -75,17 +79,22 @@ class ThicknessFunction:
         return h
 
 
+MESH_LOCATIONS = ("cell", "node", "auto", "cell-to-node")
+
+
 @dataclass(frozen=True)
 class MeshThickness:
-    """h given on a mesh: ``cell`` values (P0, one per cell) or ``node`` values (P1)."""
+    """h given on a mesh: ``cell`` values (P0, one per cell) or ``node`` values (P1); "cell-to-node":
+    values per cell read as their area-weighted mean at the nodes (P1: a flow's continuous surface,
+    the interpolant whose contour is its front; ``onset.model.flow_state``)."""
 
     values: np.ndarray
-    location: str = "auto"  # "cell", "node", or "auto" (decided by the mesh's sizes)
+    location: str = "auto"  # one of MESH_LOCATIONS ("auto": decided by the mesh's sizes)
 
     def __post_init__(self):
         v = np.asarray(self.values, dtype=float)
-        if self.location not in ("cell", "node", "auto"):
-            raise ValueError("location must be 'cell', 'node' or 'auto'")
+        if self.location not in MESH_LOCATIONS:
+            raise ValueError(f"location must be one of {MESH_LOCATIONS}")
         if not np.all(np.isfinite(v)):
             raise ProblemError("thickness: values are not finite")
         if np.any(v < 0):
@@ -149,12 +158,13 @@ def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
         return survey_thickness(spec, resolve)
     if spec.kind == "file":
         path = resolve(spec.file) if resolve else spec.file
-        return MeshThickness(read_thickness_file(path), "auto")
+        return MeshThickness(read_thickness_file(path), "cell-to-node" if is_flow_output(path) else "auto")
     raise ProblemError(f"thickness.kind: {spec.kind!r}")
 
 
 def read_thickness_file(path) -> np.ndarray:
-    """The values of a thickness file (m): one number per line (text) or a 1D ``.npy`` array.
+    """The values of a thickness file (m): one number per line (text), a 1D ``.npy`` array, or the
+    thickness per cell of a flow's state or snapshot (``onset.model.flow_state``).
 
     A table of several columns, an empty file, a file larger than ``MAX_THICKNESS_FILE_BYTES``
     or a value that is not a number is a ProblemError naming ``thickness.file``.
@@ -169,6 +179,8 @@ def read_thickness_file(path) -> np.ndarray:
                 f"thickness.file: {path} is {size} bytes, more than one value per cell of the "
                 f"largest mesh needs ({MAX_THICKNESS_FILE_BYTES} bytes)"
             )
+        if is_flow_output(path):
+            return read_flow_thickness(path)
         if str(path).endswith(".npy"):
             vals = np.load(path, allow_pickle=False)
         else:

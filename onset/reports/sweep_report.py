@@ -81,6 +81,14 @@ def _warnings(summary: dict) -> list[str]:
         out.append(
             f"{summary['unconverged']} bounds are rigorous but short of the discrete optimum (converged = false)"
         )
+    ref = summary.get("refinement") or {}
+    if ref.get("target not reached"):
+        out.append(
+            f"{ref['target not reached']} brackets stopped above their target gap (the cell budget or a failed "
+            "level; see the refinement and warnings columns)"
+        )
+    if ref.get("off"):
+        out.append(f'{ref["off"]} brackets were not refined (refine = "none"): their gaps are those of the mesh')
     fp = summary.get("flow_probability")
     if fp and fp["not_decided"]:
         out.append(

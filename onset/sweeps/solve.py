@@ -25,7 +25,8 @@ from onset.conic import SolverError
 from onset.fem import discretise
 from onset.mesh import build_mesh
 from onset.methods import SafetyFactor, safety_factor
-from onset.methods.kinematic import unconverged_warning
+from onset.methods.basal_cap import basal_cap_note
+from onset.methods.kinematic import kinematic_result
 from onset.model import Problem
 
 from .points import SweepPoint
@@ -74,23 +75,15 @@ def cached_mesh(problem: Problem):
 
 
 def _kinematic(task: PointTask, mesh) -> tuple[SafetyFactor, bool]:
+    """A kinematic point through the compiled programs, with the result and the warnings that
+    ``onset.safety_factor`` gives for it (``kinematic_result``, ``basal_cap_note``)."""
     problem, method = task.problem, task.method
+    t0 = time.perf_counter()
     disc = discretise(problem, mesh)
     cache = _LOCAL.programs[task.parametric]
     settings = task.options.get("solver_settings")
     res, compiled = solve_with_cache(cache, (method, mesh_key(problem)), disc, method, problem.walls, settings)
-    result = SafetyFactor(
-        safety_factor=res.factor,
-        method=method,
-        status=res.status,
-        n_cells=int(mesh.t.shape[1]),
-        n_dofs=res.n_dofs,
-        solve_seconds=0.0,
-        upper=None if res.no_load else res.factor,
-        lower=None,
-        no_load=res.no_load,
-        warnings=unconverged_warning(res.status),
-    )
+    result = basal_cap_note(problem, kinematic_result(disc, res, method, time.perf_counter() - t0))
     return result, compiled
 
 
@@ -130,6 +123,20 @@ def _statuses(result: SafetyFactor) -> list[dict]:
     return out
 
 
+def refinement_columns(result: SafetyFactor) -> dict:
+    """``refinement``: for a bracket, "target reached", "target not reached" (refined, but the
+    gap stayed above the target: the cell budget, or a failed level) or "off" (not refined); ""
+    for the other methods. ``levels``: the meshes solved (1 without refinement)."""
+    det = result.details or {}
+    if result.method not in ("bracket", "static") or "history" not in det:
+        return {"refinement": "", "levels": 1}
+    levels = len(det["history"])
+    if det.get("refine") is None:
+        return {"refinement": "off", "levels": levels}
+    reached = det.get("reached_target", False)
+    return {"refinement": "target reached" if reached else "target not reached", "levels": levels}
+
+
 def _worker_name() -> str:
     if "distributed" not in sys.modules:  # the serial run: do not import Dask for a name
         return "local"
@@ -148,7 +155,7 @@ def _row(task: PointTask, result: SafetyFactor | None, compiled: bool, seconds: 
     if result is None:
         row.update(factor=math.nan, lower=math.nan, upper=math.nan, verdict="not decided", no_load=False)
         row.update(outcome="failed", converged=False, certified=False, bracket_gap=math.nan, iterations=-1)
-        row.update(n_cells=-1, n_dofs=-1, warnings="")
+        row.update(n_cells=-1, n_dofs=-1, warnings="", refinement="", levels=-1)
     else:
         sts = _statuses(result)
         outcomes = [s["outcome"] for s in sts] or ["exact"]
@@ -169,6 +176,7 @@ def _row(task: PointTask, result: SafetyFactor | None, compiled: bool, seconds: 
             n_dofs=int(result.n_dofs),
             warnings="; ".join(result.warnings),
         )
+        row.update(refinement_columns(result))
     row.update(seconds=float(seconds[0]), cpu_seconds=float(seconds[1]), compiled=bool(compiled))
     row.update(worker=_worker_name(), error=error)
     return row

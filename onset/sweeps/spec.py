@@ -8,7 +8,8 @@ Sweep files (TOML; docs/sweep.md)::
     chart = ["slope.angle", "material.yield_stress"]   # optional: the chart's two keys
 
     [options]                        # the method's options (as for onset.safety_factor)
-    upper_method = "p1"
+    upper_method = "p1"              # a bracket is refined as `onset report` refines it
+    # refine = "none"                # (adaptive to target_gap = 0.02 within max_cells = 20000)
 
     [grid]                           # either a grid: values, or start/stop/num (+ spacing = "log")
     "slope.angle" = { start = 10.0, stop = 40.0, num = 7 }
@@ -35,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from onset.methods.defaults import method_options
 from onset.methods.registry import get_method, make_options, method_names
 from onset.model import Problem, ProblemError, load_problem, parse_problem
 from onset.model.vary import numeric_value, vary
@@ -84,6 +86,8 @@ class Sweep:
     def __post_init__(self):
         if self.method not in method_names():
             raise ProblemError(f"method: unknown method {self.method!r} (expected one of {method_names()})")
+        # the options the points run with: a bracket is refined as `onset report` refines it
+        object.__setattr__(self, "options", method_options(self.method, self.options))
         try:
             make_options(get_method(self.method), dict(self.options))
         except (TypeError, ValueError) as exc:

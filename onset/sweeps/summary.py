@@ -33,6 +33,14 @@ def _finite_range(values) -> list | None:
     return [float(v.min()), float(v.max())] if v.size else None
 
 
+def _refinement_counts(df) -> dict:
+    """Rows per value of the ``refinement`` column (a bracket's), empty values left out."""
+    if "refinement" not in df:
+        return {}
+    counts = df["refinement"].fillna("").value_counts().to_dict()
+    return {str(k): int(v) for k, v in counts.items() if k}
+
+
 def summarise(sweep, table) -> dict:
     """The summary of ``table`` (the sweep's rows, e.g. from ``onset.sweep``) as a dict."""
     df = table
@@ -55,6 +63,7 @@ def summarise(sweep, table) -> dict:
         "lower_range": _finite_range(df["lower"]),
         "upper_range": _finite_range(df["upper"]),
         "no_load": int(df["no_load"].astype(bool).sum()),
+        "refinement": _refinement_counts(df),
         "point_seconds": {"total": float(df["seconds"].sum()), "mean": float(df["seconds"].mean()) if len(df) else 0.0},
         "sensitivity": [
             {"key": s.key, "rank_correlation": None if math.isnan(s.rank_correlation) else s.rank_correlation, "n": s.n}

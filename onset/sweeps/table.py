@@ -41,13 +41,15 @@ RESULT_COLUMNS = (
     "n_cells",
     "n_dofs",
     "warnings",
+    "refinement",
+    "levels",
     "seconds",
     "cpu_seconds",
     "compiled",
     "worker",
     "error",
 )
-TEXT_COLUMNS = ("point_id", "method", "verdict", "outcome", "warnings", "worker", "error")
+TEXT_COLUMNS = ("point_id", "method", "verdict", "outcome", "warnings", "refinement", "worker", "error")
 
 
 def table_files(fmt: str) -> tuple[str, ...]:
@@ -213,7 +215,11 @@ COLUMN_DOCS = {
     "iterations": "solver iterations (both solves of a bracket)",
     "n_cells": "cells of the mesh (the last one of a refinement)",
     "n_dofs": "unknowns of the conic program(s)",
-    "warnings": "the method's warnings, joined by '; '",
+    "warnings": "the method's warnings, joined by '; ' (those `onset report` prints for the same point)",
+    "refinement": 'a bracket\'s refinement: "target reached" (gap <= target_gap), "target not reached" (the cell '
+    'budget or a failed level stopped it first) or "off" (refine = "none": the problem\'s own mesh); empty for '
+    "other methods",
+    "levels": "meshes solved (1 without refinement; -1 when the solver failed)",
     "seconds": "wall time of the point on its worker (discretisation and solve)",
     "cpu_seconds": "CPU time of the worker's process during the point (below seconds when the machine is shared)",
     "compiled": "a conic program was compiled for this point (false: a compiled one was reused)",

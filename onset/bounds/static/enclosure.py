@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from onset.fem.quadrature import cell_quadrature
-from onset.fem.thickness import cell_thickness_range, thickness_at_cells
+from onset.fem.thickness import cell_thickness_range, thickness_at_cells, values_in_cells
 from onset.mesh import Mesh, cell_vertices
 from onset.model import MeshThickness
 
@@ -46,7 +46,7 @@ def quadratic_net(mesh: Mesh, thickness, hv: np.ndarray):
     if isinstance(thickness, MeshThickness):
         z = np.zeros(m)
         return np.concatenate([hv, mean], axis=1), z, z
-    h_mid = thickness(points_in_cells(mesh, mid))
+    h_mid = values_in_cells(mesh, thickness, mid)
     eta = np.concatenate([hv, 2.0 * h_mid - mean], axis=1)
     if thickness.quadratic_remainder_range is not None:
         r_lo, r_hi = thickness.quadratic_remainder_range(cell_vertices(mesh), hv, h_mid)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from onset.fem.thickness import values_in_cells
 from onset.mesh import Mesh
 from onset.model import ShallowLaw
 from onset.model.constitutive import membrane_yield_map
@@ -50,7 +51,7 @@ def lattice_violation(mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degre
     nv, dim = grads.shape[1], grads.shape[2]
     bary = lattice(nv, VERIFY_ORDER[nv])
     pts = np.einsum("qv,dvm->mqd", bary, mesh.p[:, mesh.t])
-    h = thickness(pts)
+    h = values_in_cells(mesh, thickness, bary)
     S, div = field_at(mesh, thickness, law, grads, coef, degree, weight, bary, pts, h)
     p, kb, tf = law.depth_integrated_pressure(h), law.shallow_yield_limit(h), law.basal_friction_threshold(h)
     N = S + factor * p[..., None] * IDENTITY[dim]
