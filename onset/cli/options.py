@@ -80,10 +80,33 @@ def add_max_cells_option(parser, extra: str = "") -> None:
 
 
 def output_path(args, default: Path) -> Path:
-    """``--out`` or the default, checked before any work (``onset.outdir``)."""
+    """``--out`` or the default, checked before any work (``onset.outdir``), and where it can be
+    written (``probe_writable``): a report of many minutes does not end on a folder it cannot make."""
     from onset.outdir import check_output_folder
 
-    return check_output_folder(Path(args.out) if args.out else default)
+    out = check_output_folder(Path(args.out) if args.out else default)
+    probe_writable(out)
+    return out
+
+
+def probe_writable(out: Path) -> None:
+    """ProblemError naming --out unless a folder can be made in the nearest existing folder on the
+    way to ``out`` (tried with a temporary folder of onset's, removed at once)."""
+    import os
+    import tempfile
+
+    from onset.model import ProblemError
+    from onset.outdir import TEMP_PREFIX
+
+    base = Path(out)
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        return  # check_output_folder and the writer name what is wrong
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=base))
+    except OSError as exc:
+        raise ProblemError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
 
 
 def with_max_cells(problem, max_cells: int | None):
