@@ -116,14 +116,10 @@ def test_adaptive_beats_uniform(case, target, degree):
 def test_adaptive_needs_a_thickness_function_and_valid_options():
     p = make_problem(**CORNER)
     disc = discretise(p)
+    # values on a mesh cannot follow a refinement: the method makes them a function first (test_mesh_thickness)
+    on_mesh = discretise(p, disc.mesh, MeshThickness(np.ones(disc.mesh.t.shape[1]), "cell"))
     with pytest.raises(ProblemError, match="refine"):
-        safety_factor(
-            p,
-            "bracket",
-            refine="adaptive",
-            thickness=MeshThickness(np.ones(disc.mesh.t.shape[1]), "cell"),
-            mesh=disc.mesh,
-        )
+        bracket_factor(p, on_mesh, refine="adaptive")
     with pytest.raises(ValueError, match="refine"):
         bracket_factor(p, disc, refine="sometimes")
     with pytest.raises(ValueError, match="upper_method"):

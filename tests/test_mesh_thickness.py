@@ -116,7 +116,7 @@ def test_a_bracket_refines_on_node_values():
 
 def test_a_flow_state_is_read_per_cell_with_its_dry_cells_at_zero(tmp_path):
     from dynamics.fingerprint import run_fingerprint
-    from dynamics.output import save_state
+    from dynamics.output import save_state, write_vtu
     from dynamics.simulate import initial_state, setup_flow
 
     problem = load_problem(EXAMPLES / "dome_spreading.toml")
@@ -130,6 +130,8 @@ def test_a_flow_state_is_read_per_cell_with_its_dry_cells_at_zero(tmp_path):
     )
     read = read_flow_thickness(tmp_path / "state_0000.npz")
     assert np.array_equal(read, np.where(h > problem.dynamics.dry_threshold, h, 0.0))
+    write_vtu(tmp_path / "snapshot_0000.vtu", setup, dataclasses.replace(st, h=h))  # its wet cells marked
+    assert np.allclose(read_flow_thickness(tmp_path / "snapshot_0000.vtu"), read, rtol=1e-12, atol=0.0)
     # the problem reads it at the nodes of its mesh (the flow's continuous surface)
     with_state = dataclasses.replace(problem, thickness=Thickness("file", file=str(tmp_path / "state_0000.npz")))
     from onset.fem import discretise
