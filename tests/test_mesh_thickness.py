@@ -159,3 +159,25 @@ def test_the_arrested_dome_deposit_is_bracketed_to_two_percent(tmp_path, capsys)
     lo, up = rep["bounds"]["lower"], rep["bounds"]["upper"]
     assert (up - lo) / up <= 0.02 and lo >= 1.0  # proved at rest, as the flow's arrest says
     assert up <= final * 1.01
+
+
+@pytest.mark.parametrize("location", ["cell", "node"])
+def test_proved_ranges_on_facets_hold_the_samples_on_both_sides(location):
+    """A facet (a segment of the plane) sees every data cell it meets: on a data edge, both sides."""
+    from onset.mesh import mesh_facets
+
+    data_mesh = build_mesh(make_problem("rectangle", mesh_size=0.8, length=12.0, width=6.0).domain, ())
+    h = as_function(data_mesh, MeshThickness(rough_values(data_mesh, location, seed=2), location))
+    for mesh in (build_mesh(make_problem("rectangle", mesh_size=0.6, length=12.0, width=6.0).domain, ()), data_mesh):
+        fac = mesh_facets(mesh)
+        ends = np.stack([mesh.p[:, fac.nodes[:, k]].T for k in range(2)], axis=1)  # (nf, 2, 2)
+        lo, hi = h.cell_range(ends)
+        t = np.linspace(0.0, 1.0, 11)[None, :, None]
+        along = ends[:, :1] * (1 - t) + ends[:, 1:] * t
+        normal = np.stack([ends[:, 0, 1] - ends[:, 1, 1], ends[:, 1, 0] - ends[:, 0, 0]], axis=1)[:, None, :]
+        for side in (-1e-11, 1e-11):  # just off the facet, on either side
+            hs = h(along + side * normal)
+            inside = np.all(np.abs((along + side * normal)[..., 1] - 3.0) <= 3.0, axis=1)
+            inside &= np.all(np.abs((along + side * normal)[..., 0] - 6.0) <= 6.0, axis=1)
+            assert np.all(hs.max(axis=1)[inside] <= hi[inside] + 1e-9)
+            assert np.all(hs.min(axis=1)[inside] >= lo[inside] - 1e-9)

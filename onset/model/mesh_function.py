@@ -121,19 +121,24 @@ class DataMesh:
         cell = np.repeat(np.arange(len(near)), [len(n) for n in near])
         data = np.concatenate([np.asarray(n, dtype=int) for n in near]) if len(cell) else np.zeros(0, int)
         dc = self.corners[data]
-        meets = np.all((dc.min(axis=1) <= cmax[cell]) & (dc.max(axis=1) >= cmin[cell]), axis=1)
+        pad = (TOL * np.linalg.norm(cmax - cmin, axis=1))[cell, None]  # round-off: the tests below decide
+        meets = np.all((dc.min(axis=1) <= cmax[cell] + pad) & (dc.max(axis=1) >= cmin[cell] - pad), axis=1)
         cell, data = cell[meets], data[meets]
         keep = overlap(verts[cell], self.corners[data])
         return cell[keep], data[keep]
 
 
 def overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Whether the interiors of convex cells a and b ((n, nv, dim) each: segments or triangles)
-    overlap by more than TOL of their size (separating axes: the edges' normals)."""
+    """Whether convex cells a and data cells b ((n, nv, dim) each) overlap: their interiors by more
+    than TOL of their size (separating axes: the edges' normals) for intervals and triangles; a
+    segment in the plane (a facet, nv = 2) meets the closed data cell (touching counts: a facet on a
+    data edge sees both sides)."""
     size = np.maximum(np.ptp(a, axis=1).max(axis=1), np.ptp(b, axis=1).max(axis=1))
     tol = TOL * size
     if a.shape[2] == 1:
         return (np.minimum(a.max(axis=1), b.max(axis=1)) - np.maximum(a.min(axis=1), b.min(axis=1)))[:, 0] > tol
+    if a.shape[1] == 2:
+        tol = -tol  # closed sets
     apart = np.zeros(len(a), dtype=bool)
     for cell in (a, b):
         for i in range(cell.shape[1]):
@@ -157,6 +162,11 @@ def _in_cells(verts: np.ndarray, x: np.ndarray) -> np.ndarray:
         lo, hi = verts.min(axis=1)[:, 0], verts.max(axis=1)[:, 0]
         tol = TOL * (hi - lo)
         return (x[:, 0] >= lo - tol) & (x[:, 0] <= hi + tol)
+    if verts.shape[1] == 2:  # a segment in the plane
+        a, d = verts[:, 0], verts[:, 1] - verts[:, 0]
+        t = np.clip(np.einsum("nd,nd->n", x - a, d) / np.maximum(np.einsum("nd,nd->n", d, d), 1e-300), 0.0, 1.0)
+        gap = np.linalg.norm(x - a - t[:, None] * d, axis=1)
+        return gap <= TOL * np.linalg.norm(d, axis=1)
     edges = np.swapaxes(verts[:, 1:] - verts[:, :1], 1, 2)
     rest = np.linalg.solve(edges, (x - verts[:, 0])[..., None])[..., 0]
     return np.concatenate([1.0 - rest.sum(axis=1, keepdims=True), rest], axis=1).min(axis=1) >= -TOL
