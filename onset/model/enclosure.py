@@ -37,7 +37,7 @@ import functools
 
 import numpy as np
 
-from .survey import GridData, PointData, bilinear, delaunay, scattered_linear
+from .survey import GridData, PointData, bilinear, delaunay
 
 
 def _distance_squared_to_segment(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -316,46 +316,12 @@ def _in_triangles(verts, X, Y) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def _triangulation(pts: PointData):
-    from scipy.spatial import cKDTree
+def _data_mesh(pts: PointData):
+    """The Delaunay triangulation of the points with their values: a P1 thickness on a data mesh."""
+    from .mesh_function import DataMesh
 
     tri = delaunay(pts)
-    corners = pts.xy[tri.simplices]  # (nt, 3, 2)
-    centre = corners.mean(axis=1)
-    reach = np.linalg.norm(corners - centre[:, None], axis=2).max(axis=1)
-    return tri, cKDTree(centre), corners, float(reach.max()), pts.h[tri.simplices]
-
-
-def _candidate_pairs(pts: PointData, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cell, triangle) index pairs whose bounding boxes meet: every data triangle that can meet
-    a cell is in a pair with it."""
-    tri, tree, corners, reach, _ = _triangulation(pts)
-    cmin, cmax = verts.min(axis=1), verts.max(axis=1)
-    near = tree.query_ball_point(0.5 * (cmin + cmax), 0.5 * np.linalg.norm(cmax - cmin, axis=1) + reach)
-    cell = np.repeat(np.arange(len(near)), [len(n) for n in near])
-    cand = np.concatenate([np.asarray(n, dtype=int) for n in near]) if len(cell) else np.zeros(0, int)
-    meets = np.all((corners[cand].min(axis=1) <= cmax[cell]) & (corners[cand].max(axis=1) >= cmin[cell]), axis=1)
-    return cell[meets], cand[meets]
-
-
-def _edge_crossings(a, b, p, q) -> tuple[np.ndarray, np.ndarray]:
-    """Points where the segments [a, b] and [p, q] ((n, 2) each) cross, and whether they do."""
-    r, s, d = b - a, q - p, p - a
-    den = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
-    safe = np.where(den == 0.0, 1.0, den)
-    t = (d[:, 0] * s[:, 1] - d[:, 1] * s[:, 0]) / safe
-    u = (d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0]) / safe
-    return a + t[:, None] * r, (den != 0.0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
-
-
-def _in_cells(x: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Whether points x (n, 2) lie in (or on) cells verts (n, nv, 2): triangles, or segments
-    (nv = 2: within 1e-12 of the segment's length)."""
-    if verts.shape[1] == 2:
-        a, b = verts[:, 0], verts[:, 1]
-        d2 = _distance_squared_to_segment(x, a, b)
-        return d2 <= (1e-12 * np.linalg.norm(b - a, axis=1)) ** 2
-    return _in_triangles(verts, x[:, 0:1], x[:, 1:2])[:, 0]
+    return DataMesh(np.asarray(pts.xy, dtype=float), np.asarray(tri.simplices, dtype=np.int64), pts.h, "node")
 
 
 def points_range(pts: PointData, xv: np.ndarray, yv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -365,47 +331,17 @@ def points_range(pts: PointData, xv: np.ndarray, yv: np.ndarray) -> tuple[np.nda
 
     The cell is cut by the data triangles into convex pieces on which h is linear: its extremes are
     at the pieces' vertices, which are the cell's vertices, data points inside the cell and the
-    crossings of the cell's edges with the triangles' edges."""
-    verts = np.stack([xv, yv], axis=-1)
-    lo, hi, off = _points_extremes(pts, verts, None)
-    return np.where(off, np.minimum(lo, 0.0), lo), np.where(off, np.maximum(hi, 0.0), hi)
+    crossings of the cell's edges with the triangles' edges (``onset.model.mesh_function``: the same
+    for any triangulation)."""
+    from .mesh_function import data_range
+
+    return data_range(_data_mesh(pts), np.stack([xv, yv], axis=-1))
 
 
 def points_remainder_range(pts: PointData, verts: np.ndarray, hv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(e_min, e_max) of e = h - h_I on the cells (verts (m, nv, 2)), h the Delaunay interpolant and
     h_I the affine function through the vertex values hv: e is affine on every piece of the cell cut
     by the data triangles (exact range at the pieces' vertices); outside the hull e = -h_I."""
-    lo, hi, off = _points_extremes(pts, verts, hv)
-    return np.where(off, np.minimum(lo, -hv.max(axis=1)), lo), np.where(off, np.maximum(hi, -hv.min(axis=1)), hi)
+    from .mesh_function import data_remainder_range
 
-
-def _points_extremes(pts: PointData, verts: np.ndarray, hv):
-    """(min, max, off) over the candidate points of every cell (``points_range``) of h, or of
-    h - h_I when hv is given; ``off``: a vertex lies outside the hull."""
-    nv = verts.shape[1]
-    vals, missing = scattered_linear(pts, verts[..., 0], verts[..., 1])
-    if hv is not None:
-        vals = vals - hv
-    lo, hi = vals.min(axis=1), vals.max(axis=1)
-    cell, cand = _candidate_pairs(pts, verts)
-    _, _, corners, _, tvals = _triangulation(pts)
-    found = [(_in_cells(corners[cand, k], verts[cell]), corners[cand, k], tvals[cand, k]) for k in range(3)]
-    for i in range(nv):
-        for k in range(3):
-            p, q = corners[cand, k], corners[cand, (k + 1) % 3]
-            x, hit = _edge_crossings(verts[cell, i], verts[cell, (i + 1) % nv], p, q)
-            t = np.clip(_along(x, p, q), 0.0, 1.0)
-            found.append((hit, x, (1 - t) * tvals[cand, k] + t * tvals[cand, (k + 1) % 3]))
-    for ok, x, v in found:
-        c, v = cell[ok], v[ok]
-        if hv is not None:
-            v = v - linear_interpolant(verts[c], hv[c], x[ok, 0], x[ok, 1])
-        np.minimum.at(lo, c, v)
-        np.maximum.at(hi, c, v)
-    return lo, hi, missing.any(axis=1)
-
-
-def _along(x, p, q) -> np.ndarray:
-    """Parameter t of the points x on the segments p + t (q - p)."""
-    s = q - p
-    return np.einsum("nd,nd->n", x - p, s) / np.maximum(np.einsum("nd,nd->n", s, s), 1e-300)
+    return data_remainder_range(_data_mesh(pts), np.asarray(verts, dtype=float), hv)
