@@ -181,3 +181,20 @@ def test_proved_ranges_on_facets_hold_the_samples_on_both_sides(location):
             inside &= np.all(np.abs((along + side * normal)[..., 0] - 6.0) <= 6.0, axis=1)
             assert np.all(hs.max(axis=1)[inside] <= hi[inside] + 1e-9)
             assert np.all(hs.min(axis=1)[inside] >= lo[inside] - 1e-9)
+
+
+@pytest.mark.parametrize("location", ["cell", "node"])
+def test_on_its_own_mesh_the_function_integrates_as_the_values(location):
+    """The layer integrals of the function on its data mesh are those of the mesh values (exact
+    quadrature on every cell), dry entries included: zero exactly where the values are."""
+    from onset.fem import discretise
+
+    problem = make_problem("rectangle", mesh_size=0.8, length=12.0, width=6.0)
+    mesh = build_mesh(problem.domain, ())
+    values = MeshThickness(rough_values(mesh, location, seed=5), location)
+    a, b = discretise(problem, mesh, values).layer, discretise(problem, mesh, as_function(mesh, values)).layer
+    # (P0 on an interior facet: the values take the mean of the two cells, the function one side's)
+    for key in ("K", "P", "G", "F") + (("Ke", "Pe") if location == "node" else ()):
+        x, y = getattr(a, key), getattr(b, key)
+        assert np.allclose(x, y, rtol=1e-12, atol=1e-12 * np.abs(x).max()), key
+        assert np.array_equal(x == 0, y == 0), key

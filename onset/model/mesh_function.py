@@ -104,12 +104,18 @@ class DataMesh:
         return cell, depth >= -TOL
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """h at points x (..., dim); 0 off the data mesh."""
+        """h at points x (..., dim); 0 off the data mesh. Node values are interpolated with the
+        barycentric coordinates, those below TOL taken as 0: on a data edge the value is the edge's
+        own (0 exactly on a dry edge, not a round-off residue)."""
         x = np.asarray(x, dtype=float)
         flat = x.reshape(-1, self.dim)
         cell, found = self.locate(flat)
-        g, b = self.affine
-        h = np.einsum("kd,kd->k", g[cell], flat) + b[cell]
+        if self.location == "cell":
+            h = np.asarray(self.values, dtype=float)[cell]
+        else:
+            bary = self.barycentric(cell, flat)
+            bary = np.where(np.abs(bary) < TOL, 0.0, bary)
+            h = np.einsum("kv,kv->k", bary, np.asarray(self.values, dtype=float)[self.cells[cell]])
         return np.where(found, np.maximum(h, 0.0), 0.0).reshape(x.shape[:-1])
 
     def pairs(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
