@@ -56,11 +56,12 @@ def grid_sweep(mesh_size=1.0, method="p1", angles=(15.0, 20.0, 25.0), kappas=(10
     return Sweep(problem=problem, method=method, grid=grid, **kw)
 
 
-def sheet_sample(method, n, seed=3, low=1000.0, high=4000.0, mesh_size=0.25):
+def sheet_sample(method, n, seed=3, low=1000.0, high=4000.0, mesh_size=0.25, **options):
     """A uniform Bingham sheet (theta = 20 deg, mu_f = 0.5, h = 1 m) with kappa0 ~ U(low, high)."""
     problem = make_problem("interval", mesh_size=mesh_size, basal=0.5)
     dist = Distribution("uniform", (("low", low), ("high", high)))
-    return Sweep(problem=problem, method=method, sample=Sample(n, seed, "random", (("material.yield_stress", dist),)))
+    sample = Sample(n, seed, "random", (("material.yield_stress", dist),))
+    return Sweep(problem=problem, method=method, sample=sample, options=options)
 
 
 # ------------------------------------------------------------------ keys and sweep files
@@ -509,10 +510,11 @@ def exact_sheet_factor(kappa0, law):
 def test_probability_of_flow_brackets_the_exact_probability():
     """kappa0 ~ U(1000, 4000) Pa: the sheet flows iff kappa0 < rho g h cos(theta) / 4 (mu_f / tan(theta)
     = 1.37 > 1), so P(lambda < 1) = (kappa* - 1000) / 3000 = 0.435 exactly. The certified bracket's
-    verdicts are never wrong, and the interval of P(lambda < 1) holds the exact value."""
+    verdicts are never wrong, and the interval of P(lambda < 1) holds the exact value. (The bracket of
+    the sheet's own mesh, refine = "none": the refined one, the default, only decides more points.)"""
     from onset.model import ShallowLaw
 
-    sw = sheet_sample("bracket", n=60)
+    sw = sheet_sample("bracket", n=60, refine="none")
     law = ShallowLaw.from_problem(sw.problem)
     assert law.sliding_factor() > 1.0
     kstar = law.normal_weight / 4.0
