@@ -198,3 +198,24 @@ def test_on_its_own_mesh_the_function_integrates_as_the_values(location):
         x, y = getattr(a, key), getattr(b, key)
         assert np.allclose(x, y, rtol=1e-12, atol=1e-12 * np.abs(x).max()), key
         assert np.array_equal(x == 0, y == 0), key
+
+
+def test_report_state_of_another_mesh_is_one_line_exit_2(tmp_path, capsys):
+    from dynamics.fingerprint import run_fingerprint
+    from dynamics.output import save_state
+    from dynamics.simulate import initial_state, setup_flow
+
+    text = (EXAMPLES / "dome_spreading.toml").read_text()
+    run_file, other = tmp_path / "run.toml", tmp_path / "other.toml"
+    run_file.write_text(text.replace("mesh_size = 0.25", "mesh_size = 1.0"))
+    other.write_text(text.replace("mesh_size = 0.25", "mesh_size = 1.5"))
+    problem = load_problem(run_file)
+    setup = setup_flow(problem)
+    (tmp_path / "run").mkdir()
+    meta = {"fingerprint": run_fingerprint(problem, setup.mesh)}
+    save_state(tmp_path / "run" / "state_0000.npz", initial_state(setup), meta)
+    for args, key in (([str(tmp_path / "run")], "another mesh"), ([str(tmp_path / "none")], "not a run folder")):
+        assert main(["report", str(other), "--state", *args, "--out", str(tmp_path / "rep")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--state" in err and key in err
+    assert not (tmp_path / "rep").exists()
