@@ -6,8 +6,11 @@ from __future__ import annotations
 import io
 import json
 import re
+import sys
 import time
 from pathlib import Path
+
+import pytest
 
 from onset.bounds.bracket import BracketStep
 from onset.cli import main
@@ -18,6 +21,9 @@ LEVEL = re.compile(
     r"^level (\d+): (\d+) cells, ([0-9.e+-]+) <= lambda <= ([0-9.e+-]+), gap ([0-9.e+-]+) % \(target 0.5 %\), "
     r"[0-9.e+-]+ s( \(.*\))?$"
 )
+
+
+SECONDS = re.compile(r", [0-9.e+-]+ s")
 
 
 class Terminal(io.StringIO):
@@ -80,7 +86,30 @@ def test_report_writes_one_line_per_level_to_stderr_and_the_summary_to_stdout(tm
         assert int(m.group(1)) == k and int(m.group(2)) == step["n_cells"]
         assert float(m.group(3)) == float(f"{step['lower']:.6g}") and float(m.group(4)) == float(f"{step['upper']:.6g}")
     assert cap.out.startswith("safety factor :") and "level" not in cap.out
-    assert main(args + ["--no-progress"]) == 0
-    quiet = capsys.readouterr()
-    untimed = [ln for ln in cap.out.splitlines() if not ln.startswith("time")]
-    assert quiet.err == "" and [ln for ln in quiet.out.splitlines() if not ln.startswith("time")] == untimed
+
+
+@pytest.mark.slow
+def test_report_on_a_terminal_shows_the_status_line_between_the_same_level_lines(tmp_path, capsys, monkeypatch):
+    args = ["report", str(EXAMPLES / "uniform_sheet.toml"), "--out", str(tmp_path / "rep"), "--target-gap", "0.005"]
+    assert main(args) == 0
+    piped = capsys.readouterr()
+    tty = Terminal()
+    monkeypatch.setattr(sys, "stderr", tty)
+    assert main(args) == 0
+    shown = tty.getvalue()
+    assert "\r" in shown and "bracket: solving ... " in shown
+    untimed_lines = [SECONDS.sub("", ln) for ln in piped.err.splitlines()]
+    assert [SECONDS.sub("", seg.split("\r")[-1]) for seg in shown.split("\n")][:-1] == untimed_lines
+    untimed = [ln for ln in piped.out.splitlines() if not ln.startswith("time")]
+    assert [ln for ln in capsys.readouterr().out.splitlines() if not ln.startswith("time")] == untimed
+
+
+def test_no_progress_writes_nothing_even_on_a_terminal():
+    from onset.cli import build_parser
+
+    tty = Terminal()
+    args = build_parser().parse_args(["report", "p.toml", "--no-progress"])
+    with ReportProgress(tty, enabled=not args.no_progress) as p:
+        p.status("bracket: solving")
+        p(BracketStep(100, 0.5, 0.6, 1 / 6, 1.0))
+    assert tty.getvalue() == ""

@@ -112,6 +112,7 @@ def test_method_bracket_is_the_default_report():
     assert method_and_options(parse(["report", "p.toml", "--refine", "none"]))[1]["refine"] is None
 
 
+@pytest.mark.slow
 def test_refine_none_turns_the_refinement_off_and_the_table_says_so(tmp_path, capsys):
     rows = sweep_rows(tmp_path, SHEET, "bracket", '[options]\nrefine = "none"\n', KAPPAS[:1])
     assert list(rows["refinement"]) == ["off"] and list(rows["levels"]) == [1]
