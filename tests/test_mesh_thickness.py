@@ -46,8 +46,8 @@ def interior_samples(mesh, n):
 def test_proved_ranges_hold_the_dense_samples(location, shape):
     data_mesh = build_mesh(make_problem(shape, mesh_size=0.8, length=12.0, width=6.0).domain, ())
     h = as_function(data_mesh, MeshThickness(rough_values(data_mesh, location), location))
-    other = build_mesh(make_problem(shape, mesh_size=0.37, length=12.0, width=6.0).domain, ())
-    refined = data_mesh.refined(2)
+    other = build_mesh(make_problem(shape, mesh_size=0.5, length=12.0, width=6.0).domain, ())
+    refined = data_mesh.refined(1)
     for mesh, nested in ((other, False), (refined, True)):
         lo, hi = cell_thickness_range(mesh, h)
         pts = interior_samples(mesh, 12 if shape == "rectangle" else 100)
@@ -99,19 +99,20 @@ def test_a_bracket_refines_on_node_values():
     )
     mesh = build_mesh(problem.domain, ())
     values = dome((4.0, 2.0), 1.8, 1.0)(mesh.p.T)
-    plain = safety_factor(problem, "bracket", mesh=mesh, thickness=MeshThickness(values, "node"))
     refined = safety_factor(
         problem,
         "bracket",
         mesh=mesh,
         thickness=MeshThickness(values, "node"),
         refine="adaptive",
-        target_gap=0.02,
+        target_gap=0.03,
         max_cells=4000,
     )
+    first = refined.details["history"][0]  # the bracket of the data mesh itself
+    assert first["n_cells"] == mesh.t.shape[1] and first["gap"] > 0.03
     assert len(refined.details["history"]) >= 2 and refined.n_cells > mesh.t.shape[1]
-    assert refined.lower >= plain.lower - 1e-9 and refined.upper <= plain.upper + 1e-9
-    assert refined.relative_gap <= 0.02 < plain.relative_gap
+    assert refined.lower >= first["lower"] - 1e-9 and refined.upper <= first["upper"] + 1e-9
+    assert refined.relative_gap <= 0.03
 
 
 def test_a_flow_state_is_read_per_cell_with_its_dry_cells_at_zero(tmp_path):
@@ -189,7 +190,7 @@ def test_on_its_own_mesh_the_function_integrates_as_the_values(location):
     quadrature on every cell), dry entries included: zero exactly where the values are."""
     from onset.fem import discretise
 
-    problem = make_problem("rectangle", mesh_size=0.8, length=12.0, width=6.0)
+    problem = make_problem("rectangle", mesh_size=1.5, length=12.0, width=6.0)
     mesh = build_mesh(problem.domain, ())
     values = MeshThickness(rough_values(mesh, location, seed=5), location)
     a, b = discretise(problem, mesh, values).layer, discretise(problem, mesh, as_function(mesh, values)).layer

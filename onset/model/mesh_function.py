@@ -55,14 +55,12 @@ class DataMesh:
         return self.points[self.cells]
 
     @cached_property
-    def affine(self) -> tuple[np.ndarray, np.ndarray]:
-        """(g (m, dim), b (m,)): h = g . x + b on every data cell."""
-        m = len(self.cells)
+    def corner_values(self) -> np.ndarray:
+        """(m, nv) h at the corners of every data cell as seen from the cell (h is affine on it)."""
+        vals = np.asarray(self.values, dtype=float)
         if self.location == "cell":
-            return np.zeros((m, self.dim)), np.asarray(self.values, dtype=float)
-        from .enclosure import _affine_coefficients
-
-        return _affine_coefficients(self.corners, np.asarray(self.values, dtype=float)[self.cells])
+            return np.repeat(vals[:, None], self.cells.shape[1], axis=1)
+        return vals[self.cells]
 
     @cached_property
     def _search(self):
@@ -130,21 +128,19 @@ class DataMesh:
         pad = (TOL * np.linalg.norm(cmax - cmin, axis=1))[cell, None]  # round-off: the tests below decide
         meets = np.all((dc.min(axis=1) <= cmax[cell] + pad) & (dc.max(axis=1) >= cmin[cell] - pad), axis=1)
         cell, data = cell[meets], data[meets]
-        keep = overlap(verts[cell], self.corners[data])
+        keep = overlap(verts[cell], self.corners[data], closed=self.location == "node")
         return cell[keep], data[keep]
 
 
-def overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def overlap(a: np.ndarray, b: np.ndarray, closed: bool = False) -> np.ndarray:
     """Whether convex cells a and data cells b ((n, nv, dim) each) overlap: their interiors by more
-    than TOL of their size (separating axes: the edges' normals) for intervals and triangles; a
-    segment in the plane (a facet, nv = 2) meets the closed data cell (touching counts: a facet on a
-    data edge sees both sides)."""
+    than TOL of their size (separating axes: the edges' normals) for intervals and triangles, or
+    with ``closed`` (continuous data: a touching data cell holds the same values) and for a segment
+    in the plane (a facet, nv = 2: on a data edge it sees both sides) the closed cells, within TOL."""
     size = np.maximum(np.ptp(a, axis=1).max(axis=1), np.ptp(b, axis=1).max(axis=1))
-    tol = TOL * size
+    tol = -TOL * size if closed or (a.shape[1] == 2 and a.shape[2] == 2) else TOL * size
     if a.shape[2] == 1:
         return (np.minimum(a.max(axis=1), b.max(axis=1)) - np.maximum(a.min(axis=1), b.min(axis=1)))[:, 0] > tol
-    if a.shape[1] == 2:
-        tol = -tol  # closed sets
     apart = np.zeros(len(a), dtype=bool)
     for cell in (a, b):
         for i in range(cell.shape[1]):
@@ -154,11 +150,6 @@ def overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             pa, pb = np.einsum("nvd,nd->nv", a, n), np.einsum("nvd,nd->nv", b, n)
             apart |= (pa.max(axis=1) <= pb.min(axis=1) + tol) | (pb.max(axis=1) <= pa.min(axis=1) + tol)
     return ~apart
-
-
-def _inside(data: DataMesh, which: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Whether points x (n, dim) lie in the closed data cells ``which`` (n,) (within TOL)."""
-    return data.barycentric(which, x).min(axis=1) >= -TOL
 
 
 def _in_cells(verts: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -188,23 +179,35 @@ def _crossings(a, b, p, q) -> tuple[np.ndarray, np.ndarray]:
     return a + t[:, None] * r, (den != 0.0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
 
 
-def _candidates(data: DataMesh, verts: np.ndarray, cell: np.ndarray, dc: np.ndarray):
-    """(pair, point) of the candidate extreme points of every overlapping pair (module docstring)."""
+def _candidates(data: DataMesh, verts: np.ndarray, cell: np.ndarray, dc: np.ndarray, hv=None):
+    """(pair, value) at the candidate extreme points of every overlapping pair (module docstring):
+    h, or h - h_I with the vertex values hv; h from the data cell's own corner values (at its
+    corners the values themselves, along its edges their linear interpolation, inside it the
+    barycentric one: no affine refit of a thin cell), h_I = hv exactly at the cell's vertices."""
     nv, nd = verts.shape[1], data.cells.shape[1]
-    cv, dv = verts[cell], data.corners[dc]
+    cv, dv, hd = verts[cell], data.corners[dc], data.corner_values[dc]
     found = []
     for i in range(nv):  # the cell's vertices inside the data cell
-        found.append((_inside(data, dc, cv[:, i]), cv[:, i]))
+        bary = data.barycentric(dc, cv[:, i])
+        h = np.einsum("nv,nv->n", np.clip(bary, 0.0, 1.0), hd)
+        found.append((bary.min(axis=1) >= -TOL, None, h if hv is None else h - hv[cell, i]))
     for k in range(nd):  # the data cell's vertices inside the cell
-        found.append((_in_cells(cv, dv[:, k]), dv[:, k]))
+        found.append((_in_cells(cv, dv[:, k]), dv[:, k], hd[:, k]))
     if verts.shape[2] == 2:
         for i in range(nv):
             for k in range(nd):
-                x, hit = _crossings(cv[:, i], cv[:, (i + 1) % nv], dv[:, k], dv[:, (k + 1) % nd])
-                found.append((hit, x))
-    pair = np.concatenate([np.flatnonzero(ok) for ok, _ in found])
-    point = np.concatenate([x[ok] for ok, x in found])
-    return pair, point
+                p, q = dv[:, k], dv[:, (k + 1) % nd]
+                x, hit = _crossings(cv[:, i], cv[:, (i + 1) % nv], p, q)
+                s = q - p
+                t = np.clip(np.einsum("nd,nd->n", x - p, s) / np.maximum(np.einsum("nd,nd->n", s, s), 1e-300), 0, 1)
+                found.append((hit, x, (1.0 - t) * hd[:, k] + t * hd[:, (k + 1) % nd]))
+    pairs, values = [], []
+    for ok, x, v in found:
+        if x is not None and hv is not None:
+            v = v - _interpolant(verts[cell], hv[cell], x)
+        pairs.append(np.flatnonzero(ok))
+        values.append(v[ok])
+    return np.concatenate(pairs), np.concatenate(values)
 
 
 def piece_extremes(data: DataMesh, verts: np.ndarray, hv: np.ndarray | None = None):
@@ -214,12 +217,8 @@ def piece_extremes(data: DataMesh, verts: np.ndarray, hv: np.ndarray | None = No
     m, nv, dim = verts.shape
     lo, hi = np.full(m, np.inf), np.full(m, -np.inf)
     cell, dc = data.pairs(verts)
-    pair, x = _candidates(data, verts, cell, dc)
-    c, k = cell[pair], dc[pair]
-    g, b = data.affine
-    v = np.einsum("nd,nd->n", g[k], x) + b[k]
-    if hv is not None:
-        v = v - _interpolant(verts[c], hv[c], x)
+    pair, v = _candidates(data, verts, cell, dc, hv)
+    c = cell[pair]
     np.minimum.at(lo, c, v)
     np.maximum.at(hi, c, v)
     off = ~data.locate(verts.reshape(-1, dim))[1].reshape(m, nv).all(axis=1)
