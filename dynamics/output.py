@@ -36,7 +36,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import fields, replace
 from pathlib import Path
@@ -46,6 +45,7 @@ import numpy as np
 from onset.fem.georef import write_vtu as write_map_vtu
 from onset.model import ProblemError
 from onset.model.jsonable import jsonable
+from onset.outdir import append_bytes, write_atomically
 
 from .simulate import FlowSetup, FlowState, SimulationResult
 
@@ -216,12 +216,14 @@ def save_state(path: Path, state: FlowState, meta: dict | None = None, arrays: d
     scalars["runout"] = None if not math.isfinite(state.runout) else state.runout
     header = {"format": STATE_FORMAT, "state": scalars, "meta": meta or {}}
     extra = {f"x_{k}": v for k, v in (arrays or {}).items()}
-    tmp = path.with_suffix(".tmp.npz")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, _header=np.array(json.dumps(jsonable(header))), **arr, **extra)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, _header=np.array(json.dumps(jsonable(header))), **arr, **extra)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    write_atomically(path, write)
 
 
 def read_state(path: Path) -> tuple[FlowState, dict, dict]:
@@ -364,14 +366,8 @@ def _index(path: Path) -> int:
 
 
 def _append_line(path: Path, text: str) -> None:
-    with open(path, "a") as fh:
-        fh.write(text + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    append_bytes(path, (text + "\n").encode("utf-8"))
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

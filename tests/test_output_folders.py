@@ -14,9 +14,19 @@ from onset import outdir
 from onset.cli import main
 from onset.model import ProblemError
 from onset.outdir import MANIFEST, TEMP_PREFIX, OutputFolder, check_output_folder, recover, write_output
+from onset.outdir.temp import make_temp
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 SHEET = str(EXAMPLES / "uniform_sheet.toml")
+
+
+def kill(folder: OutputFolder) -> None:
+    """What SIGKILL leaves of an open folder: its files, its running mark, its temporary folder
+    (the lock, a process's, goes with the process)."""
+    os.close(folder._log_fd)
+    outdir.temp.unlock(folder._lock)
+    folder._lock = None
+    outdir.stream._ACTIVE.clear()
 
 
 def writer(files: dict):
@@ -103,12 +113,20 @@ def test_out_that_is_a_file_or_under_a_file(tmp_path):
 
 
 def test_empty_folder_and_stale_temporaries_are_fine(tmp_path):
+    """A temporary folder a killed run left (it holds onset's marker) is removed; one named like
+    it but without the marker is the user's and refused."""
     out = tmp_path / "rep"
     out.mkdir()
-    (out / f"{TEMP_PREFIX}dead0000").mkdir()
-    (out / f"{TEMP_PREFIX}dead0000" / "report.md").write_text("half")
+    stale = make_temp(out)
+    (stale / "report.md").write_text("half")
+    (out / f"{TEMP_PREFIX}empty").mkdir()  # killed between the mkdir and the marker
     write_output(out, "report", writer({"report.md": "new"}))
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "report.md"]
+    (out / f"{TEMP_PREFIX}backup").mkdir()
+    (out / f"{TEMP_PREFIX}backup" / "thesis.tex").write_text("mine")
+    with pytest.raises(ProblemError, match="backup"):
+        write_output(out, "report", writer({"report.md": "newer"}))
+    assert (out / f"{TEMP_PREFIX}backup" / "thesis.tex").read_text() == "mine"
 
 
 def test_a_failing_write_changes_nothing(tmp_path):
@@ -143,10 +161,10 @@ def test_a_commit_killed_half_way_is_completed_by_the_next_run(tmp_path, monkeyp
             if len(moved) == 1:
                 raise KeyboardInterrupt
 
-    monkeypatch.setattr(outdir.os, "replace", replace_then_die)
+    monkeypatch.setattr(outdir.folder.os, "replace", replace_then_die)
     with pytest.raises(KeyboardInterrupt):
         write_output(out, "report", writer({"a.txt": "new a", "b.txt": "new b"}))
-    monkeypatch.setattr(outdir.os, "replace", real)
+    monkeypatch.setattr(outdir.folder.os, "replace", real)
     assert (out / "a.txt").read_text() == "new a" and (out / "b.txt").read_text() == "old b"
     check_output_folder(out)  # a half-done commit is onset's own, not foreign
     recover(out)
@@ -170,15 +188,17 @@ def test_a_write_killed_before_the_commit_point_leaves_the_old_output(tmp_path):
 
 def test_streamed_files_are_adopted_also_after_a_kill(tmp_path):
     out = tmp_path / "flow"
-    folder = OutputFolder(out, "simulate", streaming=["snapshot_*.vtu"], scratch=["*.tmp"])
-    (out / "snapshot_0000.vtu").write_text("s0")
-    (out / "x.tmp").write_text("half")
-    # killed here: no close(); the next run sees a running mark and adopts the snapshot
+    folder = OutputFolder(out, "simulate", streaming=["snapshot_*.vtu"])
+    outdir.write_atomically(out / "snapshot_0000.vtu", lambda p: p.write_text("s0"))
+    half = outdir.temporary_path(out / "snapshot_0001.vtu")
+    half.write_text("half")
+    kill(folder)  # no close(): the next run sees a running mark and adopts the snapshot
     check_output_folder(out)
     manifest = recover(out)
-    assert set(manifest["files"]) == {"snapshot_0000.vtu"} and not (out / "x.tmp").exists()
+    assert set(manifest["files"]) == {"snapshot_0000.vtu"} and not half.exists()
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "snapshot_0000.vtu"]
     folder = OutputFolder(out, "simulate", keep=True, streaming=["snapshot_*.vtu"])
-    (out / "snapshot_0001.vtu").write_text("s1")
+    outdir.write_atomically(out / "snapshot_0001.vtu", lambda p: p.write_text("s1"))
     folder.write_file("summary.json", lambda p: p.write_text("{}"))
     folder.close()
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == {
@@ -195,7 +215,7 @@ def test_streamed_files_are_adopted_also_after_a_kill(tmp_path):
     assert [p.name for p in out.iterdir()] == [MANIFEST]
     # a failed run that keeps nothing removes its own streamed files only
     folder = OutputFolder(out, "simulate", streaming=["snapshot_*.vtu"])
-    (out / "snapshot_0000.vtu").write_text("s0")
+    outdir.write_atomically(out / "snapshot_0000.vtu", lambda p: p.write_text("s0"))
     folder.discard()
     assert [p.name for p in out.iterdir()] == [MANIFEST]
 
@@ -217,7 +237,7 @@ def test_a_batch_is_committed_whole_beside_a_stream_and_a_created_folder_is_disc
     out = tmp_path / "sweep"
     folder = OutputFolder(out, "sweep", streaming=["rows.csv"])
     assert folder.created
-    (out / "rows.csv").write_text("1\n")
+    outdir.append_bytes(out / "rows.csv", b"1\n")
 
     def broken(staging):
         (staging / "report.md").write_text("half")
@@ -225,13 +245,16 @@ def test_a_batch_is_committed_whole_beside_a_stream_and_a_created_folder_is_disc
 
     with pytest.raises(RuntimeError):
         folder.write_files(broken)
-    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "rows.csv"]
+    # (while the folder is open: its lock and its one marked temporary folder besides)
+    names = sorted(p.name for p in out.iterdir())
+    assert [n for n in names if not n.startswith(TEMP_PREFIX)] == [outdir.LOCK, MANIFEST, "rows.csv"]
+    assert len(names) == 4
     assert folder.write_files(writer({"report.md": "r", "chart.png": "c"})) == ["chart.png", "report.md"]
     folder.close()
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == {"rows.csv", "report.md", "chart.png"}
     assert not OutputFolder(out, "sweep", keep=True).created
     # a run that keeps nothing removes the folder it created, and only that one
     other = OutputFolder(tmp_path / "other", "sweep", streaming=["rows.csv"])
-    (tmp_path / "other" / "rows.csv").write_text("1\n")
+    outdir.append_bytes(tmp_path / "other" / "rows.csv", b"1\n")
     other.discard()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]

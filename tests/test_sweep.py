@@ -337,16 +337,25 @@ import onset.sweeps.table as table
 from onset.sweeps.runner import run_sweep
 from test_sweep import grid_sweep
 
+import onset.outdir.stream as stream
 table.FLUSH_SECONDS = 0.0  # every row is stored as it arrives
 fmt, out = sys.argv[1], sys.argv[2]
 rows = []
+appends = []
+real_append = stream._append
+
+def torn_append(path, data):  # the fourth row's append is killed half way through its line
+    appends.append(path)
+    if len(appends) == 4:
+        real_append(path, data[: len(data) // 2])
+        os.kill(os.getpid(), signal.SIGKILL)
+    real_append(path, data)
+
+stream._append = torn_append
 
 def kill(row):
     rows.append(row)
-    if len(rows) == 3:
-        if fmt == "csv":  # killed in the middle of a line
-            with open(os.path.join(out, "results.csv"), "a") as f:
-                f.write("deadbeef,17,1.0")
+    if len(rows) == 3 and fmt != "csv":
         os.kill(os.getpid(), signal.SIGKILL)
 
 run_sweep(grid_sweep(table_format=fmt), out, workers=0, on_row=kill)

@@ -18,13 +18,13 @@ components (vE, vN, vz), so ParaView or a GIS shows it where it is.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from onset.mesh.geometry import Mesh
 from onset.model.site import SiteFrame, map_points, map_vectors
+from onset.outdir import write_atomically
 
 from .quadrature import barycentric_coordinates
 
@@ -102,7 +102,6 @@ def write_geotiff(
 
     grid, (west, north, res) = resample_to_grid(mesh, values, frame, resolution, location)
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
     profile = dict(
         driver="GTiff",
         width=grid.shape[1],
@@ -114,12 +113,14 @@ def write_geotiff(
         nodata=NODATA,
         compress="deflate",
     )
-    with rasterio.open(tmp, "w", **profile) as ds:
-        ds.write(np.where(np.isnan(grid), NODATA, grid).astype("float32"), 1)
-        if description:
-            ds.set_band_description(1, description)
-    os.replace(tmp, path)
-    return path
+
+    def write(tmp: Path) -> None:
+        with rasterio.open(tmp, "w", **profile) as ds:
+            ds.write(np.where(np.isnan(grid), NODATA, grid).astype("float32"), 1)
+            if description:
+                ds.set_band_description(1, description)
+
+    return write_atomically(path, write)
 
 
 def write_vtu(
@@ -149,8 +150,4 @@ def write_vtu(
         point_data=convert(point_data),
         cell_data={k: [v] for k, v in convert(cell_data).items()},
     )
-    path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp.vtu")
-    meshio.write(tmp, m, file_format="vtu")
-    os.replace(tmp, path)
-    return path
+    return write_atomically(Path(path), lambda tmp: meshio.write(tmp, m, file_format="vtu"))

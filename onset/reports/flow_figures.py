@@ -17,12 +17,19 @@ import numpy as np
 from dynamics.front import front_contour, front_geometry, front_thickness
 from dynamics.output import load_state, state_files
 from dynamics.simulate import SimulationResult
+from onset.outdir import write_atomically
 
 from .plan_view import plan_view_axes
 
 FIGURES = ("thickness.png", "front_energy.png", "envelopes.png", "wall_force.png")
 DRY_COLOUR = "0.85"  # grey: dry ground (h <= dry threshold)
 THICKNESS_CMAP = "viridis"
+
+
+def save_figure(fig, path: Path, dpi: int) -> None:
+    """Save ``fig`` to ``path`` atomically (a temporary renamed into place, recorded by the
+    output folder open there: ``onset.outdir``); the format follows the suffix."""
+    write_atomically(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or None))
 
 
 def _plt():
@@ -115,7 +122,7 @@ def plot_thickness_panels(path: Path, panels, suptitle: str, ncol: int = 2) -> P
     thickness_colorbar(fig, c, axs.ravel().tolist(), shrink=0.9)
     level = front_thickness(setup0.settings)
     fig.suptitle(f"{suptitle}\n(red: front, h = {level * 100:g} cm; dashed: initial deposit)", fontsize=10)
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -137,7 +144,7 @@ def plot_profiles_1d(path: Path, setup, snapshots) -> Path:
     ax.set_xlabel("x1, downslope (m)  →")
     ax.set_ylabel("thickness h (m, log; gaps: dry)")
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -190,7 +197,7 @@ def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
         f"than {envelopes.level * 100:g} cm; dashed: initial deposit)",
         fontsize=10,
     )
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -214,7 +221,7 @@ def _plot_envelopes_1d(path: Path, setup, env) -> Path:
     axs[3].set_ylabel(f"arrival (s), h > {env.level * 100:g} cm")
     axs[3].set_xlabel("x1, downslope (m)  →")
     fig.suptitle("Envelopes over the whole run", fontsize=11)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -235,7 +242,7 @@ def plot_front_energy(path: Path, rows, history, front0, arrest_time, dim: int) 
         for a in (a1, a2):
             a.axvline(arrest_time, color="gray", ls="--", label="arrest")
         a2.legend()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -270,7 +277,7 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     ax.set_ylabel("force of the layer on the wall (kN)")
     ax.set_title("Force on the walls (▼: peak, the design value)", fontsize=10)
     ax.legend(fontsize=7, ncol=2)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 

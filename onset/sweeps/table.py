@@ -7,8 +7,9 @@ renamed) and removed. CSV: rows are appended to ``results.csv``; a line torn by 
 off before the next append. A row is stored at most ``FLUSH_SECONDS`` after it arrives (at once
 when the last store is older than that, else by a timer; and at the end), so an interruption
 loses at most the rows of the last second. Reading takes every stored row, the first one of each
-point id. Temporary files carry onset's temporary prefix (``onset.outdir``), so that the output
-folder's recovery removes those a crash leaves.
+point id. Temporaries go into the output folder's marked temporary folder and every write is
+recorded in its stream log before it appears (``onset.outdir``): a killed sweep's table is
+adopted by the next run, a table edited since is refused.
 """
 
 from __future__ import annotations
@@ -16,10 +17,9 @@ from __future__ import annotations
 import os
 import threading
 import time
-import uuid
 from pathlib import Path
 
-from onset.outdir import TEMP_PREFIX
+from onset.outdir import append_bytes, record, write_atomically
 
 PARQUET = "results.parquet"
 CSV = "results.csv"
@@ -61,13 +61,7 @@ def table_columns(keys) -> list[str]:
 
 
 def _replace_atomically(write, path: Path) -> None:
-    tmp = path.with_name(f"{TEMP_PREFIX}{uuid.uuid4().hex}{path.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomically(path, write)  # recorded by the output folder open there (onset.outdir)
 
 
 class ResultTable:
@@ -164,10 +158,8 @@ class ResultTable:
                 header = f.readline().rstrip("\n").split(",")
             if header != self.columns:
                 raise RuntimeError(f"{path}: its columns {header} are not this sweep's {self.columns}")
-        with open(path, "a", encoding="utf-8", newline="") as f:
-            df.to_csv(f, header=new, index=False, na_rep="nan")
-            f.flush()
-            os.fsync(f.fileno())
+        text = df.to_csv(header=new, index=False, na_rep="nan", lineterminator="\n")
+        append_bytes(path, text.encode("utf-8"))  # recorded first by the output folder (onset.outdir)
 
     def finish(self) -> None:
         """Flush, and merge the parquet parts into results.parquet."""
@@ -191,6 +183,7 @@ class ResultTable:
             if not data.endswith(b"\n"):
                 with open(path, "r+b") as f:
                     f.truncate(data.rfind(b"\n") + 1)
+                record(path)
 
 
 # what each column holds (the report and docs/sweep.md list them)
