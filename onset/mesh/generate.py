@@ -16,13 +16,13 @@ the commands' ``--max-cells`` overrides it) with a one-line ``ProblemError`` nam
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import skfem
 
 from onset.model import Domain, ProblemError, Wall
 from onset.model.geometry import domain_polygon
+from onset.model.inputs import regular_file
 
 from .geometry import Mesh, cell_measures
 from .walls import param_on_segment, wall_resolved
@@ -38,6 +38,12 @@ TRIANGLE_FILL = 1.6
 # Bytes a cell takes at most in a mesh file (ASCII gmsh / VTU with its share of the nodes):
 # a file of B bytes holds at least about B / 200 cells.
 MESH_FILE_BYTES_PER_CELL = 200
+# Every vertex of a polygon (or of its holes, or a wall's end) is a node of Triangle's mesh, and the
+# quality constraint grades the mesh around closely spaced ones: a 200000-vertex polygon with a
+# coarse mesh_size gave 1.1e6 triangles (5.5 per vertex). Each vertex counts 6 cells more.
+VERTEX_CELLS = 6
+# A VTU file declares its cell count in its first bytes (NumberOfCells="N"); read before the file.
+VTU_HEADER_BYTES = 1 << 16
 
 
 def max_cells_of(domain: Domain) -> int:
@@ -66,7 +72,21 @@ def estimate_cells(domain: Domain, walls: tuple[Wall, ...] = ()) -> float:
     else:
         poly = domain_polygon(domain)
         area, perimeter = poly.area, poly.length
-    return max(TRIANGLE_FILL * area / (math.sqrt(3) / 4 * s**2), perimeter / s)
+    vertices = len(domain.vertices or ()) + sum(len(h) for h in (domain.holes or ())) + 2 * len(walls)
+    return max(TRIANGLE_FILL * area / (math.sqrt(3) / 4 * s**2), perimeter / s) + VERTEX_CELLS * vertices
+
+
+def declared_cells(path) -> int | None:
+    """The cell count a VTU file declares in its header (the sum over its pieces; None for other
+    formats or when the header does not say), read without reading the file's data."""
+    if not str(path).lower().endswith(".vtu"):
+        return None
+    import re
+
+    with open(path, "rb") as fh:
+        head = fh.read(VTU_HEADER_BYTES)
+    counts = [int(n) for n in re.findall(rb'NumberOfCells\s*=\s*"\s*(\d{1,30})\s*"', head)]
+    return sum(counts) if counts else None
 
 
 def check_cell_budget(domain: Domain, resolve=None, walls: tuple[Wall, ...] = ()) -> None:
@@ -74,12 +94,12 @@ def check_cell_budget(domain: Domain, resolve=None, walls: tuple[Wall, ...] = ()
     limit = max_cells_of(domain)
     if domain.shape == "mesh":
         path = resolve(domain.file) if resolve else domain.file
-        try:
-            size = os.stat(path).st_size
-        except OSError:
-            return  # read_mesh names the file
+        size = regular_file(path, "domain.file").st_size  # not a device, pipe or folder
         if size / MESH_FILE_BYTES_PER_CELL > limit:
             raise _too_many("domain.file", size / MESH_FILE_BYTES_PER_CELL, limit, f"a mesh file of {size} bytes")
+        declared = declared_cells(path)
+        if declared is not None and declared > limit:
+            raise _too_many("domain.file", declared, limit, f"a mesh file declaring {declared} cells")
         return
     est = estimate_cells(domain, walls)
     if est > limit:
@@ -193,6 +213,13 @@ def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:
     own messages and its ``sys.exit`` are caught), non-finite coordinates, a cell index out of
     range, more than ``max_cells`` cells, degenerate triangles.
     """
+    regular_file(path, "domain.file")  # not a device, pipe or folder
+    declared = declared_cells(path)
+    if declared is not None and declared > max_cells:  # before meshio allocates them
+        raise ProblemError(
+            f"domain.file: mesh {path} has {declared} cells, above the limit of {max_cells} "
+            "(declared in its header; raise the limit with [domain] max_cells or --max-cells)"
+        )
     m = _meshio_read(path)
     pts = np.asarray(m.points, dtype=float)
     if pts.ndim != 2 or pts.shape[0] == 0 or not np.all(np.isfinite(pts)):
@@ -221,7 +248,36 @@ def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:
     mesh = skfem.MeshTri(xy[used].T.copy(), remap[t].T.copy())
     if np.any(cell_measures(mesh) <= 1e-14 * np.ptp(xy) ** 2):
         raise ProblemError(f"domain.file: mesh {path} has degenerate triangles")
+    check_triangulation(mesh.p, mesh.t, f"domain.file: mesh {path}")
     return mesh
+
+
+def check_triangulation(p: np.ndarray, t: np.ndarray, what: str) -> None:
+    """Refuse triangles (``t`` (3, m) into points ``p`` (2, n)) that are not a triangulation of a
+    plane region: a triangle given twice, an edge of more than two triangles, two triangles on the
+    same side of their shared edge (they overlap), or triangles overlapping elsewhere (a vertex
+    inside another triangle: matplotlib's triangle finder, what the plots use, refuses them)."""
+    tri = np.sort(t.T, axis=1)
+    if len(np.unique(tri, axis=0)) < len(tri):
+        raise ProblemError(f"{what} has a triangle given twice (duplicate triangles)")
+    # orient every triangle counter-clockwise, then every interior edge must be met once each way
+    a, b, c = (p[:, t[k]] for k in range(3))
+    ccw = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0
+    tt = np.where(ccw, t, t[[0, 2, 1]])
+    directed = np.concatenate([tt[[0, 1]], tt[[1, 2]], tt[[2, 0]]], axis=1).T
+    _, counts = np.unique(directed, axis=0, return_counts=True)
+    if np.any(counts > 1):
+        raise ProblemError(f"{what} has overlapping triangles (two on the same side of an edge)")
+    undirected = np.sort(directed, axis=1)
+    _, counts = np.unique(undirected, axis=0, return_counts=True)
+    if np.any(counts > 2):
+        raise ProblemError(f"{what} has an edge shared by more than two triangles (overlapping triangles)")
+    import matplotlib.tri as mtri
+
+    try:
+        mtri.Triangulation(p[0], p[1], tt.T).get_trifinder()
+    except (RuntimeError, ValueError):
+        raise ProblemError(f"{what} has overlapping triangles") from None
 
 
 def _meshio_read(path):

@@ -22,16 +22,22 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import math
-import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ProblemError
+from .inputs import read_bytes, read_text, regular_file
 
 OUTSIDE_RULES = ("error", "zero")
+MAX_RASTER_PIXELS = 50_000_000  # 400 MB of float64 values: a survey finer than any mesh can use
+MAX_POINTS = 2_000_000  # scattered samples of a CSV
+MAX_POINTS_FILE_BYTES = 200 * MAX_POINTS  # bytes of a points CSV (a line of x, y, h needs less than 200)
+MAX_ASCII_GRID_BYTES = 1 << 30  # an ESRI ASCII grid is checked in memory
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,10 +75,7 @@ class PointData:
 def read_grid(path, key: str = "thickness.file", band: int = 1) -> GridData:
     """Read band ``band`` of a raster (ESRI ASCII grid, GeoTIFF, any GDAL format) with rasterio."""
     path = Path(path)
-    try:
-        st = os.stat(path)
-    except OSError as exc:
-        raise ProblemError(f"{key}: cannot read {path} ({exc.strerror})") from None
+    st = regular_file(path, key)  # not a device, pipe or folder (onset.model.inputs)
     return _read_grid_cached(str(path), st.st_mtime_ns, st.st_size, key, band)
 
 
@@ -85,6 +88,9 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int) -
         with rasterio.open(path) as ds:
             if not 1 <= band <= ds.count:
                 raise ProblemError(f"{key}: {path} has {ds.count} band(s), band {band} asked")
+            check_raster_size(ds.width, ds.height, path, key)  # from the header, before the pixels
+            if ds.driver == "AAIGrid":
+                check_ascii_grid(path, ds.width * ds.height, key)
             tr = ds.transform
             data = ds.read(band, masked=True)
             crs = ds.crs.to_string() if ds.crs else None
@@ -104,6 +110,39 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int) -
     for a in (grid.x, grid.y, grid.values):
         a.setflags(write=False)
     return grid
+
+
+def check_raster_size(width: int, height: int, path, key: str) -> None:
+    """Refuse a raster declaring more than MAX_RASTER_PIXELS pixels (read from its header)."""
+    if width * height > MAX_RASTER_PIXELS:
+        raise ProblemError(
+            f"{key}: {path} declares {height} x {width} pixels, above the limit of {MAX_RASTER_PIXELS} "
+            "(resample it to a coarser grid)"
+        )
+
+
+_ASC_HEADER = re.compile(rb"[ \t]*([A-Za-z_]+)[ \t]+(\S+)[ \t]*\r?\n")
+_NOT_NUMERIC = re.compile(rb"[^-+.0-9eE \t\r\n]")
+
+
+def check_ascii_grid(path, n_values: int, key: str) -> None:
+    """Refuse an ESRI ASCII grid whose values are not all numbers, or not ``n_values`` of them
+    (GDAL reads a word such as ``abc`` as 0). Linear in the file's size."""
+    raw = read_bytes(path, key, MAX_ASCII_GRID_BYTES)
+    pos = 0
+    while m := _ASC_HEADER.match(raw, pos):
+        pos = m.end()
+    bad = _NOT_NUMERIC.search(raw, pos)
+    if bad is not None:
+        start = max(raw.rfind(b" ", pos, bad.start()), raw.rfind(b"\n", pos, bad.start())) + 1
+        word = raw[start:].split(None, 1)[0].decode("utf-8", "replace")[:40]
+        line = raw.count(b"\n", 0, bad.start()) + 1
+        raise ProblemError(f"{key}: {path} line {line}: the grid value {word!r} is not a number")
+    b = np.frombuffer(raw, dtype=np.uint8, offset=pos)
+    space = (b == 32) | (b == 9) | (b == 10) | (b == 13)
+    n = int(np.count_nonzero(~space[1:] & space[:-1])) + int(b.size > 0 and not space[0])
+    if n != n_values:
+        raise ProblemError(f"{key}: {path}: {n} grid values, its header declares {n_values}")
 
 
 def bilinear(grid: GridData, xq, yq) -> tuple[np.ndarray, np.ndarray]:
@@ -136,10 +175,7 @@ def read_points(path, key: str = "thickness.file") -> PointData:
     """Read a CSV of x, y, h (a header naming the columns x|easting, y|northing, h|thickness, or
     three unnamed numeric columns in that order; '#' starts a comment line)."""
     path = Path(path)
-    try:
-        st = os.stat(path)
-    except OSError as exc:
-        raise ProblemError(f"{key}: cannot read {path} ({exc.strerror})") from None
+    st = regular_file(path, key, MAX_POINTS_FILE_BYTES)
     return _read_points_cached(str(path), st.st_mtime_ns, st.st_size, key)
 
 
@@ -148,11 +184,13 @@ _COLUMN_NAMES = {"x": ("x", "easting", "e"), "y": ("y", "northing", "n"), "h": (
 
 @functools.lru_cache(maxsize=16)
 def _read_points_cached(path: str, _mtime: int, _size: int, key: str) -> PointData:
+    text = read_text(path, key, MAX_POINTS_FILE_BYTES)  # a BOM dropped
     try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        rows = [r for r in csv.reader(io.StringIO(text, newline="")) if r and not r[0].lstrip().startswith("#")]
+    except csv.Error as exc:
         raise ProblemError(f"{key}: cannot read {path} as CSV ({exc})") from None
+    if len(rows) > MAX_POINTS + 1:
+        raise ProblemError(f"{key}: {path} has {len(rows)} rows, above the limit of {MAX_POINTS} points")
     if not rows:
         raise ProblemError(f"{key}: {path} has no rows")
     columns, first = _csv_columns(rows[0], path, key)
@@ -164,7 +202,10 @@ def _read_points_cached(path: str, _mtime: int, _size: int, key: str) -> PointDa
             table[i, j] = _csv_number(row[c], j == 2, path, i + 1 + first, key)
     xy, h = table[:, :2], table[:, 2]
     if not np.all(np.isfinite(xy)):
-        raise ProblemError(f"{key}: {path}: a point has no x or y")
+        raise ProblemError(f"{key}: {path}: a point has no x or y, or an infinite one")
+    if np.any(np.isinf(h)):
+        line = int(np.flatnonzero(np.isinf(h))[0]) + 1 + first
+        raise ProblemError(f"{key}: {path} line {line}: h is infinite (give a number, or leave it empty for nodata)")
     keep = np.isfinite(h)
     return _checked_points(PointData(file=path, xy=xy[keep], h=h[keep]), key)
 
@@ -205,8 +246,9 @@ def _checked_points(pts: PointData, key: str) -> PointData:
     if np.any(counts > 1):
         p = pts.xy[first[counts > 1][0]]
         raise ProblemError(f"{key}: {pts.file}: the point ({p[0]:.6g}, {p[1]:.6g}) appears more than once")
-    spread = pts.xy - pts.xy.mean(axis=0)
-    if np.linalg.matrix_rank(spread, tol=1e-9 * max(1.0, float(np.abs(spread).max()))) < 2:
+    scale = float(np.abs(pts.xy).max()) or 1.0  # scaled first: huge coordinates do not overflow
+    spread = pts.xy / scale - (pts.xy / scale).mean(axis=0)
+    if np.linalg.matrix_rank(spread, tol=1e-12 * max(1e-300, float(np.abs(spread).max()))) < 2:
         raise ProblemError(f"{key}: {pts.file}: the points are on one line (no triangle to interpolate on)")
     return pts
 

@@ -159,16 +159,17 @@ def read_thickness_file(path) -> np.ndarray:
     A table of several columns, an empty file, a file larger than ``MAX_THICKNESS_FILE_BYTES``
     or a value that is not a number is a ProblemError naming ``thickness.file``.
     """
-    import os
     import warnings
 
+    from .inputs import regular_file
+
+    size = regular_file(path, "thickness.file").st_size  # not a device, pipe or folder
+    if size > MAX_THICKNESS_FILE_BYTES:
+        raise ProblemError(
+            f"thickness.file: {path} is {size} bytes, more than one value per cell of the "
+            f"largest mesh needs ({MAX_THICKNESS_FILE_BYTES} bytes)"
+        )
     try:
-        size = os.stat(path).st_size
-        if size > MAX_THICKNESS_FILE_BYTES:
-            raise ProblemError(
-                f"thickness.file: {path} is {size} bytes, more than one value per cell of the "
-                f"largest mesh needs ({MAX_THICKNESS_FILE_BYTES} bytes)"
-            )
         if str(path).endswith(".npy"):
             vals = np.load(path, allow_pickle=False)
         else:

@@ -14,6 +14,7 @@ from typing import Any
 
 from .errors import ProblemError
 from .geometry import domain_polygon, domain_scale
+from .inputs import read_text
 from .problem import SURVEY_KINDS, Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
 from .settings import Alg2Settings, DynamicsSettings, Inflow
 from .validate import check_finite, check_range
@@ -35,19 +36,7 @@ def load_problem(path: str | Path) -> Problem:
     """Read and validate a problem file (TOML, UTF-8). Raises ProblemError naming the bad key
     (or the file, when it is unreadable, not UTF-8 text, larger than 10 MB or not TOML)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_PROBLEM_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot read problem file ({exc.strerror})") from None
-    if len(raw) > MAX_PROBLEM_FILE_BYTES:
-        raise ProblemError(f"{path}: larger than {MAX_PROBLEM_FILE_BYTES} bytes, not a problem file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ProblemError(
-            f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save it as UTF-8"
-        ) from None
+    text = read_text(path, "problem file", MAX_PROBLEM_FILE_BYTES)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

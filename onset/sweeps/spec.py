@@ -37,6 +37,8 @@ import numpy as np
 
 from onset.methods.registry import get_method, make_options, method_names
 from onset.model import Problem, ProblemError, load_problem, parse_problem
+from onset.model.inputs import read_text
+from onset.model.toml import MAX_PROBLEM_FILE_BYTES
 from onset.model.vary import numeric_value, vary
 
 from .distributions import Distribution, parse_distribution
@@ -149,12 +151,13 @@ def _describe(keys, values) -> str:
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file (module docstring). Raises ProblemError naming the bad key."""
     path = Path(path)
+    text = read_text(path, "sweep file", MAX_PROBLEM_FILE_BYTES)  # a regular file, UTF-8 (a BOM dropped)
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot read sweep file ({exc.strerror})") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ProblemError(f"{path}: not valid TOML (nested too deeply)") from None
     return parse_sweep(data, folder=path.parent, name=path.stem)
 
 
