@@ -14,8 +14,9 @@ new t_end without an explicit interval is caught as a changed interval).
 Keys that may change on a restart (``RESTART_MAY_CHANGE``): ``dynamics.t_end`` (to continue a run
 further), ``dynamics.stop_at_arrest`` (to follow an arrested layer on) and
 ``dynamics.alg2.max_iterations`` (to continue a run that failed for want of iterations: a
-converged step does not depend on it). Every other change (density, yield stress, output
-interval, dt_max, tolerance, mesh, ...) gives a different run; ``check_restart`` refuses it
+converged step does not depend on it). ``domain.max_cells`` (``--max-cells``) is a limit, not
+part of the run: it is left out (a mesh it changes is caught by the mesh's hash). Every other
+change (density, yield stress, output interval, dt_max, tolerance, mesh, ...) gives a different run; ``check_restart`` refuses it
 naming the first changed key.
 """
 
@@ -30,7 +31,8 @@ from onset.model import Problem, ProblemError
 
 RESTART_MAY_CHANGE = ("dynamics.t_end", "dynamics.stop_at_arrest", "dynamics.alg2.max_iterations")
 _RENAMED = {"slope.angle_degrees": "slope.angle"}
-_DROPPED = {"slope.angle_radians", "source"}
+# not part of the run: a limit on the mesh (the mesh itself is hashed), so --restart --max-cells N works
+_DROPPED = {"slope.angle_radians", "source", "domain.max_cells"}
 _WHOLE = {"walls", "inflow"}  # lists kept as one key each
 
 
@@ -59,7 +61,7 @@ def check_restart(saved: dict[str, str] | None, current: dict[str, str], where: 
     if saved is None:
         raise ProblemError(f"--restart: {where} has no run fingerprint (an older or foreign file); start a new run")
     keys = list(current) + [k for k in saved if k not in current]
-    for key in keys:
+    for key in (k for k in keys if k not in _DROPPED):  # (a state written before they were dropped)
         old, new = saved.get(key), current.get(key)
         if old != new:
             allowed = ", ".join(RESTART_MAY_CHANGE)

@@ -90,7 +90,8 @@ def check_steps(setup, state, limit: int = MAX_STEPS) -> int:
     s = setup.settings
     dt = initial_time_step(setup, state)
     remaining = max(s.t_end - float(state.t), 0.0)
-    n = 0 if not math.isfinite(dt) or remaining == 0.0 else int(math.ceil(remaining / dt))
+    ratio = 0.0 if not math.isfinite(dt) or remaining == 0.0 else remaining / dt
+    n = int(math.ceil(ratio)) if ratio <= 10.0 * limit else 10 * limit + 1  # (ratio may be inf)
     if n > limit:
         by_dt_max = s.dt_max is not None and s.dt_max <= dt * (1 + 1e-12)
         if by_dt_max:
@@ -98,6 +99,7 @@ def check_steps(setup, state, limit: int = MAX_STEPS) -> int:
         else:
             what = f"dynamics.t_end: {s.t_end:g} s with the CFL step of the initial layer, {dt:.3g} s,"
         raise ProblemError(
-            f"{what} needs at least {n:.3g} time steps (limit {limit}); raise the limit with --max-steps if you mean it"
+            f"{what} needs at least {max(ratio, n):.3g} time steps (limit {limit}); "
+            "raise the limit with --max-steps if you mean it"
         )
     return n

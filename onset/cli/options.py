@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 from onset.mesh import DEFAULT_MAX_CELLS
+from onset.model.validate import MAX_CELLS_LIMIT
 
 
 def _number(text: str) -> float:
@@ -58,8 +59,7 @@ def int_between(lo: int, hi: int):
     return parse
 
 
-MAX_CELLS_LIMIT = 10**9  # what --max-cells itself accepts: beyond it no machine has the memory
-max_cells_type = int_between(1, MAX_CELLS_LIMIT)
+max_cells_type = int_between(1, MAX_CELLS_LIMIT)  # the bound of [domain] max_cells too
 
 
 def add_out_option(parser, default_text: str) -> None:

@@ -72,7 +72,10 @@ class _Floats(ast.NodeTransformer):
             try:
                 return ast.copy_location(ast.Constant(float(node.value)), node)
             except OverflowError:
-                raise ProblemError(f"thickness.expression: the number {node.value:.3g} is too large") from None
+                digits = int(node.value.bit_length() * 0.30103) + 1  # (formatting the number would overflow too)
+                raise ProblemError(
+                    f"thickness.expression: a whole number of about {digits} digits is too large"
+                ) from None
         return node
 
 

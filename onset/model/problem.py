@@ -38,12 +38,16 @@ from .settings import DynamicsSettings, Inflow
 from .site import SiteFrame
 from .survey import OUTSIDE_RULES
 from .validate import (
+    MAX_CELLS_LIMIT,
     MAX_DENSITY,
     MAX_EXTENT,
+    MAX_FRICTION,
     MAX_GRAVITY,
     MAX_STRESS,
     MAX_THICKNESS,
     MAX_VISCOSITY,
+    MIN_EXTENT,
+    check_at_least,
     check_at_most,
     check_finite,
     check_nonneg,
@@ -116,6 +120,7 @@ class Material:
         check_positive("material.density", self.density)
         check_nonneg("material.yield_stress", self.yield_stress)
         check_nonneg("material.friction_coefficient", self.friction_coefficient)
+        check_at_most("material.friction_coefficient", self.friction_coefficient, MAX_FRICTION)
         check_nonneg("material.viscosity", self.viscosity)
         check_at_most("material.density", self.density, MAX_DENSITY, "kg/m3")
         check_at_most("material.yield_stress", self.yield_stress, MAX_STRESS, "Pa")
@@ -139,6 +144,7 @@ class Base:
 
     def __post_init__(self):
         check_nonneg("base.friction", self.friction)
+        check_at_most("base.friction", self.friction, MAX_FRICTION)
         if not isinstance(self.strength_cap, bool):
             raise ProblemError(f"base.strength_cap: must be true or false, got {self.strength_cap!r}")
 
@@ -177,18 +183,22 @@ class Domain:
             raise ProblemError(f"domain.shape: unknown shape {self.shape!r} (expected one of {shapes})")
         if self.shape != "mesh":
             check_positive("domain.mesh_size", self.mesh_size)
+            check_at_least("domain.mesh_size", self.mesh_size, MIN_EXTENT, "m")
         if self.shape in ("interval", "rectangle"):
             if self.length is None:
                 raise ProblemError(f"domain.length: required for shape = {self.shape!r}")
             check_positive("domain.length", self.length)
+            check_at_least("domain.length", self.length, MIN_EXTENT, "m")
         if self.shape == "rectangle":
             if self.width is None:
                 raise ProblemError("domain.width: required for shape = 'rectangle'")
             check_positive("domain.width", self.width)
+            check_at_least("domain.width", self.width, MIN_EXTENT, "m")
         if self.shape == "disc":
             if self.radius is None:
                 raise ProblemError("domain.radius: required for shape = 'disc'")
             check_positive("domain.radius", self.radius)
+            check_at_least("domain.radius", self.radius, MIN_EXTENT, "m")
         for key, ring in (
             ("domain.vertices", self.vertices),
             *((f"domain.holes[{i}]", h) for i, h in enumerate(self.holes)),
@@ -208,8 +218,8 @@ class Domain:
             if getattr(self, name) is not None:
                 check_at_most(f"domain.{name}", getattr(self, name), MAX_EXTENT, "m")
         m = self.max_cells
-        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 1):
-            raise ProblemError(f"domain.max_cells: must be a whole number >= 1, got {m!r}")
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= MAX_CELLS_LIMIT):
+            raise ProblemError(f"domain.max_cells: must be a whole number from 1 to {MAX_CELLS_LIMIT}, got {m!r}")
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .errors import ProblemError
-from .validate import check_finite, check_nonneg, check_positive, check_range
+from .validate import (
+    MAX_DISCHARGE,
+    MAX_SPEED,
+    MAX_THICKNESS,
+    MAX_TIME,
+    check_at_most,
+    check_nonneg,
+    check_positive,
+    check_range,
+)
 
 
 @dataclass(frozen=True)
@@ -44,6 +53,7 @@ class DynamicsSettings:
 
     def __post_init__(self):
         check_positive("dynamics.t_end", self.t_end)
+        check_at_most("dynamics.t_end", self.t_end, MAX_TIME, "s")
         check_range("dynamics.cfl", self.cfl, 0.0, 1.0, lo_open=True)
         if self.output_interval is not None:
             check_positive("dynamics.output_interval", self.output_interval)
@@ -51,7 +61,7 @@ class DynamicsSettings:
         if self.dt_max is not None:
             check_positive("dynamics.dt_max", self.dt_max)
         for c in self.initial_velocity:
-            check_finite("dynamics.initial_velocity", c)
+            check_at_most("dynamics.initial_velocity", c, MAX_SPEED, "m/s")
         if self.transport not in ("upwind", "none"):
             raise ProblemError(f"dynamics.transport: unknown scheme {self.transport!r} (expected 'upwind' or 'none')")
         if isinstance(self.order, bool) or self.order not in (1, 2):
@@ -90,8 +100,15 @@ class Inflow:
                 raise ProblemError(f"inflow.{key}: a time series needs inflow.times")
         for t in self.thickness or ():
             check_nonneg("inflow.thickness", t)
+            check_at_most("inflow.thickness", t, MAX_THICKNESS, "m")
+        for v in self.velocity or ():
+            for c in v:
+                check_at_most("inflow.velocity", c, MAX_SPEED, "m/s")
         for q in self.discharge or ():
             check_nonneg("inflow.discharge", q)
+            check_at_most("inflow.discharge", q, MAX_DISCHARGE, "m2/s")
         if self.times is not None:
+            for t in self.times:
+                check_at_most("inflow.times", t, MAX_TIME, "s")
             if any(b <= a for a, b in zip(self.times, self.times[1:])):
                 raise ProblemError("inflow.times: must increase")

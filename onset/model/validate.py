@@ -43,7 +43,22 @@ MAX_EXTENT = 1e7  # m: 10,000 km, domain sizes and coordinates
 MAX_DENSITY = 1e5  # kg/m3 (osmium: 2.3e4)
 MAX_GRAVITY = 1e3  # m/s2 (100 g)
 MAX_STRESS = 1e12  # Pa: yield stresses and consistencies (diamond: 1e11)
+MIN_EXTENT = 1e-6  # m: 1 micrometre, the smallest domain length, width, radius or mesh size
+MAX_FRICTION = 1e3  # Coulomb coefficients (tan 89.94 degrees)
+MAX_TIME = 1e10  # s: 317 years, dynamics.t_end and inflow times
+MAX_SPEED = 1e4  # m/s: 10 km/s, initial and inflow velocities (a rock avalanche: 100 m/s)
+MAX_DISCHARGE = MAX_THICKNESS * MAX_SPEED  # m2/s per unit length of an inflow edge
+MAX_CELLS_LIMIT = 10**9  # [domain] max_cells and --max-cells: beyond it no machine has the memory
 MAX_VISCOSITY = 1e20  # Pa s (glacier ice: 1e13, mantle rock: 1e21 is not a flowing layer)
+
+
+def check_at_least(key, v, limit, unit=""):
+    """Refuse a positive magnitude below ``limit`` (a domain too small for floating point)."""
+    check_finite(key, v)
+    if v < limit:
+        raise ProblemError(
+            f"{key}: {v:g} {unit} is below the smallest supported value {limit:g} {unit}".replace("  ", " ")
+        )
 
 
 def check_at_most(key, v, limit, unit=""):
