@@ -16,8 +16,8 @@ further), ``dynamics.stop_at_arrest`` (to follow an arrested layer on) and
 ``dynamics.alg2.max_iterations`` (to continue a run that failed for want of iterations: a
 converged step does not depend on it). ``domain.max_cells`` (``--max-cells``) is a limit, not
 part of the run: it is left out (a mesh it changes is caught by the mesh's hash). Every other
-change (density, yield stress, output interval, dt_max, tolerance, mesh, ...) gives a different run; ``check_restart`` refuses it
-naming the first changed key.
+change (density, yield stress, output interval, dt_max, tolerance, mesh, ...) gives a different
+run; ``check_restart`` refuses it naming the first changed key.
 """
 
 from __future__ import annotations
