@@ -80,10 +80,11 @@ class SnapshotWriter:
         if not files:
             return
         k = _index(files[-1])
-        meta = read_state(files[-1])[1]
+        state, meta, _ = read_state(files[-1])
         lines = [ln for ln in read_log(self.out) if ln["output"] <= k]
         if not lines or lines[-1]["output"] != k:
             raise ProblemError(f"--restart: {self.out / RUN_LOG} lacks output {k} of {files[-1].name}")
+        check_time_order(files[-1], k, state, meta, lines)
         _atomic_text(self.out / RUN_LOG, "".join(json.dumps(ln) + "\n" for ln in lines))
         for p in list(self.out.glob(STATE_GLOB)) + list(self.out.glob(SNAPSHOT_GLOB)):
             if _index(p) > k:
@@ -248,6 +249,19 @@ def read_state(path: Path) -> tuple[FlowState, dict, dict]:
             f"--restart: {path} is not a flow state written by this version of onset simulate ({exc})"
         ) from None
     return state, header.get("meta", {}), extra
+
+
+def check_time_order(path: Path, k: int, state: FlowState, meta: dict, lines: list[dict]) -> None:
+    """Refuse a restart from state file ``path`` (output ``k``) that is not the run's output k:
+    its recorded output number or time differs from the log's, or the log's times do not
+    increase (state files renamed or swapped)."""
+    times = [float(ln["t"]) for ln in lines]
+    if int(meta.get("output", -1)) != k or not math.isclose(float(state.t), times[-1], rel_tol=1e-12, abs_tol=1e-300):
+        raise ProblemError(
+            f"--restart: {path.name} is not output {k} of the run (state files renamed?); start a new run"
+        )
+    if any(b <= a for a, b in zip(times, times[1:])) or [int(ln["output"]) for ln in lines] != list(range(len(lines))):
+        raise ProblemError(f"--restart: the outputs in {path.parent / RUN_LOG} are not in time order; start a new run")
 
 
 def temporary_files(out_dir) -> list[Path]:

@@ -9,9 +9,13 @@ onset's own files (``onset.outdir``).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import importlib
+import logging
 import os
 import sys
+import warnings
 import zipfile
 
 from onset.conic import SolverError
@@ -22,6 +26,22 @@ SUBCOMMANDS: tuple[str, ...] = ("onset.cli.report", "onset.cli.simulate", "onset
 
 # Errors reading a file the user gave (a truncated .npz state, a damaged archive): bad input.
 UNREADABLE_INPUT = (zipfile.BadZipFile, EOFError, UnicodeDecodeError)
+# Errors of the system a command runs on, not of onset (a full disk, a denied write, a name too
+# long): bad input, one line, exit 2.
+ENVIRONMENT_ERRNOS = {
+    errno.ENOSPC,
+    errno.EDQUOT,
+    errno.EACCES,
+    errno.EPERM,
+    errno.EROFS,
+    errno.ENAMETOOLONG,
+    errno.ENOENT,
+    errno.ENOTDIR,
+    errno.EISDIR,
+    errno.ELOOP,
+    errno.EMFILE,
+    errno.EFBIG,
+}
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -61,7 +81,11 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # a bad option (one line printed, code 2) or --help (0)
         return exc.code if isinstance(exc.code, int) else 2
     try:
-        return args.func(args)
+        with _deferred_warnings() as flush:
+            code = args.func(args)
+            if code == 0:
+                flush()
+            return code
     except ProblemError as exc:
         return _fail(f"onset: error: {exc}", 2)
     except SolverError as exc:
@@ -73,14 +97,60 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader of the output went away (``onset report P | head``): not an error
         _silence_stdout()
         return 0
+    except RecursionError:
+        return _fail("onset: error: an input is nested too deeply (a table or list within itself, hundreds deep)", 2)
+    except OSError as exc:
+        if exc.errno not in ENVIRONMENT_ERRNOS:
+            return _internal(exc)
+        where = f" ({exc.filename})" if exc.filename else ""
+        return _fail(f"onset: error: {exc.strerror or exc}{where}; files written before are intact", 2)
     except MemoryError:
         return _fail("onset: error: out of memory (a smaller mesh, --max-cells, or fewer outputs)", 1)
     except Exception as exc:  # the last resort: never a traceback for a user
         if os.environ.get("ONSET_TRACEBACK"):
             raise
-        return _fail(
-            f"onset: internal error: {type(exc).__name__}: {exc} (please report it; ONSET_TRACEBACK=1 shows where)", 1
-        )
+        return _internal(exc)
+
+
+def _internal(exc: BaseException) -> int:
+    if os.environ.get("ONSET_TRACEBACK"):
+        raise exc
+    return _fail(
+        f"onset: internal error: {type(exc).__name__}: {exc} (please report it; ONSET_TRACEBACK=1 shows where)", 1
+    )
+
+
+@contextlib.contextmanager
+def _deferred_warnings():
+    """Hold the run's Python warnings and library log lines (GDAL's, through rasterio) back:
+    ``flush()`` prints them after a successful run; after a failure only the one-line error is
+    printed."""
+    held: list[str] = []
+
+    class Hold(logging.Handler):
+        def emit(self, record):
+            held.append(f"{record.name}: {record.getMessage()}")
+
+    handler, logger = Hold(logging.WARNING), logging.getLogger("rasterio")
+    old_propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+
+            def flush():
+                for w in caught:
+                    held.append(warnings.formatwarning(w.message, w.category, w.filename, w.lineno).rstrip())
+                caught.clear()
+                for line in held:
+                    print(line, file=sys.stderr)
+                held.clear()
+
+            yield flush
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = old_propagate
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -158,6 +158,7 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
 
     rings = [np.asarray(polygon.exterior.coords)[:-1]] + [np.asarray(r.coords)[:-1] for r in polygon.interiors]
     wall_pts = [np.array([w.start, w.end], dtype=float) for w in walls]
+    cuts_on = _end_points_on_edges(wall_pts)
     verts, segs = [], []
 
     def add_chain(points, closed):
@@ -166,13 +167,7 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
         ends = range(m if closed else m - 1)
         for k in ends:
             a, b = pts[k], pts[(k + 1) % m]
-            cuts = [0.0, 1.0]
-            for wp in wall_pts:  # split boundary edges at wall end points lying on them
-                for q in wp:
-                    t = param_on_segment(q, a, b)
-                    if t is not None:
-                        cuts.append(t)
-            cuts = np.unique(np.clip(cuts, 0, 1))
+            cuts = np.unique(np.clip([0.0, 1.0, *cuts_on(a, b)], 0, 1))  # at wall end points on the edge
             for t0, t1 in zip(cuts[:-1], cuts[1:]):
                 p0, p1 = a + t0 * (b - a), a + t1 * (b - a)
                 n = max(1, int(math.ceil(np.linalg.norm(p1 - p0) / mesh_size)))
@@ -204,6 +199,27 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
     if "triangles" not in out or len(out["triangles"]) == 0:
         raise ProblemError("domain: the mesh generator produced no triangles")
     return skfem.MeshTri(out["vertices"].T.copy(), out["triangles"].T.copy())
+
+
+def _end_points_on_edges(wall_pts: list[np.ndarray]):
+    """``params(a, b)``: the parameters t in [0, 1] of the wall end points lying on the segment
+    [a, b] (``param_on_segment``'s test), found through a k-d tree of the end points (only those
+    within half the segment's length of its midpoint are tested): linear in the number of walls
+    for short segments, where a test of every end point on every edge was quadratic."""
+    if not wall_pts:
+        return lambda a, b: []
+    from scipy.spatial import cKDTree
+
+    Q = np.vstack(wall_pts)
+    tree = cKDTree(Q)
+
+    def params(a, b):
+        L = float(np.linalg.norm(b - a))
+        near = tree.query_ball_point(0.5 * (a + b), 0.5 * L * (1 + 1e-6) + 1e-9 * L)
+        found = (param_on_segment(Q[i], a, b) for i in near)
+        return [t for t in found if t is not None]
+
+    return params
 
 
 def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:

@@ -161,11 +161,15 @@ class OutputFolder:
             _ACTIVE.pop(_key(self.out), None)
         try:
             self._write(running=running)
-        finally:
+        except BaseException:  # (a full disk) the temporary folder and its log stay for the next run
             os.close(self._log_fd)
-            temp.remove_temp(self.temp)
             temp.unlock(self._lock)
             self._lock = None
+            raise
+        os.close(self._log_fd)
+        temp.remove_temp(self.temp)
+        temp.unlock(self._lock)
+        self._lock = None
 
     def discard(self) -> None:
         """Remove every file of this output, streamed ones included (a failed run that keeps

@@ -42,10 +42,11 @@ def _plt():
 
 
 def thickness_norm(dry_threshold: float, h_max: float):
-    """LogNorm from max(dry threshold, 1e-4 h_max) to h_max (m)."""
+    """LogNorm from max(dry threshold, 1e-4 h_max) to h_max (m); a layer with nothing wet (an
+    empty dome, h_max = 0) gets the decade above the dry threshold."""
     from matplotlib.colors import LogNorm
 
-    h_max = max(float(h_max), 1e-300)
+    h_max = max(float(h_max), 10.0 * max(float(dry_threshold), 1e-9))
     lo = min(max(float(dry_threshold), 1e-4 * h_max), 0.5 * h_max)
     return LogNorm(vmin=lo, vmax=h_max, clip=True)
 
