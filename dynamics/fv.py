@@ -88,24 +88,66 @@ def inflow_rates(geom: FVGeometry, inflow: tuple[Inflow, ...], t: float) -> np.n
         if not np.any(sel):
             continue
         if f.discharge is not None:
-            q = _series(f.times, f.discharge, t)
+            q = _value(f, "discharge", t)
             rate[sel] = q * geom.measure[sel]
         else:
-            hin = _series(f.times, f.thickness, t)
+            hin = _value(f, "thickness", t)
             un = -(geom.normal[sel] @ _inflow_vector(f, t)[: geom.normal.shape[1]])
             rate[sel] = hin * np.maximum(un, 0.0) * geom.measure[sel]
     return rate
 
 
-def _series(times, values, t):
-    if times is None:
-        return float(values[0])
-    return float(np.interp(t, times, values))
+_SERIES: dict[int, tuple] = {}
 
 
-def _inflow_vector(f: Inflow, t: float) -> np.ndarray:
-    """u_in(t) (2,) of a thickness + velocity inflow (piecewise linear in t)."""
-    return np.array([_series(f.times, [v[c] for v in f.velocity], t) for c in range(2)])
+def _arrays(f: Inflow) -> dict:
+    """The series of ``f`` as numpy arrays (times (n,), discharge / thickness (n,), velocity
+    (n, k)) and the suffix maxima of the values at the breakpoints (``<key>_after``[i]: the
+    largest value at breakpoints i, i+1, ...), made once per inflow: a step then costs O(log n)
+    in the length n of the series, not O(n) (or O(n^2)) as converting the tuples every time did."""
+    hit = _SERIES.get(id(f))
+    if hit is not None and hit[0] is f:
+        return hit[1]
+    a = {"times": None if f.times is None else np.asarray(f.times, dtype=float)}
+    for key in ("discharge", "thickness"):
+        v = getattr(f, key)
+        a[key] = None if v is None else np.asarray(v, dtype=float)
+    a["velocity"] = None if f.velocity is None else np.asarray(f.velocity, dtype=float).reshape(len(f.velocity), -1)
+    speed = None if a["velocity"] is None else np.linalg.norm(a["velocity"], axis=1)
+    for key, v in (("discharge", a["discharge"]), ("thickness", a["thickness"]), ("speed", speed)):
+        a[f"{key}_after"] = None if v is None else np.maximum.accumulate(v[::-1])[::-1]
+    if len(_SERIES) > 256:
+        _SERIES.clear()
+    _SERIES[id(f)] = (f, a)
+    return a
+
+
+def _value(f: Inflow, key: str, t):
+    """The piecewise-linear series ``key`` ("discharge" or "thickness") of ``f`` at t (a float,
+    or an array for an array t); a constant without ``times``."""
+    a = _arrays(f)
+    if a["times"] is None:
+        return float(a[key][0]) if np.ndim(t) == 0 else np.full(np.shape(t), a[key][0])
+    v = np.interp(t, a["times"], a[key])
+    return float(v) if np.ndim(t) == 0 else v
+
+
+def _inflow_vector(f: Inflow, t) -> np.ndarray:
+    """u_in(t) (k,) of a thickness + velocity inflow (piecewise linear in t); (m, k) for m times."""
+    a = _arrays(f)
+    V = a["velocity"]
+    if a["times"] is None:
+        return V[0].copy() if np.ndim(t) == 0 else np.broadcast_to(V[0], (*np.shape(t), V.shape[1])).copy()
+    return np.stack([np.interp(t, a["times"], V[:, c]) for c in range(V.shape[1])], axis=-1)
+
+
+def _later_max(f: Inflow, key: str, t: float, now: float) -> float:
+    """max(now, the series' values at the breakpoints after t) (``key``: discharge, thickness, speed)."""
+    a = _arrays(f)
+    if a["times"] is None:
+        return now
+    i = int(np.searchsorted(a["times"], t, side="right"))
+    return max(now, float(a[f"{key}_after"][i])) if i < len(a["times"]) else now
 
 
 def inflow_volumes(geom: FVGeometry, inflow: tuple[Inflow, ...], t0: float, t1: float) -> np.ndarray:
@@ -123,20 +165,22 @@ def inflow_volumes(geom: FVGeometry, inflow: tuple[Inflow, ...], t0: float, t1: 
         sel = geom.inflow == k
         if not np.any(sel) or t1 <= t0:
             continue
-        cuts = [t0] + [float(tb) for tb in (f.times or ()) if t0 < tb < t1] + [t1]
+        T = _arrays(f)["times"]
+        inner = T[np.searchsorted(T, t0, side="right") : np.searchsorted(T, t1, side="left")] if T is not None else ()
+        cuts = np.concatenate([[t0], inner, [t1]])
+        a, b = cuts[:-1], cuts[1:]
+        L = b - a
         meas = geom.measure[sel]
+        if f.discharge is not None:
+            q = _value(f, "discharge", cuts)
+            vol[sel] += float(np.sum(0.5 * (q[:-1] + q[1:]) * L)) * meas
+            continue
         normal = geom.normal[sel]
         dim = normal.shape[1]
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            L = b - a
-            if f.discharge is not None:
-                qa, qb = _series(f.times, f.discharge, a), _series(f.times, f.discharge, b)
-                vol[sel] += 0.5 * (qa + qb) * L * meas
-                continue
-            ha, hb = _series(f.times, f.thickness, a), _series(f.times, f.thickness, b)
-            wa = -(normal @ _inflow_vector(f, a)[:dim])
-            wb = -(normal @ _inflow_vector(f, b)[:dim])
-            vol[sel] += _positive_product_integral(ha, hb, wa, wb) * L * meas
+        h = _value(f, "thickness", cuts)
+        w = -(_inflow_vector(f, cuts)[:, :dim] @ normal.T)  # (pieces + 1, facets)
+        pieces = _positive_product_integral(h[:-1, None], h[1:, None], w[:-1], w[1:]) * L[:, None]
+        vol[sel] += pieces.sum(axis=0) * meas
     return vol
 
 
@@ -204,7 +248,7 @@ def inflow_velocity(
         if len(sel) == 0:
             continue
         if f.discharge is not None:
-            q = _series(f.times, f.discharge, t)
+            q = _value(f, "discharge", t)
             h_ref = np.maximum(h[geom.c0[sel]], critical_thickness(q, gravity_normal))
             speed = np.divide(q, h_ref, out=np.zeros_like(h_ref), where=h_ref > 0)
             uf = -geom.normal[sel] * speed[:, None]
@@ -239,13 +283,12 @@ def inflow_wave_speed(
         sel = geom.inflow == k
         if not np.any(sel):
             continue
-        times = [t] + ([float(x) for x in f.times if x > t] if f.times is not None else [])
         if f.discharge is not None:
-            q = max(_series(f.times, f.discharge, s) for s in times)
+            q = _later_max(f, "discharge", t, _value(f, "discharge", t))
             c = 2.0 * (gravity_normal * q) ** (1.0 / 3.0) if q > 0 else 0.0
         else:
-            h_max = max(_series(f.times, f.thickness, s) for s in times)
-            u_max = max(float(np.linalg.norm(_inflow_vector(f, s))) for s in times)
+            h_max = _later_max(f, "thickness", t, _value(f, "thickness", t))
+            u_max = _later_max(f, "speed", t, float(np.linalg.norm(_inflow_vector(f, t))))
             c = u_max + math.sqrt(gravity_normal * h_max) if h_max > 0 else 0.0
         np.maximum.at(speed, geom.c0[sel], c)
     return speed

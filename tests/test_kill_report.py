@@ -15,15 +15,19 @@ from pathlib import Path
 import pytest
 
 from onset.cli import main
-from onset.outdir import MANIFEST, TEMP_PREFIX, check_output_folder, foreign_entries, read_manifest, recover
+from onset.outdir import LOCK, MANIFEST, TEMP_PREFIX, check_output_folder, foreign_entries, read_manifest, recover
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 OUTPUT = {"report.md", "report.json", "mechanism.png", MANIFEST}
 
 
 def own_files(out: Path) -> dict:
-    """The output files (onset's temporaries left out): name -> bytes."""
-    return {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and not p.name.startswith(TEMP_PREFIX)}
+    """The output files (onset's temporaries and the lock a killed run leaves out): name -> bytes."""
+    return {
+        p.name: p.read_bytes()
+        for p in out.iterdir()
+        if p.is_file() and not p.name.startswith(TEMP_PREFIX) and p.name != LOCK
+    }
 
 
 def report(problem: Path, out: Path) -> subprocess.Popen:

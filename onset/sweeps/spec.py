@@ -267,6 +267,8 @@ def _axis(where: str, v) -> tuple[float, ...]:
         return _range(where, v)
     if not isinstance(v, list) or not v:
         raise ProblemError(f"{where}: must be a non-empty list of numbers")
+    if len(v) > MAX_POINTS:
+        raise ProblemError(f"{where}: at most {MAX_POINTS} values, got {len(v)}")
     return tuple(_number(f"{where}[{i}]", x) for i, x in enumerate(v))
 
 
@@ -276,6 +278,8 @@ def _range(where: str, v) -> tuple[float, ...]:
             raise ProblemError(f"{where}.{k}: missing (a range needs start, stop, num)")
     start, stop = _number(f"{where}.start", v["start"]), _number(f"{where}.stop", v["stop"])
     num = _integer(f"{where}.num", v["num"], 1)
+    if num > MAX_POINTS:  # before the values are made
+        raise ProblemError(f"{where}.num: at most {MAX_POINTS} points, got {num}")
     spacing = v.get("spacing", "linear")
     if spacing not in ("linear", "log"):
         raise ProblemError(f"{where}.spacing: must be 'linear' or 'log', got {spacing!r}")
