@@ -94,6 +94,27 @@ class ResultTable:
         return df.drop_duplicates("point_id", keep="first").reset_index(drop=True)
 
     def _stored_frames(self) -> list:
+        """The stored tables; a damaged or foreign one is a one-line ProblemError naming it."""
+        try:
+            frames = self._read_frames()
+        except (ValueError, KeyError, OSError, RuntimeError, TypeError) as exc:  # (ArrowInvalid is a ValueError)
+            from onset.model import ProblemError
+
+            why = " ".join(str(exc).split())[:200]
+            raise ProblemError(
+                f"--out {self.folder}: its results table is damaged ({type(exc).__name__}: {why}); choose another --out"
+            ) from None
+        for df in frames:
+            missing = [c for c in ("point_id",) if c not in df.columns]
+            if missing and len(df.columns):
+                from onset.model import ProblemError
+
+                raise ProblemError(
+                    f"--out {self.folder}: its results table has no {missing[0]} column; choose another --out"
+                )
+        return frames
+
+    def _read_frames(self) -> list:
         import pandas as pd
 
         if self.folder is None:
