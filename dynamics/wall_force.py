@@ -54,7 +54,8 @@ import scipy.sparse as sp
 
 from onset.fem import layer_integrals
 from onset.fem.p1 import divergence_matrix, lumping_matrix, nodal_sum, strain_blocks
-from onset.mesh import Mesh, cell_measures, mesh_facets, wall_nodes
+from onset.mesh import Mesh, cell_measures, mesh_facets
+from onset.mesh.walls import facets_on_node_sets, wall_node_lists
 from onset.model import MeshThickness, Wall
 from onset.model.constitutive import shallow_norm_map
 
@@ -88,12 +89,16 @@ class ReactionOperators:
 def wall_frames(mesh: Mesh, walls: tuple[Wall, ...]) -> WallFrame:
     """Normals, tangents and node shares of the walls (orientation: module docstring)."""
     dim, n = mesh.p.shape[0], mesh.p.shape[1]
-    on = np.array([wall_nodes(mesh, (w,)) for w in walls]).reshape(len(walls), n)
-    count = on.sum(axis=0)
-    share = sp.csr_matrix(np.where(on, 1.0 / np.maximum(count, 1), 0.0))
+    lists = wall_node_lists(mesh, walls)  # (sparse: walls x nodes dense was quadratic in memory)
+    rows = np.repeat(np.arange(len(walls)), [len(x) for x in lists])
+    cols = np.concatenate(lists) if lists else np.zeros(0, dtype=int)
+    on = sp.csr_matrix((np.ones(len(cols)), (rows, cols)), shape=(len(walls), n))
+    count = np.asarray(on.sum(axis=0)).ravel()
+    share = sp.csr_matrix(on.multiply(1.0 / np.maximum(count, 1)[None, :]))
     normal, tangent = np.zeros((len(walls), dim)), np.zeros((len(walls), dim))
     length = np.ones(len(walls))
     fac = mesh_facets(mesh)
+    boundary = np.flatnonzero(fac.boundary)
     x_lo, x_hi = mesh.p[0].min(), mesh.p[0].max()
     for k, w in enumerate(walls):
         if dim == 1:
@@ -103,7 +108,7 @@ def wall_frames(mesh: Mesh, walls: tuple[Wall, ...]) -> WallFrame:
         length[k] = float(np.hypot(*d))
         tangent[k] = d / length[k]
         nk = np.array([tangent[k, 1], -tangent[k, 0]])
-        mine = fac.boundary & np.all(on[k][fac.nodes], axis=1)
+        mine = boundary[np.all(np.isin(fac.nodes[boundary], lists[k]), axis=1)]  # boundary facets on wall k
         outward = fac.normal[mine].sum(axis=0)
         ref = outward if np.any(mine) else np.array([1.0, 0.0]) if abs(nk[0]) > 1e-12 else np.array([0.0, 1.0])
         normal[k] = nk if nk @ ref >= 0 else -nk
@@ -332,12 +337,12 @@ def _facet_tractions(mesh, walls, hw, sigma, P, area, wet) -> np.ndarray:
     N = membrane_stress(hw, sigma) - pbar[:, None, None] * np.eye(dim)
     fac = mesh_facets(mesh)
     out = np.zeros((len(walls), dim))
-    for k, w in enumerate(walls):
-        on = wall_nodes(mesh, (w,))
-        mine = np.all(on[fac.nodes], axis=1)
+    on_walls = facets_on_node_sets(fac.nodes, mesh.p.shape[1], wall_node_lists(mesh, walls))
+    for k, mine in enumerate(on_walls):
         for side, sign in ((0, 1.0), (1, -1.0)):
+            cells = fac.cells[mine, side]
+            sel = mine[(cells >= 0) & wet[np.maximum(cells, 0)]]
             cells = fac.cells[:, side]
-            sel = np.flatnonzero(mine & (cells >= 0) & wet[np.maximum(cells, 0)])
             nrm = sign * fac.normal[sel]  # out of the cell
             out[k] -= np.einsum("fij,fj,f->i", N[cells[sel]], nrm, fac.measure[sel])
     return out

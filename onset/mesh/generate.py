@@ -25,7 +25,7 @@ from onset.model.geometry import domain_polygon
 from onset.model.inputs import regular_file
 
 from .geometry import Mesh, cell_measures
-from .walls import param_on_segment, wall_resolved
+from .walls import param_on_segment, walls_resolved
 
 # Default cell limit. A P1 factor of a rectangle peaked at 206 MB (12 s) at 1.0e4 cells and 958 MB
 # (107 s) at 1.0e5 cells, 118 MB of it the imports (python benchmarks/memory_per_cell.py, shared 2-core
@@ -123,7 +123,7 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
         return skfem.MeshLine(x)
     if domain.shape == "rectangle":
         mesh = structured_rectangle(domain.length, domain.width, domain.mesh_size, domain.origin)
-        if all(wall_resolved(mesh, w) for w in walls):
+        if all(walls_resolved(mesh, walls)):
             return mesh
         return triangulate(domain_polygon(domain), domain.mesh_size, walls)
     if domain.shape in ("disc", "polygon"):
@@ -131,8 +131,8 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
     if domain.shape == "mesh":
         path = resolve(domain.file) if resolve else domain.file
         mesh = read_mesh(path, max_cells=max_cells_of(domain))
-        for i, w in enumerate(walls):
-            if not wall_resolved(mesh, w):
+        for i, ok in enumerate(walls_resolved(mesh, walls)):
+            if not ok:
                 raise ProblemError(f"walls[{i}].segment: does not run along edges of the mesh {path}")
         return mesh
     raise ProblemError(f"domain.shape: {domain.shape!r}")

@@ -139,7 +139,7 @@ def foreign_entries(out: Path, manifest: dict) -> list[str]:
 def _foreign_message(out: Path, names: list[str]) -> str:
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
     return (
-        f"--out {out}: the folder holds files onset did not write, or changed since ({shown}); "
+        f"--out {out}: the folder holds files onset did not write ({shown}); "
         "onset writes only into an empty folder or its own earlier output: choose another --out"
     )
 
