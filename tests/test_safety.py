@@ -609,3 +609,56 @@ def test_no_file_but_onsets_own_is_ever_removed_or_changed(manifest, users, earl
                 assert "\n" not in str(exc)
         now = files_of(tmp)
         assert {k: now.get(k) for k in theirs} == theirs  # every user file, inside or outside, as it was
+
+
+# ---------------------------------------------------------------------------
+# restarts and flows
+# ---------------------------------------------------------------------------
+def test_a_restart_may_change_max_cells_but_not_the_mesh(tmp_path):
+    from dynamics.fingerprint import check_restart, run_fingerprint
+    from onset.mesh import build_mesh
+
+    path = _problem(tmp_path, extra="\n[dynamics]\nt_end = 1.0\n")
+    a = load_problem(path)
+    path.write_text(path.read_text().replace("mesh_size = 0.05 ", "max_cells = 5000\nmesh_size = 0.05 #"))
+    b = load_problem(path)
+    check_restart(run_fingerprint(a, build_mesh(a.domain)), run_fingerprint(b, build_mesh(b.domain)), "out")
+    path.write_text(path.read_text().replace("mesh_size = 0.05 ", "mesh_size = 0.1 #"))
+    c = load_problem(path)
+    with pytest.raises(ProblemError, match="changed since"):
+        check_restart(run_fingerprint(a, build_mesh(a.domain)), run_fingerprint(c, build_mesh(c.domain)), "out")
+
+
+@pytest.mark.parametrize(
+    "meta_output, state_t, log_times, message",
+    [
+        (2, 0.2, [0.0, 0.1, 0.2], None),
+        (1, 0.2, [0.0, 0.1, 0.2], "is not output 2"),
+        (2, 0.1, [0.0, 0.1, 0.2], "is not output 2"),
+        (2, 0.1, [0.0, 0.2, 0.1], "not in time order"),
+    ],
+    ids=["in order", "renamed", "swapped", "log backwards"],
+)
+def test_a_restart_state_out_of_time_order_is_refused(tmp_path, meta_output, state_t, log_times, message):
+    from types import SimpleNamespace
+
+    from dynamics.output import check_time_order
+
+    lines = [{"output": k, "t": t} for k, t in enumerate(log_times)]
+
+    def call():
+        state = SimpleNamespace(t=state_t)
+        check_time_order(tmp_path / "state_0002.npz", 2, state, {"output": meta_output}, lines)
+
+    if message is None:
+        call()
+    else:
+        with pytest.raises(ProblemError, match=message):
+            call()
+
+
+def test_an_empty_layer_gets_a_valid_colour_scale():
+    from onset.reports.flow_figures import thickness_norm
+
+    norm = thickness_norm(1e-3, 0.0)  # a dome of height 0: nothing wet
+    assert 0 < norm.vmin < norm.vmax and np.isfinite(norm.inverse(0.5))
