@@ -44,6 +44,7 @@ import numpy as np
 
 from onset.fem.georef import write_vtu as write_map_vtu
 from onset.model import ProblemError
+from onset.model.inputs import regular_file
 from onset.model.jsonable import jsonable
 from onset.outdir import append_bytes, write_atomically
 
@@ -229,7 +230,8 @@ def save_state(path: Path, state: FlowState, meta: dict | None = None, arrays: d
 
 def read_state(path: Path) -> tuple[FlowState, dict, dict]:
     """(state with no history, metadata, observer arrays) of a state file; a truncated, empty or
-    foreign file is a ProblemError naming it (one line)."""
+    foreign file is a ProblemError naming it (one line), and so is one that is not a regular file."""
+    regular_file(path, "--restart")  # a FIFO or a device named like a state would hang or fill memory
     try:
         with np.load(path, allow_pickle=False) as d:
             header = json.loads(str(d["_header"]))
@@ -279,6 +281,7 @@ def read_log(out_dir) -> list[dict]:
     path = Path(out_dir) / RUN_LOG
     if not path.exists():
         return []
+    regular_file(path, "--restart")
     lines = []
     for raw in path.read_text().splitlines(keepends=True):
         if not raw.endswith("\n"):
