@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onset.mesh import wall_facets
+from onset.mesh.walls import wall_facet_lists
 
 CHEAP_METHODS = ("p1", "p1-discontinuous", "static", "bracket", "sheet")
 MAX_LEAVE_ONE_OUT = 4  # at most this many extra solves, one per touching wall
@@ -112,8 +112,10 @@ def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None, frame=None) -> 
     mesh, layer = disc.mesh, disc.layer
     fac = layer.facets
     out = []
+    on_walls = wall_facet_lists(mesh, walls)  # all walls at once (one k-d tree, one incidence)
     for k, w in enumerate(walls):
-        on = wall_facets(mesh, (w,))
+        on = np.zeros(mesh.facets.shape[1], dtype=bool)
+        on[on_walls[k]] = True
         cells = fac.cells[on].ravel()
         cells = cells[cells >= 0]
         beside = np.zeros(mesh.t.shape[1], dtype=bool)
