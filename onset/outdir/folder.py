@@ -58,9 +58,22 @@ def write_manifest(out: Path, command: str, files: dict, via: Path, **extra) -> 
 def set_mode(path: Path) -> None:
     """Give a file written through a private temporary the mode of every output file (0666
     less the umask: 0644 usually)."""
-    mask = os.umask(0)
+    os.chmod(path, 0o666 & ~_umask())
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the system tells (Linux
+    /proc/self/status), so that no other thread creates a file meanwhile with a cleared umask."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o077)  # (a file created meanwhile by another thread is private, not open)
     os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
+    return mask
 
 
 # ---------------------------------------------------------------------------
