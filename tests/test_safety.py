@@ -553,11 +553,27 @@ MANIFESTS = st.fixed_dictionaries(
         ),
     }
 )
+STREAM_LOGS = st.one_of(
+    st.none(),
+    st.lists(
+        st.one_of(
+            st.fixed_dictionaries({"name": NAMES, "entry": ENTRY}),
+            st.fixed_dictionaries({"name": NAMES, "base": ENTRY, "new": ENTRY}),
+            st.just("{not json"),
+        ),
+        max_size=3,
+    ),
+)
 ACTIONS = st.sampled_from(["check", "recover", "report", "stream", "restart"])
 USER_FILES = st.lists(st.sampled_from(["notes.txt", "front.csv", f"{TEMP_PREFIX}backup/k.txt", "sub/x"]), max_size=3)
 
 
-def _resolve(entry, tmp: Path):
+def _resolve(entry, tmp: Path, name: str = "", users=()):
+    """A strategy's entry made concrete: the true size and hash of the victim outside, or of a user
+    file's content under another name (under the user file's own name it would make the file
+    onset's by definition: a forged record of what onset wrote is not what this test is about)."""
+    if entry == "notes" and name in users:
+        return {"size": 4, "mtime_ns": 0, "sha256": "0" * 64}
     if entry == "victim":
         return outdir.file_entry(tmp / "victim.txt")
     if entry == "notes":
@@ -579,8 +595,14 @@ def _act(action: str, out: Path) -> None:
 
 
 @settings(max_examples=60, derandomize=True, deadline=None, suppress_health_check=list(HealthCheck))
-@given(manifest=MANIFESTS, users=USER_FILES, earlier=st.booleans(), actions=st.lists(ACTIONS, min_size=1, max_size=3))
-def test_no_file_but_onsets_own_is_ever_removed_or_changed(manifest, users, earlier, actions):
+@given(
+    manifest=MANIFESTS,
+    users=USER_FILES,
+    earlier=st.booleans(),
+    log=STREAM_LOGS,
+    actions=st.lists(ACTIONS, min_size=1, max_size=3),
+)
+def test_no_file_but_onsets_own_is_ever_removed_or_changed(manifest, users, earlier, log, actions):
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         (tmp / "victim.txt").write_text("a user's file")
@@ -594,12 +616,25 @@ def test_no_file_but_onsets_own_is_ever_removed_or_changed(manifest, users, earl
             (out / rel).parent.mkdir(parents=True, exist_ok=True)
             (out / rel).write_text("mine")
         data = json.loads((out / MANIFEST).read_text()) if earlier else {"format": outdir.FORMAT, "command": "x"}
-        data["files"] = {**data.get("files", {}), **{k: _resolve(v, tmp) for k, v in manifest["files"].items()}}
+        data["files"] = {
+            **data.get("files", {}),
+            **{k: _resolve(v, tmp, k, users) for k, v in manifest["files"].items()},
+        }
         for key in ("journal", "running"):
             if manifest[key] is not None:
                 data[key] = {k: v for k, v in manifest[key].items()}
                 if key == "journal":
-                    data[key]["previous"] = {k: _resolve(v, tmp) for k, v in manifest[key]["previous"].items()}
+                    data[key]["previous"] = {
+                        k: _resolve(v, tmp, k, users) for k, v in manifest[key]["previous"].items()
+                    }
+        if log is not None:  # a killed stream's marked temporary folder and its log
+            folder = outdir.temp.make_temp(out)
+            lines = [
+                r if isinstance(r, str) else json.dumps({k: _resolve(v, tmp, r["name"], users) for k, v in r.items()})
+                for r in log
+            ]
+            (folder / outdir.streamlog.LOG).write_text("".join(line + "\n" for line in lines))
+            data["running"] = {"patterns": ["*"], "temp": folder.name}
         (out / MANIFEST).write_text(json.dumps(data))
         theirs = {k: v for k, v in files_of(tmp).items() if not k.startswith("out/") or k[4:] in users}
         for action in actions:
