@@ -697,3 +697,20 @@ def test_an_empty_layer_gets_a_valid_colour_scale():
 
     norm = thickness_norm(1e-3, 0.0)  # a dome of height 0: nothing wet
     assert 0 < norm.vmin < norm.vmax and np.isfinite(norm.inverse(0.5))
+
+
+def test_a_full_disk_during_a_stream_keeps_what_was_written(tmp_path):
+    out = tmp_path / "flow"
+    folder = OutputFolder(out, "simulate", streaming=["*"])
+    outdir.write_atomically(out / "summary.json", lambda p: p.write_text('{"status": "incomplete"}'))
+
+    def full(path):
+        path.write_text("half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError, match="No space"):
+        outdir.write_atomically(out / "summary.json", full)
+    folder.close()
+    assert (out / "summary.json").read_text() == '{"status": "incomplete"}'
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "summary.json"]
+    check_output_folder(out)  # still onset's own
