@@ -503,6 +503,16 @@ def test_warnings_are_not_printed_before_a_one_line_error(monkeypatch, capsys):
     assert main(["report", "x.toml"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == ["onset: error: thickness.file: refused"]
 
+    def succeed(args):
+        warnings.warn("overflow encountered", RuntimeWarning, stacklevel=1)
+        print("result")
+        return 0
+
+    monkeypatch.setattr(rep, "run", succeed)
+    assert main(["report", "x.toml"]) == 0
+    out = capsys.readouterr()
+    assert out.out == "result\n" and "RuntimeWarning: overflow encountered" in out.err  # after the result
+
 
 # ---------------------------------------------------------------------------
 # the property: no file but onset's own is ever removed or changed

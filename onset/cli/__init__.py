@@ -136,8 +136,7 @@ def _deferred_warnings():
     logger.addHandler(handler)
     logger.propagate = False
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("default")
+        with warnings.catch_warnings(record=True) as caught:  # (the filters in force decide what is shown)
 
             def flush():
                 for w in caught:
