@@ -37,7 +37,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import fields, replace
 from pathlib import Path
@@ -46,7 +45,9 @@ import numpy as np
 
 from onset.fem.georef import write_vtu as write_map_vtu
 from onset.model import ProblemError
+from onset.model.inputs import regular_file
 from onset.model.jsonable import jsonable
+from onset.outdir import append_bytes, write_atomically
 
 from .simulate import FlowSetup, FlowState, SimulationResult
 
@@ -81,10 +82,11 @@ class SnapshotWriter:
         if not files:
             return
         k = _index(files[-1])
-        meta = read_state(files[-1])[1]
+        state, meta, _ = read_state(files[-1])
         lines = [ln for ln in read_log(self.out) if ln["output"] <= k]
         if not lines or lines[-1]["output"] != k:
             raise ProblemError(f"--restart: {self.out / RUN_LOG} lacks output {k} of {files[-1].name}")
+        check_time_order(files[-1], k, state, meta, lines)
         _atomic_text(self.out / RUN_LOG, "".join(json.dumps(ln) + "\n" for ln in lines))
         for p in list(self.out.glob(STATE_GLOB)) + list(self.out.glob(SNAPSHOT_GLOB)):
             if _index(p) > k:
@@ -226,18 +228,21 @@ def save_state(path: Path, state: FlowState, meta: dict | None = None, arrays: d
     scalars["runout"] = None if not math.isfinite(state.runout) else state.runout
     header = {"format": STATE_FORMAT, "state": scalars, "meta": meta or {}}
     extra = {f"x_{k}": v for k, v in (arrays or {}).items()}
-    tmp = path.with_suffix(".tmp.npz")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, _header=np.array(json.dumps(jsonable(header))), **arr, **extra)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, _header=np.array(json.dumps(jsonable(header))), **arr, **extra)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    write_atomically(path, write)
 
 
 def read_state(path: Path) -> tuple[FlowState, dict, dict]:
     """(state with no history, metadata, observer arrays) of a state file; its ``warm`` is the dict
     of the solver's arrays (``simulate`` hands it to the solver). A truncated, empty, older or
-    foreign file is a ProblemError naming it (one line)."""
+    foreign file is a ProblemError naming it (one line), and so is one that is not a regular file."""
+    regular_file(path, "--restart")  # a FIFO or a device named like a state would hang or fill memory
     try:
         with np.load(path, allow_pickle=False) as d:
             header = json.loads(str(d["_header"]))
@@ -267,6 +272,19 @@ def read_state(path: Path) -> tuple[FlowState, dict, dict]:
     return state, header.get("meta", {}), extra
 
 
+def check_time_order(path: Path, k: int, state: FlowState, meta: dict, lines: list[dict]) -> None:
+    """Refuse a restart from state file ``path`` (output ``k``) that is not the run's output k:
+    its recorded output number or time differs from the log's, or the log's times do not
+    increase (state files renamed or swapped)."""
+    times = [float(ln["t"]) for ln in lines]
+    if int(meta.get("output", -1)) != k or not math.isclose(float(state.t), times[-1], rel_tol=1e-12, abs_tol=1e-300):
+        raise ProblemError(
+            f"--restart: {path.name} is not output {k} of the run (state files renamed?); start a new run"
+        )
+    if any(b <= a for a, b in zip(times, times[1:])) or [int(ln["output"]) for ln in lines] != list(range(len(lines))):
+        raise ProblemError(f"--restart: the outputs in {path.parent / RUN_LOG} are not in time order; start a new run")
+
+
 def temporary_files(out_dir) -> list[Path]:
     """Files a write in progress leaves if it is killed (removed by the next run in the folder)."""
     out = Path(out_dir)
@@ -282,6 +300,7 @@ def read_log(out_dir) -> list[dict]:
     path = Path(out_dir) / RUN_LOG
     if not path.exists():
         return []
+    regular_file(path, "--restart")
     lines = []
     for raw in path.read_text().splitlines(keepends=True):
         if not raw.endswith("\n"):
@@ -383,14 +402,8 @@ def _index(path: Path) -> int:
 
 
 def _append_line(path: Path, text: str) -> None:
-    with open(path, "a") as fh:
-        fh.write(text + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    append_bytes(path, (text + "\n").encode("utf-8"))
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

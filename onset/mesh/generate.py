@@ -16,16 +16,16 @@ the commands' ``--max-cells`` overrides it) with a one-line ``ProblemError`` nam
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import skfem
 
 from onset.model import Domain, ProblemError, Wall
 from onset.model.geometry import domain_polygon
+from onset.model.inputs import regular_file
 
 from .geometry import Mesh, cell_measures
-from .walls import param_on_segment, wall_resolved
+from .walls import param_on_segment, walls_resolved
 
 # Default cell limit. A P1 factor of a rectangle peaked at 206 MB (12 s) at 1.0e4 cells and 958 MB
 # (107 s) at 1.0e5 cells, 118 MB of it the imports (python benchmarks/memory_per_cell.py, shared 2-core
@@ -38,6 +38,12 @@ TRIANGLE_FILL = 1.6
 # Bytes a cell takes at most in a mesh file (ASCII gmsh / VTU with its share of the nodes):
 # a file of B bytes holds at least about B / 200 cells.
 MESH_FILE_BYTES_PER_CELL = 200
+# Every vertex of a polygon (or of its holes, or a wall's end) is a node of Triangle's mesh, and the
+# quality constraint grades the mesh around closely spaced ones: a 200000-vertex polygon with a
+# coarse mesh_size gave 1.1e6 triangles (5.5 per vertex). Each vertex counts 6 cells more.
+VERTEX_CELLS = 6
+# A VTU file declares its cell count in its first bytes (NumberOfCells="N"); read before the file.
+VTU_HEADER_BYTES = 1 << 16
 
 
 def max_cells_of(domain: Domain) -> int:
@@ -66,7 +72,21 @@ def estimate_cells(domain: Domain, walls: tuple[Wall, ...] = ()) -> float:
     else:
         poly = domain_polygon(domain)
         area, perimeter = poly.area, poly.length
-    return max(TRIANGLE_FILL * area / (math.sqrt(3) / 4 * s**2), perimeter / s)
+    vertices = len(domain.vertices or ()) + sum(len(h) for h in (domain.holes or ())) + 2 * len(walls)
+    return max(TRIANGLE_FILL * area / (math.sqrt(3) / 4 * s**2), perimeter / s) + VERTEX_CELLS * vertices
+
+
+def declared_cells(path) -> int | None:
+    """The cell count a VTU file declares in its header (the sum over its pieces; None for other
+    formats or when the header does not say), read without reading the file's data."""
+    if not str(path).lower().endswith(".vtu"):
+        return None
+    import re
+
+    with open(path, "rb") as fh:
+        head = fh.read(VTU_HEADER_BYTES)
+    counts = [int(n) for n in re.findall(rb'NumberOfCells\s*=\s*"\s*(\d{1,30})\s*"', head)]
+    return sum(counts) if counts else None
 
 
 def check_cell_budget(domain: Domain, resolve=None, walls: tuple[Wall, ...] = ()) -> None:
@@ -74,12 +94,12 @@ def check_cell_budget(domain: Domain, resolve=None, walls: tuple[Wall, ...] = ()
     limit = max_cells_of(domain)
     if domain.shape == "mesh":
         path = resolve(domain.file) if resolve else domain.file
-        try:
-            size = os.stat(path).st_size
-        except OSError:
-            return  # read_mesh names the file
+        size = regular_file(path, "domain.file").st_size  # not a device, pipe or folder
         if size / MESH_FILE_BYTES_PER_CELL > limit:
             raise _too_many("domain.file", size / MESH_FILE_BYTES_PER_CELL, limit, f"a mesh file of {size} bytes")
+        declared = declared_cells(path)
+        if declared is not None and declared > limit:
+            raise _too_many("domain.file", declared, limit, f"a mesh file declaring {declared} cells")
         return
     est = estimate_cells(domain, walls)
     if est > limit:
@@ -103,7 +123,7 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
         return skfem.MeshLine(x)
     if domain.shape == "rectangle":
         mesh = structured_rectangle(domain.length, domain.width, domain.mesh_size, domain.origin)
-        if all(wall_resolved(mesh, w) for w in walls):
+        if all(walls_resolved(mesh, walls)):
             return mesh
         return triangulate(domain_polygon(domain), domain.mesh_size, walls)
     if domain.shape in ("disc", "polygon"):
@@ -111,8 +131,8 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
     if domain.shape == "mesh":
         path = resolve(domain.file) if resolve else domain.file
         mesh = read_mesh(path, max_cells=max_cells_of(domain))
-        for i, w in enumerate(walls):
-            if not wall_resolved(mesh, w):
+        for i, ok in enumerate(walls_resolved(mesh, walls)):
+            if not ok:
                 raise ProblemError(f"walls[{i}].segment: does not run along edges of the mesh {path}")
         return mesh
     raise ProblemError(f"domain.shape: {domain.shape!r}")
@@ -138,6 +158,7 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
 
     rings = [np.asarray(polygon.exterior.coords)[:-1]] + [np.asarray(r.coords)[:-1] for r in polygon.interiors]
     wall_pts = [np.array([w.start, w.end], dtype=float) for w in walls]
+    cuts_on = _end_points_on_edges(wall_pts)
     verts, segs = [], []
 
     def add_chain(points, closed):
@@ -146,13 +167,7 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
         ends = range(m if closed else m - 1)
         for k in ends:
             a, b = pts[k], pts[(k + 1) % m]
-            cuts = [0.0, 1.0]
-            for wp in wall_pts:  # split boundary edges at wall end points lying on them
-                for q in wp:
-                    t = param_on_segment(q, a, b)
-                    if t is not None:
-                        cuts.append(t)
-            cuts = np.unique(np.clip(cuts, 0, 1))
+            cuts = np.unique(np.clip([0.0, 1.0, *cuts_on(a, b)], 0, 1))  # at wall end points on the edge
             for t0, t1 in zip(cuts[:-1], cuts[1:]):
                 p0, p1 = a + t0 * (b - a), a + t1 * (b - a)
                 n = max(1, int(math.ceil(np.linalg.norm(p1 - p0) / mesh_size)))
@@ -186,6 +201,27 @@ def triangulate(polygon, mesh_size: float, walls: tuple[Wall, ...] = (), min_ang
     return skfem.MeshTri(out["vertices"].T.copy(), out["triangles"].T.copy())
 
 
+def _end_points_on_edges(wall_pts: list[np.ndarray]):
+    """``params(a, b)``: the parameters t in [0, 1] of the wall end points lying on the segment
+    [a, b] (``param_on_segment``'s test), found through a k-d tree of the end points (only those
+    within half the segment's length of its midpoint are tested): linear in the number of walls
+    for short segments, where a test of every end point on every edge was quadratic."""
+    if not wall_pts:
+        return lambda a, b: []
+    from scipy.spatial import cKDTree
+
+    Q = np.vstack(wall_pts)
+    tree = cKDTree(Q)
+
+    def params(a, b):
+        L = float(np.linalg.norm(b - a))
+        near = tree.query_ball_point(0.5 * (a + b), 0.5 * L * (1 + 1e-6) + 1e-9 * L)
+        found = (param_on_segment(Q[i], a, b) for i in near)
+        return [t for t in found if t is not None]
+
+    return params
+
+
 def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:
     """Read a triangle (or line) mesh file with meshio; z coordinates must be constant.
 
@@ -193,6 +229,13 @@ def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:
     own messages and its ``sys.exit`` are caught), non-finite coordinates, a cell index out of
     range, more than ``max_cells`` cells, degenerate triangles.
     """
+    regular_file(path, "domain.file")  # not a device, pipe or folder
+    declared = declared_cells(path)
+    if declared is not None and declared > max_cells:  # before meshio allocates them
+        raise ProblemError(
+            f"domain.file: mesh {path} has {declared} cells, above the limit of {max_cells} "
+            "(declared in its header; raise the limit with [domain] max_cells or --max-cells)"
+        )
     m = _meshio_read(path)
     pts = np.asarray(m.points, dtype=float)
     if pts.ndim != 2 or pts.shape[0] == 0 or not np.all(np.isfinite(pts)):
@@ -221,7 +264,36 @@ def read_mesh(path, max_cells: int = DEFAULT_MAX_CELLS) -> Mesh:
     mesh = skfem.MeshTri(xy[used].T.copy(), remap[t].T.copy())
     if np.any(cell_measures(mesh) <= 1e-14 * np.ptp(xy) ** 2):
         raise ProblemError(f"domain.file: mesh {path} has degenerate triangles")
+    check_triangulation(mesh.p, mesh.t, f"domain.file: mesh {path}")
     return mesh
+
+
+def check_triangulation(p: np.ndarray, t: np.ndarray, what: str) -> None:
+    """Refuse triangles (``t`` (3, m) into points ``p`` (2, n)) that are not a triangulation of a
+    plane region: a triangle given twice, an edge of more than two triangles, two triangles on the
+    same side of their shared edge (they overlap), or triangles overlapping elsewhere (a vertex
+    inside another triangle: matplotlib's triangle finder, what the plots use, refuses them)."""
+    tri = np.sort(t.T, axis=1)
+    if len(np.unique(tri, axis=0)) < len(tri):
+        raise ProblemError(f"{what} has a triangle given twice (duplicate triangles)")
+    # orient every triangle counter-clockwise, then every interior edge must be met once each way
+    a, b, c = (p[:, t[k]] for k in range(3))
+    ccw = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0
+    tt = np.where(ccw, t, t[[0, 2, 1]])
+    directed = np.concatenate([tt[[0, 1]], tt[[1, 2]], tt[[2, 0]]], axis=1).T
+    _, counts = np.unique(directed, axis=0, return_counts=True)
+    if np.any(counts > 1):
+        raise ProblemError(f"{what} has overlapping triangles (two on the same side of an edge)")
+    undirected = np.sort(directed, axis=1)
+    _, counts = np.unique(undirected, axis=0, return_counts=True)
+    if np.any(counts > 2):
+        raise ProblemError(f"{what} has an edge shared by more than two triangles (overlapping triangles)")
+    import matplotlib.tri as mtri
+
+    try:
+        mtri.Triangulation(p[0], p[1], tt.T).get_trifinder()
+    except (RuntimeError, ValueError):
+        raise ProblemError(f"{what} has overlapping triangles") from None
 
 
 def _meshio_read(path):

@@ -16,6 +16,7 @@ from typing import Any
 from . import site_toml
 from .errors import ProblemError
 from .geometry import domain_polygon, domain_scale
+from .inputs import read_text
 from .problem import FILE_KINDS, SURVEY_KINDS, Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
 from .settings import DynamicsSettings, Inflow, VelocitySettings
 from .toml_values import as_float as _as_float
@@ -44,19 +45,7 @@ def load_problem(path: str | Path) -> Problem:
     """Read and validate a problem file (TOML, UTF-8). Raises ProblemError naming the bad key
     (or the file, when it is unreadable, not UTF-8 text, larger than 10 MB or not TOML)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_PROBLEM_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot read problem file ({exc.strerror})") from None
-    if len(raw) > MAX_PROBLEM_FILE_BYTES:
-        raise ProblemError(f"{path}: larger than {MAX_PROBLEM_FILE_BYTES} bytes, not a problem file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ProblemError(
-            f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save it as UTF-8"
-        ) from None
+    text = read_text(path, "problem file", MAX_PROBLEM_FILE_BYTES)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

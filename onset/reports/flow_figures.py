@@ -20,6 +20,7 @@ import numpy as np
 from dynamics.front import front_contour, front_geometry, front_thickness
 from dynamics.output import load_state, state_files
 from dynamics.simulate import SimulationResult
+from onset.outdir import write_atomically
 
 from .colour_scale import ColourScale, choose_scale
 from .map_frame import PlotFrame, plot_frame
@@ -38,6 +39,12 @@ DRY_COLOUR = "0.85"  # grey: dry ground (h <= dry threshold)
 THICKNESS_CMAP = "viridis"
 
 
+def save_figure(fig, path: Path, dpi: int) -> None:
+    """Save ``fig`` to ``path`` atomically (a temporary renamed into place, recorded by the
+    output folder open there: ``onset.outdir``); the format follows the suffix."""
+    write_atomically(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or None))
+
+
 def _plt():
     import matplotlib
 
@@ -48,10 +55,11 @@ def _plt():
 
 
 def thickness_norm(dry_threshold: float, h_max: float):
-    """LogNorm from max(dry threshold, 1e-4 h_max) to h_max (m)."""
+    """LogNorm from max(dry threshold, 1e-4 h_max) to h_max (m); a layer with nothing wet (an
+    empty dome, h_max = 0) gets the decade above the dry threshold."""
     from matplotlib.colors import LogNorm
 
-    h_max = max(float(h_max), 1e-300)
+    h_max = max(float(h_max), 10.0 * max(float(dry_threshold), 1e-9))
     lo = min(max(float(dry_threshold), 1e-4 * h_max), 0.5 * h_max)
     return LogNorm(vmin=lo, vmax=h_max, clip=True)
 
@@ -148,7 +156,7 @@ def plot_thickness_panels(path: Path, panels, suptitle: str, ncol: int = 2) -> P
     thickness_colorbar(fig, c, axs.ravel().tolist(), scale, shrink=0.9)
     level = front_thickness(setup0.settings)
     fig.suptitle(f"{suptitle}\n(red: front, h = {level * 100:g} cm; dashed: initial deposit)", fontsize=10)
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -168,7 +176,7 @@ def plot_profiles_1d(path: Path, setup, snapshots) -> Path:
         ax.axhline(front_thickness(setup.settings), color="red", lw=0.8, ls=":", label="front level h_f")
     ax.set_xlabel("x1, downslope (m)  →")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -249,7 +257,7 @@ def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
         f"than {envelopes.level * 100:g} cm; dashed: initial deposit)",
         fontsize=10,
     )
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, 90)
     plt.close(fig)
     return path
 
@@ -272,7 +280,7 @@ def _plot_envelopes_1d(path: Path, setup, env) -> Path:
     axs[3].set_ylabel(f"arrival (s), h > {env.level * 100:g} cm")
     axs[3].set_xlabel("x1, downslope (m)  →")
     fig.suptitle("Envelopes over the whole run", fontsize=11)
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -293,7 +301,7 @@ def plot_front_energy(path: Path, rows, history, front0, arrest_time, dim: int) 
         for a in (a1, a2):
             a.axvline(arrest_time, color="gray", ls="--", label="arrest")
         a2.legend()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 
@@ -330,7 +338,7 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     ax.set_title("Force on the walls (▼: peak, the design value)", fontsize=10)
     ax.margins(y=0.12)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, 100)
     plt.close(fig)
     return path
 

@@ -39,6 +39,8 @@ import numpy as np
 from onset.methods.defaults import method_options
 from onset.methods.registry import get_method, make_options, method_names
 from onset.model import Problem, ProblemError, load_problem, parse_problem
+from onset.model.inputs import read_text
+from onset.model.toml import MAX_PROBLEM_FILE_BYTES
 from onset.model.vary import numeric_value, vary
 
 from .distributions import Distribution, parse_distribution
@@ -153,12 +155,13 @@ def _describe(keys, values) -> str:
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file (module docstring). Raises ProblemError naming the bad key."""
     path = Path(path)
+    text = read_text(path, "sweep file", MAX_PROBLEM_FILE_BYTES)  # a regular file, UTF-8 (a BOM dropped)
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ProblemError(f"{path}: cannot read sweep file ({exc.strerror})") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ProblemError(f"{path}: not valid TOML (nested too deeply)") from None
     return parse_sweep(data, folder=path.parent, name=path.stem)
 
 
@@ -268,6 +271,8 @@ def _axis(where: str, v) -> tuple[float, ...]:
         return _range(where, v)
     if not isinstance(v, list) or not v:
         raise ProblemError(f"{where}: must be a non-empty list of numbers")
+    if len(v) > MAX_POINTS:
+        raise ProblemError(f"{where}: at most {MAX_POINTS} values, got {len(v)}")
     return tuple(_number(f"{where}[{i}]", x) for i, x in enumerate(v))
 
 
@@ -277,6 +282,8 @@ def _range(where: str, v) -> tuple[float, ...]:
             raise ProblemError(f"{where}.{k}: missing (a range needs start, stop, num)")
     start, stop = _number(f"{where}.start", v["start"]), _number(f"{where}.stop", v["stop"])
     num = _integer(f"{where}.num", v["num"], 1)
+    if num > MAX_POINTS:  # before the values are made
+        raise ProblemError(f"{where}.num: at most {MAX_POINTS} points, got {num}")
     spacing = v.get("spacing", "linear")
     if spacing not in ("linear", "log"):
         raise ProblemError(f"{where}.spacing: must be 'linear' or 'log', got {spacing!r}")
