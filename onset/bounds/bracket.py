@@ -293,7 +293,7 @@ def bracket_factor(
     last, notes, plan = None, [], _StaticPlan(static_degree)
     degree = static_degree
     for _ in range(max_steps):
-        st, kin, secs = solve_pair(disc, problem.walls, upper_method, solver_settings, degree, static_weight)
+        st, kin, secs = solve_pair(disc, disc.walls, upper_method, solver_settings, degree, static_weight)
         n = int(disc.mesh.t.shape[1])
         if last is None and isinstance(st, SolverError):
             raise st
@@ -325,5 +325,5 @@ def bracket_factor(
         if mesh is None:
             break
         degree = plan.next_degree(kin.factor - st.factor)
-        disc = discretise(problem, mesh, disc.thickness)
+        disc = discretise(problem, mesh, disc.thickness, skip_dry_walls=True)
     return BracketRun(*last, history=tuple(history), failure="; ".join(notes) or None)

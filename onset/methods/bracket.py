@@ -70,7 +70,7 @@ def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFac
         disc.mesh,
         disc.thickness,
         disc.law,
-        problem.walls,
+        disc.walls,
         options.solver_settings,
         degree=options.degree(disc.mesh.p.shape[0]),
         weight=options.weight(disc),
@@ -119,7 +119,7 @@ def bracket_safety_factor(
     ("bracket"); both bounds set once both were computed (always with refine). The static field
     is in ``.stress``, the kinematic mechanism in ``.mechanism``."""
     t0 = time.perf_counter()
-    disc = discretisation or discretise(problem, mesh, thickness)
+    disc = discretisation or discretise(problem, mesh, thickness, skip_dry_walls=True)
     if method == "static" and options.refine is None:
         return _static_only(problem, disc, options, t0)
     run = bracket_factor(

@@ -63,8 +63,8 @@ def kinematic_safety_factor(
     problem, options: KinematicOptions, *, method: str, mesh=None, thickness=None, discretisation=None
 ) -> SafetyFactor:
     t0 = time.perf_counter()
-    disc = discretisation or discretise(problem, mesh, thickness)
-    res = solve_kinematic(OPERATORS[method](disc.mesh, disc.layer, problem.walls), options.solver_settings)
+    disc = discretisation or discretise(problem, mesh, thickness, skip_dry_walls=True)
+    res = solve_kinematic(OPERATORS[method](disc.mesh, disc.layer, disc.walls), options.solver_settings)
     return SafetyFactor(
         safety_factor=res.factor,
         method=method,

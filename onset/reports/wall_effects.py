@@ -36,6 +36,7 @@ class WallContact:
     reached: bool | None  # the moving region reaches a cell beside the wall (None: not known)
     factor_without: float | None = None  # this wall removed, the others kept (when computed)
     map_ends: tuple | None = None  # on a site: the wall's ends (E, N) on the map (m)
+    skipped: bool = False  # on dry ground on the mesh: left out of the mesh and the discrete problems
 
     def describe(self) -> str:
         where = (
@@ -47,7 +48,10 @@ class WallContact:
             (e0, n0), (e1, n1) = self.map_ends
             where += f" (E, N ({e0:.1f}, {n0:.1f})-({e1:.1f}, {n1:.1f}) m on the map)"
         if not self.touches:
-            return f"wall {self.index} at {where}: on dry ground, no material touches it"
+            left_out = "; left out of the mesh and of the discrete problems (it cannot change the factor)"
+            return f"wall {self.index} at {where}: on dry ground, no material touches it" + (
+                left_out if self.skipped else ""
+            )
         text = f"wall {self.index} at {where}: the material touches it (h up to {self.max_thickness:.3g} m beside it"
         if self.wetted_length is not None:
             text += f", along {self.wetted_length:.3g} m of its {self.length:.3g} m"
@@ -133,6 +137,7 @@ def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None, frame=None) -> 
                 length=float(math.dist(w.start, w.end)) if two_d else None,
                 reached=None if cell_fraction is None else bool(np.any(cell_fraction[beside] > 0)),
                 map_ends=_map_ends(frame, w) if two_d else None,
+                skipped=k in getattr(disc, "skipped_walls", ()),
             )
         )
     return tuple(out)
