@@ -46,6 +46,7 @@ from onset.model.constitutive import shallow_strain_norm
 
 from .kinematic import OPERATORS, KinematicResult, solve_kinematic
 from .static import StaticResult, solve_static_with_fallback
+from .static.stress_free import stress_free_bound
 from .static.transfer import transfer_static
 
 REFINE_MODES = (None, "adaptive", "uniform")
@@ -62,6 +63,7 @@ class BracketStep:
     seconds: float
     static_solved: bool = True  # False: the static field of the previous step, carried over
     static_degree: int | None = None  # the static element's degree at this step
+    static_failure: str | None = None  # why the static solve of this step gave no certified field
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -167,6 +169,36 @@ def solve_pair(disc, walls, upper_method: str, solver_settings=None, static_degr
     return st, kin, time.perf_counter() - t0
 
 
+# refinement stops after this many levels in a row whose static solve gave no certified field:
+# the carried field cannot rise, so more cells would only tighten the upper side at full cost
+MAX_STATIC_FAILURES = 2
+
+
+def _stress_free_result(floor: float, disc) -> StaticResult:
+    """The stress-free field as a static result (no stress coefficients: S = 0 everywhere)."""
+    m = disc.mesh.t.shape[1]
+    return StaticResult(floor, False, None, None, 0, math.nan, 0.0, (np.zeros(m), np.zeros(m)))
+
+
+def _static_fallback(err: SolverError, last, disc, floor, level: int, notes: list) -> StaticResult | SolverError:
+    """The certified field to keep when the static solve of ``level`` failed: the previous level's
+    field carried to this mesh, else the stress-free field (``floor``); ``err`` if neither exists."""
+    n = int(disc.mesh.t.shape[1])
+    carried = _carried(last[0], last[1], disc) if last is not None else None
+    if carried is not None:
+        notes.append(
+            f"the static solve failed at level {level} ({n} cells): {err}; the field of the previous mesh was kept"
+        )
+        return carried
+    if floor is not None:
+        notes.append(
+            f"the static solve failed at level {level} ({n} cells): {err}; "
+            f"the lower bound is the stress-free field's {floor:.6g}"
+        )
+        return _stress_free_result(floor, disc)
+    return err
+
+
 # A full static solve that moves the best lower bound by less than STALL x the gap means the
 # static side has stalled: the next levels solve the linear element (degree 1, a fraction of the
 # cost: a rigorous bound that keeps the refinement indicator fresh) until the gap has shrunk by
@@ -205,6 +237,8 @@ class _StaticPlan:
 
 def _carried(previous_disc, previous: StaticResult, disc) -> StaticResult | None:
     """The previous static result on the refined mesh (None if it cannot be carried over)."""
+    if previous.stress is None:  # the stress-free field: the same on every mesh
+        return previous
     try:
         return transfer_static(previous, previous_disc.mesh, disc.mesh, disc.thickness, disc.law)
     except (ValueError, IndexError, np.linalg.LinAlgError):
@@ -222,12 +256,13 @@ class BracketRun:
     kinematic: KinematicResult
     history: tuple[BracketStep, ...]
     failure: str | None = None
+    floor: float | None = None  # the stress-free lower bound (``static.stress_free``), None if not proved
 
     @property
     def best_bounds(self) -> tuple[float, float]:
-        """(largest lower, smallest upper) over all the steps: every one is rigorous for the same
-        thickness function, so together they bracket lambda_c too."""
-        lowers = [s.lower for s in self.history if s.lower is not None]
+        """(largest lower, smallest upper) over all the steps and the stress-free bound: every one
+        is rigorous for the same thickness function, so together they bracket lambda_c too."""
+        lowers = [s.lower for s in self.history if s.lower is not None] + [self.floor or 0.0]
         uppers = [s.upper for s in self.history if s.upper is not None]
         return max(lowers), min(uppers)
 
@@ -286,22 +321,24 @@ def bracket_factor(
     ``onset.bounds.static``) while it improves the lower bound, the linear one once it has stalled
     (see STALL). A static solve that gives no usable answer on a refined mesh is replaced by the
     previous mesh's field (the same function: the same bound) and the refinement goes on; a
-    kinematic one ends it, keeping every bound reached. ``failure`` says what failed. On the first
-    mesh a SolverError is raised: there is nothing to keep."""
+    kinematic one ends it, keeping every bound reached; on the first mesh the stress-free field
+    (``static.stress_free``) stands in. After MAX_STATIC_FAILURES failed static levels in a row the
+    refinement stops. ``failure`` says what failed, where and why. On the first mesh a SolverError is
+    raised when there is nothing to keep."""
     _check_bracket_arguments(disc, upper_method, refine, target_gap, max_steps)
     history: list[BracketStep] = []
     last, notes, plan = None, [], _StaticPlan(static_degree)
-    degree = static_degree
-    for _ in range(max_steps):
+    degree, floor, failed_levels = static_degree, stress_free_bound(disc.mesh, disc.thickness, disc.law), 0
+    for level in range(max_steps):
         st, kin, secs = solve_pair(disc, disc.walls, upper_method, solver_settings, degree, static_weight)
         n = int(disc.mesh.t.shape[1])
-        if last is None and isinstance(st, SolverError):
-            raise st
         solved = not isinstance(st, SolverError)
-        if not solved:  # carry the last certified field over: the same bound on this mesh
-            carried = _carried(last[0], last[1], disc)
-            notes.append(f"the static solve failed at {n} cells ({st}); the field of the previous mesh was kept")
-            st = carried if carried is not None else st
+        why = None if solved else str(st)
+        if not solved:  # keep the best certified field there is: the same bound on this mesh
+            st = _static_fallback(st, last, disc, floor, level, notes)
+            if last is None and isinstance(st, SolverError):
+                raise st
+        failed_levels = 0 if solved else failed_levels + 1
         if isinstance(kin, SolverError):
             if last is None:
                 raise kin
@@ -315,15 +352,21 @@ def bracket_factor(
             break
         gap = relative_gap(st.factor, kin.factor)
         used = st.stress.degree if (solved and st.stress is not None) else degree
-        history.append(BracketStep(n, st.factor, kin.factor, gap, secs, static_solved=solved, static_degree=used))
+        history.append(BracketStep(n, st.factor, kin.factor, gap, secs, solved, used, why))
         if solved:
             plan.solved(degree, st.factor, kin.factor - st.factor)
         last = (disc, st, kin)
         if refine is None or gap <= target_gap or kin.no_load:
+            break
+        if failed_levels >= MAX_STATIC_FAILURES:
+            notes.append(
+                f"refinement stopped at level {level} ({n} cells): the static solve failed at {failed_levels} levels "
+                "in a row, so refining further cannot raise the certified lower bound"
+            )
             break
         mesh = next_mesh(disc, st, kin, refine, max_cells, bulk, min_fraction)
         if mesh is None:
             break
         degree = plan.next_degree(kin.factor - st.factor)
         disc = discretise(problem, mesh, disc.thickness, skip_dry_walls=True)
-    return BracketRun(*last, history=tuple(history), failure="; ".join(notes) or None)
+    return BracketRun(*last, history=tuple(history), failure="; ".join(notes) or None, floor=floor)

@@ -3,7 +3,12 @@ whatever the solver's accuracy.
 
 1. Equalities (traction continuity): the residual |A z + c lambda| must be at most
    EQUALITY_TOLERANCE (units of the stress scale). A larger one is removed by the least-squares
-   correction z <- z - A^+ (A z + c lambda) (lambda unchanged), then re-checked.
+   correction z <- z - A^+ (A z + c lambda) (lambda unchanged), then re-checked. The correction is
+   accepted only if it is small beside the field (|dz| <= CORRECTION_LIMIT |z|, max norms): a
+   larger one means that the solver's point was not near an admissible field (an equality it
+   violated cannot be met at this lambda), and the shrink of step 2 would then return a factor
+   near zero that says nothing; the answer is refused instead, with the reason
+   (``certify_with_reason``), so that the caller can try another field.
 2. Cones: every left-hand side |.| + s lambda is positively homogeneous of degree one in
    (z, lambda) and every right-hand side is data, so with t = 1 / max(1, max_row left / right) the
    field t (z, lambda) satisfies every cone exactly, and still every equality (they are linear and
@@ -21,6 +26,7 @@ import scipy.sparse.linalg as spla
 
 ALMOST_TOLERANCE = 1e-6  # largest relative shrink accepted from an "almost solved" answer
 EQUALITY_TOLERANCE = 1e-7  # largest traction residual (units of the stress scale)
+CORRECTION_LIMIT = 1e-3  # largest least-squares correction, relative to the field (max norms)
 
 
 @dataclass(frozen=True)
@@ -43,23 +49,39 @@ def _residual(prog, z, lam) -> float:
 
 
 def _corrected(prog, z, lam):
-    """z minus the least-squares solution of A dz = A z + c lambda."""
+    """z minus the least-squares solution of A dz = A z + c lambda (LSQR to a relative 1e-14; its
+    iterations are those of a well-conditioned system: a few hundred on 2 x 10^4 rows)."""
     r = prog.Aeq @ z + prog.ceq * lam
-    dz = spla.lsqr(prog.Aeq, r, atol=1e-15, btol=1e-15, iter_lim=20 * prog.Aeq.shape[0] + 100)[0]
-    return z - dz
+    dz = spla.lsqr(prog.Aeq, r, atol=1e-14, btol=1e-14, iter_lim=2 * prog.Aeq.shape[1] + 100)[0]
+    return z - dz, dz
 
 
 def certify(prog, z: np.ndarray, lam: float, n_cells: int) -> Certificate | None:
     """The certified field of a solver's (z, lambda), or None when it cannot be made admissible
-    (traction residual not removable, or a negative factor)."""
-    if not np.all(np.isfinite(z)) or not np.isfinite(lam) or lam < -1e-9:
-        return None
+    (``certify_with_reason`` says why)."""
+    return certify_with_reason(prog, z, lam, n_cells)[0]
+
+
+def certify_with_reason(prog, z: np.ndarray, lam: float, n_cells: int) -> tuple[Certificate | None, str]:
+    """(certificate, "") or (None, why the solver's (z, lambda) cannot be made admissible: not
+    finite, a negative factor, a traction residual that the correction cannot remove or only by
+    a correction larger than CORRECTION_LIMIT x the field)."""
+    if not np.all(np.isfinite(z)) or not np.isfinite(lam):
+        return None, "the solver's field is not finite"
+    if lam < -1e-9:
+        return None, f"the solver's factor {lam:.3g} is negative"
     raw_res = _residual(prog, z, lam)
     projected = raw_res > EQUALITY_TOLERANCE
     if projected:
-        z = _corrected(prog, z, lam)
-        if _residual(prog, z, lam) > EQUALITY_TOLERANCE:
-            return None
+        size = float(np.abs(z).max(initial=0.0))
+        z, dz = _corrected(prog, z, lam)
+        res, step = _residual(prog, z, lam), float(np.abs(dz).max(initial=0.0))
+        if not np.isfinite(step) or step > CORRECTION_LIMIT * size or not res <= EQUALITY_TOLERANCE:
+            why = (
+                f"the solver's traction residual {raw_res:.1e} (factor {lam:.6g}) could not be removed: the "
+                f"least-squares correction of size {step:.1e} (field {size:.1e}) leaves {res:.1e}"
+            )
+            return None, why
     ratios = [rows.left(z, lam) / rows.rhs for rows in prog.cones]
     worst = max((float(r.max(initial=0.0)) for r in ratios), default=0.0)
     shrink = 1.0 / worst if worst > 1.0 else 1.0
@@ -70,6 +92,10 @@ def certify(prog, z: np.ndarray, lam: float, n_cells: int) -> Certificate | None
     for rows, r in zip(prog.cones, ratios):
         u = util.setdefault(rows.kind, np.zeros(n_cells))
         np.maximum.at(u, rows.cells, r * shrink)
+    return _certificate(prog, z, lam, shrink, moved, raw_res, projected, util), ""
+
+
+def _certificate(prog, z, lam, shrink, moved, raw_res, projected, util) -> Certificate:
     return Certificate(
         factor=max(lam * shrink, 0.0),
         raw_factor=lam,

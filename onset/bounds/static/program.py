@@ -18,9 +18,9 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
+from onset.conic import Candidate, Outcome, SolverError, SolveStatus, solve_conic
 
-from .certify import ALMOST_TOLERANCE, Certificate, certify
+from .certify import ALMOST_TOLERANCE, Certificate, certify_with_reason
 from .rows import ConeRows, Constraints
 
 # Clarabel occasionally stops with "insufficient progress" on these (feasible) problems; the same
@@ -98,8 +98,10 @@ class Solution:
 
 def solve_program(prog: Program, n_cells: int, settings: dict | None = None) -> Solution:
     """Solve (with RETRY_SETTINGS after the first attempt) and certify; the best certified answer
-    is kept. Raises SolverError when no attempt gave a certifiable field."""
+    is kept. Raises SolverError when no attempt gave a certifiable field (saying why the
+    certification refused each answer)."""
     problem, z, lam, groups = build_problem(prog)
+    refused: list[str] = []
 
     def evaluate(st: SolveStatus) -> Candidate | None:
         if st.outcome is Outcome.UNBOUNDED:
@@ -107,14 +109,20 @@ def solve_program(prog: Program, n_cells: int, settings: dict | None = None) -> 
         usable = (Outcome.OPTIMAL, Outcome.INACCURATE, Outcome.STOPPED)  # any point can be certified
         if st.outcome not in usable or z.value is None or lam.value is None:
             return None
-        cert = certify(prog, np.asarray(z.value, dtype=float), float(lam.value), n_cells)
+        cert, why = certify_with_reason(prog, np.asarray(z.value, dtype=float), float(lam.value), n_cells)
         if cert is None:
+            refused.append(f"{st.solver_status} ({st.iterations} it.): {why}")
             return None
         return Candidate(
             value=(cert, resistance_share(prog, groups, n_cells)), done=_converged(st, cert), score=cert.factor
         )
 
-    value, status = solve_conic(problem, evaluate, settings=settings, retries=RETRY_SETTINGS)
+    try:
+        value, status = solve_conic(problem, evaluate, settings=settings, retries=RETRY_SETTINGS)
+    except SolverError as exc:
+        if not refused:
+            raise
+        raise SolverError(f"{exc}; certification refused: " + "; ".join(refused)) from exc
     if value is None:
         note = "no load: the static factor is unbounded"
         return Solution(None, dataclasses.replace(status, certified=True, converged=True, note=note), np.zeros(n_cells))

@@ -128,22 +128,28 @@ def fallback_fields(degree: int, weight: str) -> list[tuple[int, str]]:
 def solve_static_with_fallback(mesh: Mesh, thickness, law: ShallowLaw, walls=(), solver_options=None, **kw):
     """``solve_static`` with the asked field, or, if its conic solve gives no usable answer, with
     the next of ``fallback_fields`` that does: every one is a rigorous lower bound of the same
-    lambda_c, so a failure of one field need not lose the bound. The status note says which field
+    lambda_c, so a failure of one field need not lose the bound. With walls, the fields without
+    the walls come last: a field admissible without them is admissible with them (a wall only
+    removes traction conditions), so it is a lower bound too. The status note says which field
     was used and why. The SolverError of the asked field is raised if every field fails."""
     degree, weight = kw.pop("degree", 1), kw.pop("weight", "none")
     _check(degree, weight)
     weight = default_weight(law) if weight == "auto" else weight
     first, failed = None, []
-    for d, w in fallback_fields(degree, weight):
+    tries = [(d, w, tuple(walls)) for d, w in fallback_fields(degree, weight)]
+    tries += [(d, w, ()) for d, w in fallback_fields(degree, weight)] if walls else []
+    for d, w, wl in tries:
         try:
-            res = solve_static(mesh, thickness, law, walls, solver_options, degree=d, weight=w, **kw)
+            res = solve_static(mesh, thickness, law, wl, solver_options, degree=d, weight=w, **kw)
         except SolverError as exc:
             first = first or exc
-            failed.append(f"degree {d}, weight {w}")
+            failed.append(f"degree {d}, weight {w}" + ("" if wl or not walls else " without the walls"))
             continue
         if failed and res.status is not None:
-            tried = ", ".join(failed)
-            note = f"{res.status.note}; the field of {tried} failed in the solver, this is degree {d}, weight {w}"
+            this = f"degree {d}, weight {w}" + (
+                "" if wl or not walls else ", solved without the walls (admissible with them)"
+            )
+            note = f"{res.status.note}; the field of {', '.join(failed)} failed in the solver ({first}), this is {this}"
             res = dataclasses.replace(res, status=dataclasses.replace(res.status, note=note))
         return res
     raise first
