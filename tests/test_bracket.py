@@ -195,7 +195,8 @@ def test_a_failed_level_keeps_the_best_bracket(monkeypatch):
     assert hist[1]["lower"] == hist[0]["lower"]  # the carried field: the same bound on the finer mesh
     assert hist[1]["upper"] < hist[0]["upper"]  # ... and the upper side went on improving
     assert r.lower == max(h["lower"] for h in hist) and r.upper == min(h["upper"] for h in hist)
-    assert f"the static solve failed at {hist[1]['n_cells']} cells" in r.details["failure"]
+    assert f"the static solve failed at level 1 ({hist[1]['n_cells']} cells)" in r.details["failure"]
+    assert "insufficient progress" in hist[1]["static_failure"]
     assert any("static solve failed" in w for w in r.warnings)
 
 
