@@ -82,6 +82,7 @@ LOBE_WALLS = {
     "beside, touching the rim": [((4.0, 3.5), (22.0, 3.5))],
     "two crossing": [((8.0, 3.0), (20.0, 15.0)), ((8.0, 15.0), (20.0, 3.0))],
     "from the boundary": [((12.0, -1.0), (14.0, 10.0))],
+    "crossing the boundary": [((21.0, -5.0), (21.0, 12.0))],
 }
 DOME_WALLS = {
     "across": [((9.0, 1.5), (9.0, 6.5))],
@@ -160,6 +161,33 @@ def test_rectangle_held_on_three_sides_is_above_the_sheet_with_a_toe_wall():
     sheet = interval_factor(law, lambda x: np.ones_like(x), L, walls=(L,)).factor
     r = safety_factor(p, "bracket")
     assert r.upper >= sheet * (1 - 1e-9) and r.lower <= r.upper
+
+
+def test_a_wall_crossing_the_boundary_is_meshed_inside_and_loads_from_a_file(tmp_path):
+    from shapely.geometry import LineString, Polygon
+
+    from onset import load_problem
+    from onset.mesh import wall_facets
+    from onset.model import ProblemError
+
+    p = lobe_problem(tmp_path, LOBE_WALLS["crossing the boundary"])
+    mesh = discretise(p).mesh
+    f = mesh.facets[:, wall_facets(mesh, p.walls)]
+    covered = np.linalg.norm(mesh.p[:, f[1]] - mesh.p[:, f[0]], axis=0).sum()
+    inside = Polygon(LOBE_DOMAIN).intersection(LineString([(21.0, -5.0), (21.0, 12.0)])).length
+    assert covered == pytest.approx(inside, rel=1e-9)
+    text = (
+        '[slope]\nangle = 28.0\n[material]\nlaw = "bingham"\ndensity = 1900.0\nyield_stress = 2000.0\n'
+        'viscosity = 50.0\n[base]\nfriction = 0.42\n[domain]\nshape = "rectangle"\nlength = 10.0\n'
+        'width = 5.0\nmesh_size = 1.0\n[thickness]\nkind = "uniform"\nvalue = 1.0\n[[walls]]\nsegment = '
+    )
+    (tmp_path / "a.toml").write_text(text + "[[8.0, -3.0], [8.0, 9.0]]\n")
+    q = load_problem(tmp_path / "a.toml")
+    m = discretise(q).mesh
+    assert np.sum(wall_facets(m, q.walls)) >= 5  # the whole width, 5 m at 1 m
+    (tmp_path / "b.toml").write_text(text + "[[12.0, -3.0], [12.0, 9.0]]\n")
+    with pytest.raises(ProblemError, match="walls\\[0\\].segment"):
+        load_problem(tmp_path / "b.toml")
 
 
 def test_cells_meeting_a_wall_against_shapely(tmp_path):

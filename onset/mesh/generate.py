@@ -15,6 +15,7 @@ the commands' ``--max-cells`` overrides it) with a one-line ``ProblemError`` nam
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -103,11 +104,13 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
         return skfem.MeshLine(x)
     if domain.shape == "rectangle":
         mesh = structured_rectangle(domain.length, domain.width, domain.mesh_size, domain.origin)
-        if all(wall_resolved(mesh, w) for w in walls):
+        inside = parts_inside(domain_polygon(domain), walls)
+        if all(wall_resolved(mesh, w) for w in inside):
             return mesh
-        return triangulate(domain_polygon(domain), domain.mesh_size, walls)
+        return triangulate(domain_polygon(domain), domain.mesh_size, inside)
     if domain.shape in ("disc", "polygon"):
-        return triangulate(domain_polygon(domain), domain.mesh_size, walls)
+        polygon = domain_polygon(domain)
+        return triangulate(polygon, domain.mesh_size, parts_inside(polygon, walls))
     if domain.shape == "mesh":
         path = resolve(domain.file) if resolve else domain.file
         mesh = read_mesh(path, max_cells=max_cells_of(domain))
@@ -116,6 +119,28 @@ def build_mesh(domain: Domain, walls: tuple[Wall, ...] = (), resolve=None) -> Me
                 raise ProblemError(f"walls[{i}].segment: does not run along edges of the mesh {path}")
         return mesh
     raise ProblemError(f"domain.shape: {domain.shape!r}")
+
+
+def parts_inside(polygon, walls: tuple[Wall, ...]) -> tuple[Wall, ...]:
+    """The walls clipped to the domain (a wall may cross its boundary: the part outside holds no
+    material and changes nothing); a wall crossing it several times gives several pieces. The mesh
+    nodes on a piece are the nodes on the wall, so ``wall_nodes`` of the whole wall finds them."""
+    from shapely.geometry import LineString
+
+    tol = 1e-9 * max(1.0, max(abs(c) for c in polygon.bounds))
+    area = polygon.buffer(tol)
+    out = []
+    for w in walls:
+        line = LineString([w.start, w.end])
+        if area.covers(line):
+            out.append(w)
+            continue
+        g = polygon.intersection(line)
+        for piece in getattr(g, "geoms", [g]):
+            if piece.geom_type == "LineString" and piece.length > tol:
+                c = list(piece.coords)
+                out.append(dataclasses.replace(w, start=tuple(c[0]), end=tuple(c[-1])))
+    return tuple(out)
 
 
 def structured_rectangle(length: float, width: float, mesh_size: float, origin=(0.0, 0.0)) -> skfem.MeshTri:

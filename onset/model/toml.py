@@ -392,9 +392,9 @@ def _check_walls_inside(problem: Problem) -> None:
     from shapely.geometry import LineString
 
     poly = domain_polygon(dom).buffer(tol)
-    for i, w in enumerate(problem.walls):
-        if not poly.covers(LineString([w.start, w.end])):
-            raise ProblemError(f"walls[{i}].segment: {list(w.start)} -> {list(w.end)} is not inside the domain")
+    for i, w in enumerate(problem.walls):  # a wall may cross the boundary: the mesh takes its part inside
+        if not poly.intersection(LineString([w.start, w.end])).length > tol:
+            raise ProblemError(f"walls[{i}].segment: {list(w.start)} -> {list(w.end)} does not cross the domain")
     for i, f in enumerate(problem.inflow):
         if not poly.boundary.buffer(tol).covers(LineString(f.segment)):
             raise ProblemError(f"inflow[{i}].segment: not on the domain boundary")
