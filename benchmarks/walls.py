@@ -111,11 +111,12 @@ class Timer:
         setattr(module, name, wrapped)
 
     def install(self):
-        import onset.bounds.bracket as br
-        import onset.bounds.static.program as prog
-        import onset.bounds.static.solve as ss
-        import onset.conic as conic
-        import onset.fem.discretise as disc
+        import importlib
+
+        br, prog, ss, conic, disc = (
+            importlib.import_module(f"onset.{m}")
+            for m in ("bounds.bracket", "bounds.static.program", "bounds.static.solve", "conic", "fem.discretise")
+        )
 
         def next_level():
             self.level += 1
