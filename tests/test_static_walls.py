@@ -210,7 +210,7 @@ def test_dry_wall_is_left_out_and_the_factor_is_the_plain_one(tmp_path):
     p = lobe_problem(tmp_path, dry)
     plain = lobe_problem(tmp_path)
     disc = discretise(p, skip_dry_walls=True)
-    assert disc.skipped_walls == (0,) and disc.walls == ()
+    assert disc.skipped_walls == p.walls and disc.walls == ()
     assert np.array_equal(disc.mesh.p, discretise(plain).mesh.p)
     with_wall = discretise(p)  # kept (the dynamics): its mesh runs along the wall
     assert dry_walls(with_wall.mesh, with_wall.thickness, p.walls) == (0,)
@@ -218,6 +218,12 @@ def test_dry_wall_is_left_out_and_the_factor_is_the_plain_one(tmp_path):
     assert a.safety_factor == b.safety_factor
     wet = lobe_problem(tmp_path, LOBE_WALLS["across the toe"])
     assert discretise(wet, skip_dry_walls=True).skipped_walls == ()
+    both = lobe_problem(tmp_path, dry + LOBE_WALLS["across the toe"])
+    d2 = discretise(both, skip_dry_walls=True)
+    assert d2.skipped_walls == both.walls[:1] and d2.walls == both.walls[1:]
+    # the report's variants (a wall removed) on the same discretisation keep the wet wall
+    variant = dataclasses.replace(both, walls=both.walls[1:])
+    assert dataclasses.replace(d2, problem=variant).walls == both.walls[1:]
 
 
 def test_stress_free_bound_closed_form():

@@ -14,20 +14,21 @@ from .layer import LayerIntegrals, layer_integrals
 @dataclass(frozen=True)
 class Discretisation:
     """A problem on its mesh: the mesh, the thickness, the shallow law and the layer integrals.
-    ``skipped_walls``: indices of the problem's walls left out of the mesh and of the discrete
-    problems because they are on dry ground (``onset.fem.dry_walls``); ``walls`` are the others."""
+    ``skipped_walls``: the problem's walls left out of the mesh and of the discrete problems because
+    they are on dry ground (``onset.fem.dry_walls``; the walls themselves, not their indices, so that
+    a variant of the problem with fewer walls keeps them right); ``walls`` are the others."""
 
     problem: Problem
     mesh: Mesh
     thickness: object  # ThicknessFunction or MeshThickness
     law: ShallowLaw
     layer: LayerIntegrals
-    skipped_walls: tuple[int, ...] = ()
+    skipped_walls: tuple = ()
 
     @property
     def walls(self) -> tuple:
         """The walls of the discrete problems (the problem's walls but the skipped dry ones)."""
-        return tuple(w for k, w in enumerate(self.problem.walls) if k not in self.skipped_walls)
+        return tuple(w for w in self.problem.walls if w not in self.skipped_walls)
 
 
 def discretise(
@@ -45,9 +46,12 @@ def discretise(
         mesh, skipped = _mesh(problem, thickness, skip_dry_walls)
     elif skip_dry_walls:
         skipped = dry_walls(mesh, thickness, problem.walls)
+    skipped_walls = tuple(problem.walls[k] for k in skipped)
     law = ShallowLaw.from_problem(problem)
     layer = layer_integrals(mesh, thickness, law)
-    return Discretisation(problem=problem, mesh=mesh, thickness=thickness, law=law, layer=layer, skipped_walls=skipped)
+    return Discretisation(
+        problem=problem, mesh=mesh, thickness=thickness, law=law, layer=layer, skipped_walls=skipped_walls
+    )
 
 
 def _mesh(problem: Problem, thickness, skip_dry_walls: bool) -> tuple[Mesh, tuple[int, ...]]:

@@ -137,7 +137,7 @@ def mesh_contacts(disc, walls, cell_fraction: np.ndarray | None, frame=None) -> 
                 length=float(math.dist(w.start, w.end)) if two_d else None,
                 reached=None if cell_fraction is None else bool(np.any(cell_fraction[beside] > 0)),
                 map_ends=_map_ends(frame, w) if two_d else None,
-                skipped=k in getattr(disc, "skipped_walls", ()),
+                skipped=w in getattr(disc, "skipped_walls", ()),
             )
         )
     return tuple(out)
