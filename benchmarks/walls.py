@@ -172,7 +172,7 @@ PHASES = (
 )
 
 
-def run_case(folder: Path, name: str, mesh_size: float, levels: bool) -> dict:
+def run_case(folder: Path, name: str, mesh_size: float, levels: bool, target: str | None = None) -> dict:
     from onset.cli import main
 
     timer = Timer()
@@ -181,7 +181,8 @@ def run_case(folder: Path, name: str, mesh_size: float, levels: bool) -> dict:
     buf = io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
-        code = main(["report", str(write_problem(folder, name, mesh_size)), "--out", str(out)])
+        extra = ["--target-gap", target] if target else []
+        code = main(["report", str(write_problem(folder, name, mesh_size)), "--out", str(out), *extra])
     secs = time.perf_counter() - t0
     import json
 
@@ -208,7 +209,7 @@ def run_case(folder: Path, name: str, mesh_size: float, levels: bool) -> dict:
     if levels:
         for lev in sorted({k[0] for k in timer.t}):
             parts = ", ".join(f"{ph} {timer.t[(lev, ph)]:.2f}" for ph in PHASES if timer.t.get((lev, ph)))
-            print(f"    {name} level {lev}: {parts}")
+            print(f"    {name} level {lev}: {parts}", flush=True)
     return row
 
 
@@ -217,6 +218,7 @@ def main(argv=None) -> int:
     ap.add_argument("--mesh-size", type=float, default=2.0)
     ap.add_argument("--cases", default="plain,toe,dry,crossing,boundary")
     ap.add_argument("--levels", action="store_true", help="the time of every level")
+    ap.add_argument("--target-gap", default=None, help="the report's --target-gap (default: the report's own)")
     args = ap.parse_args(argv)
     names = args.cases.split(",")
     with tempfile.TemporaryDirectory() as tmp:
@@ -226,7 +228,7 @@ def main(argv=None) -> int:
         for name in names:
             # each case in a fresh interpreter state would be fairer; the wrappers are re-installed
             # on top of each other, so every case is timed by its own (outermost) Timer only
-            rows.append(run_case(folder, name, args.mesh_size, args.levels))
+            rows.append(run_case(folder, name, args.mesh_size, args.levels, args.target_gap))
     base = next((r for r in rows if r["name"] == "plain"), rows[0])
     print(f"mesh {args.mesh_size} m; ratios against '{base['name']}' measured in the same run")
     print(f"{'case':10s} {'s':>7s} {'ratio':>6s} {'levels':>6s} {'cells':>6s} {'lower':>9s} {'upper':>9s} {'gap':>7s}")
