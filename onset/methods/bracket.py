@@ -74,7 +74,7 @@ def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFac
         disc.mesh,
         disc.thickness,
         disc.law,
-        problem.walls,
+        disc.walls,
         options.solver_settings,
         degree=options.degree(disc.mesh.p.shape[0]),
         weight=options.weight(disc),
@@ -123,9 +123,9 @@ def bracket_safety_factor(
     ("bracket"); both bounds set once both were computed (always with refine). The static field
     is in ``.stress``, the kinematic mechanism in ``.mechanism``."""
     t0 = time.perf_counter()
-    disc = discretisation or discretise(problem, mesh, thickness)
+    disc = discretisation or discretise(problem, mesh, thickness, skip_dry_walls=True)
     if options.refine is not None and isinstance(disc.thickness, MeshThickness):  # a function, to refine on
-        disc = discretise(problem, disc.mesh, as_function(disc.mesh, disc.thickness))
+        disc = discretise(problem, disc.mesh, as_function(disc.mesh, disc.thickness), skip_dry_walls=True)
     if method == "static" and options.refine is None:
         return _static_only(problem, disc, options, t0)
     run = bracket_factor(

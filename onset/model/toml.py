@@ -518,10 +518,10 @@ def _check_walls_inside(problem: Problem) -> None:
     from shapely.geometry import LineString
 
     poly = domain_polygon(dom).buffer(tol)
-    for i, w in enumerate(problem.walls):
-        if not poly.covers(LineString([w.start, w.end])):
+    for i, w in enumerate(problem.walls):  # a wall may cross the boundary: the mesh takes its part inside
+        if not poly.intersection(LineString([w.start, w.end])).length > tol:
             raise ProblemError(
-                f"{w.label or f'walls[{i}]'}.segment: {list(w.start)} -> {list(w.end)} is not inside the domain"
+                f"{w.label or f'walls[{i}]'}.segment: {list(w.start)} -> {list(w.end)} does not cross the domain"
             )
     edge = domain_polygon(dom).boundary.buffer(tol)  # the outline's own boundary, not the buffered one's
     for i, f in enumerate(problem.inflow):
