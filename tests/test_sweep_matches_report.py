@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from onset.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SHEET = """
 [slope]
@@ -126,3 +129,31 @@ def test_a_p1_sweep_keeps_the_warnings_of_the_report(tmp_path):
     assert len(rep["warnings"]) >= 2  # a coarse mesh, basal friction above the strength: warned
     same(rows.iloc[0], rep, rel=1e-8)
     assert rows.iloc[0]["refinement"] == "" and int(rows.iloc[0]["levels"]) == 1
+
+
+def test_point_ids_from_the_base_fingerprint_equal_the_full_conversion(tmp_path):
+    """The sweep's fast point ids (sections shared with the base problem copied from its
+    fingerprint, no second JSON conversion) are the ids of their definition, so that a folder of an
+    earlier run resumes; keys in several sections."""
+    import hashlib
+
+    from onset.sweeps.points import ID_LENGTH, ID_VERSION, canonical_json, problem_fingerprint
+    from onset.sweeps.spec import parse_sweep
+
+    def reference_id(problem):  # the definition: SHA-256 of the canonical JSON of the whole point
+        data = {"v": ID_VERSION, "problem": problem_fingerprint(problem), "method": sw.method, "options": sw.options}
+        return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:ID_LENGTH]
+
+    data = {
+        "problem": str(ROOT / "examples" / "uniform_sheet.toml"),
+        "method": "sheet",
+        "grid": {
+            "material.yield_stress": {"start": 1000.0, "stop": 4000.0, "num": 3},
+            "base.friction": {"start": 0.3, "stop": 0.6, "num": 2},
+            "slope.angle": {"start": 15.0, "stop": 25.0, "num": 2},
+        },
+    }
+    sw = parse_sweep(data, tmp_path)
+    for p in sw.points:
+        assert p.point_id == reference_id(sw.point_problem(p))
+    assert len({p.point_id for p in sw.points}) == 12

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 
 from onset.model import Problem
 from onset.model.jsonable import jsonable
@@ -41,9 +41,29 @@ def problem_fingerprint(problem: Problem) -> dict:
     return d
 
 
-def point_id(problem: Problem, method: str, options: dict) -> str:
-    """The stable identifier of one point (module docstring)."""
-    text = canonical_json(
-        {"v": ID_VERSION, "problem": problem_fingerprint(problem), "method": method, "options": options}
-    )
+def point_id(problem: Problem, method: str, options: dict, base: tuple[Problem, dict] | None = None) -> str:
+    """The stable identifier of one point (module docstring). ``base``: (a problem, its
+    ``problem_fingerprint``): the sections that ``problem`` shares with it (the same objects: a
+    point changes only the sections of its swept keys) are taken from its fingerprint instead of
+    being converted again (the same id, a fraction of the time on a large sweep)."""
+    fp = problem_fingerprint(problem) if base is None else _fingerprint_from(problem, *base)
+    data = {"v": ID_VERSION, "problem": fp, "method": method, "options": jsonable(options)}
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=True)  # fp is JSON data already
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
+
+
+def _fingerprint_from(problem: Problem, base: Problem, base_fp: dict) -> dict:
+    """``problem_fingerprint(problem)``, with the sections identical to ``base``'s copied from ``base_fp``."""
+    fp = dict(base_fp)
+    for f in fields(problem):
+        if f.name not in fp:
+            continue
+        value = getattr(problem, f.name)
+        if value is getattr(base, f.name):
+            continue
+        if not hasattr(value, "__dataclass_fields__"):  # a tuple of walls, a site...: the whole conversion
+            return problem_fingerprint(problem)
+        fp[f.name] = jsonable(asdict(value))
+        if f.name == "slope":
+            fp["slope"]["angle_radians"] = problem.slope.angle_radians
+    return fp

@@ -44,7 +44,7 @@ from onset.model.toml import MAX_PROBLEM_FILE_BYTES
 from onset.model.vary import numeric_value, vary
 
 from .distributions import Distribution, parse_distribution
-from .points import SweepPoint, point_id
+from .points import SweepPoint, point_id, problem_fingerprint
 from .sampling import DESIGNS, grid_values, sample_values
 
 if sys.version_info >= (3, 11):
@@ -129,10 +129,12 @@ class Sweep:
     @cached_property
     def points(self) -> tuple[SweepPoint, ...]:
         vals = self.values()
+        base = (self.problem, problem_fingerprint(self.problem))
         out = []
         for i, row in enumerate(vals):
             problem = self.point_problem(row, index=i)
-            out.append(SweepPoint(i, point_id(problem, self.method, self.options), tuple(float(v) for v in row)))
+            pid = point_id(problem, self.method, self.options, base)
+            out.append(SweepPoint(i, pid, tuple(float(v) for v in row)))
         return tuple(out)
 
     def point_problem(self, values, index: int | None = None) -> Problem:
