@@ -19,6 +19,7 @@ from onset.fem.thickness import sheet_thickness
 from onset.methods import SafetyFactor, safety_factor
 from onset.model import Problem
 
+from .capped_base import CappedFactor, capped_companion
 from .dvds_pieces import PieceSummary, piece_summaries
 from .limits import ClosedFormLimits, closed_form_limits
 from .mechanism_summary import MovingRegion, describe_region, moving_block, moving_region
@@ -39,6 +40,7 @@ class ReportContent:
     pieces: tuple[PieceSummary, ...]
     size: str  # cells and unknowns, in words
     map_location: str = ""  # on a site: where the moving region lies on the map, in words
+    capped: CappedFactor | None = None  # the capped-base factor where the paper's is not conservative
 
 
 def report_content(
@@ -48,10 +50,14 @@ def report_content(
     options: dict | None = None,
     compare_walls: bool = True,
     rerun: Callable[[Problem], SafetyFactor] | None = None,
+    compare_cap: bool = True,
 ) -> ReportContent:
     """The report's content. ``options``: the method options the result was computed with (used
     for the solve without walls; refinement options are dropped: that solve uses the final mesh);
-    ``rerun(problem)`` replaces that solve altogether; ``compare_walls=False`` skips it."""
+    ``rerun(problem)`` replaces that solve altogether; ``compare_walls=False`` skips it. Where a
+    plan-view layer reaches beyond the basal strength cap's thickness and the paper's threshold was
+    used, the capped factor is computed too, with the same method and options
+    (``onset.reports.capped_base``; ``compare_cap=False`` skips it)."""
     region, note = _region(result, problem)
     contacts = _contacts(result, problem, region)
     touching = any(c.touches for c in contacts)
@@ -62,8 +68,9 @@ def report_content(
             problem, result, contacts, rerun or same_method_rerun(result, options), _base_method(result)
         )
     pieces = tuple(piece_summaries(result)) if result.method == "dvds" else ()
+    capped = capped_companion(result, problem, options) if compare_cap else None
     return ReportContent(
-        region, note, limits, contacts, walls, pieces, size_words(result), map_location(problem, region)
+        region, note, limits, contacts, walls, pieces, size_words(result), map_location(problem, region), capped
     )
 
 

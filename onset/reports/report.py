@@ -20,6 +20,7 @@ from onset.model import Problem
 from onset.model.jsonable import jsonable
 from onset.outdir import write_output
 
+from .capped_base import capped_dict
 from .content import ReportContent, mechanism_words, report_content
 from .dvds_pieces import split_lines
 from .limits import closed_form_verdict, limit_lines
@@ -73,6 +74,9 @@ def _content_dict(c: ReportContent, result: SafetyFactor) -> dict:
         if not c.contacts
         else (c.walls.to_dict() if c.walls is not None else {"walls": [x.describe() for x in c.contacts]}),
         "dvds_pieces": [dict(p.to_dict(), description=p.describe(_dim(c))) for p in c.pieces],
+        "capped_base": None
+        if c.capped is None
+        else capped_dict(c.capped, c.capped.result.verdict, verdict_line(c.capped.result)),
     }
 
 
@@ -110,8 +114,11 @@ def summary_lines(result: SafetyFactor, content: ReportContent | None = None) ->
     f = result.safety_factor
     st = result.status
     status = "exact (closed form)" if st is None else st.describe()
-    lines = [
-        f"safety factor : {f:.6g}" if math.isfinite(f) else "safety factor : inf",
+    capped = None if content is None else content.capped
+    paper = " (the paper's basal friction, not capped: an over-estimate here)" if capped is not None else ""
+    lines = _item("capped base", capped.lines(verdict_line(capped.result))) if capped is not None else []
+    lines += [
+        (f"safety factor : {f:.6g}" if math.isfinite(f) else "safety factor : inf") + paper,
         f"verdict       : {verdict_line(result)}",
         f"method        : {result.method}",
         f"mesh          : {content.size}"
