@@ -1,9 +1,9 @@
 """The P1 upper bound against a plain cvxpy + Clarabel formulation of the same discrete problem.
 
-    OMP_NUM_THREADS=1 python benchmarks/p1_plain.py [--cells 6000] [--large] [--repeat 1]
+    OMP_NUM_THREADS=1 python benchmarks/p1_plain.py [--cells 6000] [--large] [--structured] [--repeat 1]
 
-On one mesh of the uniform layer (examples/uniform_layer.toml, 10 m x 5 m, structured; --large:
-50 850 cells) both programs are built and solved in the same run, in turn:
+On one mesh of the uniform layer (examples/uniform_layer.toml, 10 m x 5 m, its own unstructured mesh
+refined to about --cells cells, or a structured one; --large: 50 850 cells) both programs are built and solved in the same run, in turn:
 
   ours   onset.bounds.kinematic.KinematicProgram: cones scaled by their weights and the total
          load, unknowns scaled by dof_scaling (x = D y);
@@ -17,6 +17,7 @@ total (compile + solve), with the conic sizes (rows, nnz of A) that the solver f
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -37,12 +38,17 @@ from onset.mesh import structured_rectangle  # noqa: E402
 LARGE = 50850
 
 
-def layer(n_cells: int):
-    """The uniform layer on a structured mesh of about n_cells cells (2 nx ny, nx = 2 ny), and the
-    CPU seconds of its layer integrals."""
+def layer(n_cells: int, structured: bool = False):
+    """The uniform layer on a mesh of about n_cells cells (the problem's own unstructured mesh with
+    its mesh_size scaled, or structured: 2 nx ny cells, nx = 2 ny), and the CPU seconds of its
+    layer integrals."""
     p = load_problem(os.path.join(HERE, "..", "examples", "uniform_layer.toml"))
-    ny = max(1, int(round(np.sqrt(n_cells / 4))))
-    mesh = structured_rectangle(10.0, 5.0, 5.0 / ny)
+    mesh = None
+    if structured:
+        ny = max(1, int(round(np.sqrt(n_cells / 4))))
+        mesh = structured_rectangle(10.0, 5.0, 5.0 / ny)
+    else:  # 1600 cells at 0.25 m
+        p = dataclasses.replace(p, domain=dataclasses.replace(p.domain, mesh_size=0.25 * np.sqrt(1600 / n_cells)))
     t0 = time.process_time()
     return p, discretise(p, mesh), time.process_time() - t0
 
@@ -90,8 +96,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cells", type=int, default=6000)
     ap.add_argument("--large", action="store_true", help=f"{LARGE} cells")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--structured", action="store_true", help="a structured mesh instead of the problem's own")
     a = ap.parse_args(argv)
-    p, disc, t_layer = layer(LARGE if a.large else a.cells)
+    p, disc, t_layer = layer(LARGE if a.large else a.cells, a.structured)
     t0 = time.process_time()
     ops = p1_operators(disc.mesh, disc.layer, p.walls)
     t_ops = time.process_time() - t0
