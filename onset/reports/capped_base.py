@@ -21,6 +21,10 @@ from onset.methods.basal_cap import with_strength_cap
 from onset.model import Problem
 
 
+# methods solved again on the result's mesh (or refined like it) without being told their options
+FINITE_ELEMENT_METHODS = ("p1", "p1-discontinuous", "static", "bracket")
+
+
 @dataclass(frozen=True)
 class CappedFactor:
     """The factor of the same layer with the capped basal threshold (dimensionless; h in m)."""
@@ -62,9 +66,12 @@ def capped_companion(
     """The capped factor of ``result``'s layer (None where the paper's threshold is conservative:
     ``needs_capped_factor``). ``solve(capped_problem)`` replaces the default solve: the result's
     method with ``options`` (refinement included) from the problem's own mesh, or on the
-    result's mesh when it was not refined."""
+    result's mesh when it was not refined. A DVDS result is searched again only when its
+    ``options`` are given (None otherwise)."""
     if not needs_capped_factor(result, problem):
         return None
+    if solve is None and options is None and result.method not in FINITE_ELEMENT_METHODS:
+        return None  # a search (dvds) is repeated only with the options it was run with
     info = result.details["basal_cap"]
     capped = with_strength_cap(problem, True)
     run = solve or _same_method(result, options)
