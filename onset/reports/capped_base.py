@@ -20,7 +20,6 @@ from onset.methods import SafetyFactor, safety_factor
 from onset.methods.basal_cap import with_strength_cap
 from onset.model import Problem
 
-
 # methods solved again on the result's mesh (or refined like it) without being told their options
 FINITE_ELEMENT_METHODS = ("p1", "p1-discontinuous", "static", "bracket")
 
