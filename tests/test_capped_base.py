@@ -110,3 +110,25 @@ def test_p1_program_optimum_equals_a_plain_formulation():
     assert ours.status.converged
     assert ours.factor == pytest.approx(plain.value, rel=2e-6)
     assert ours.factor <= plain_factor * (1 + 1e-9)  # both rigorous: ours is at least as good
+
+
+def test_a_failed_capped_solve_keeps_the_paper_report(tmp_path):
+    """The capped solve raising SolverError leaves the paper's report whole, and says so."""
+    from onset.conic import SolverError
+    from onset.reports.capped_base import capped_companion
+
+    p = make_problem(shape="rectangle", mesh_size=1.0)
+    r = safety_factor(p, "p1")
+
+    def fails(_):
+        raise SolverError("test failure")
+
+    capped = capped_companion(r, p, solve=fails)
+    assert capped.result is None and "test failure" in capped.failure
+    content = report_content(r, p, compare_cap=False)
+    content = type(content)(**{**content.__dict__, "capped": capped})
+    lines = summary_lines(r, content)
+    assert lines[0].startswith("capped base") and "not computed" in lines[0]
+    write_report(r, p, tmp_path / "out", content=content)
+    d = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert d["capped_base"]["safety_factor"] is None and d["safety_factor"] == pytest.approx(r.safety_factor)

@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from onset.conic import SolverError
 from onset.methods import SafetyFactor, safety_factor
 from onset.methods.basal_cap import with_strength_cap
 from onset.model import Problem
@@ -28,13 +29,19 @@ FINITE_ELEMENT_METHODS = ("p1", "p1-discontinuous", "static", "bracket")
 class CappedFactor:
     """The factor of the same layer with the capped basal threshold (dimensionless; h in m)."""
 
-    result: SafetyFactor  # the capped solve (its own bounds, verdict, mesh, history)
+    result: SafetyFactor | None  # the capped solve (its own bounds, verdict, mesh, history); None: failed
     cap_thickness_m: float  # h*: the cap is active where h > h*
     max_thickness_m: float  # the layer's largest thickness
+    failure: str = ""  # why the capped solve gave no factor
 
     def lines(self, verdict: str) -> list[str]:
         """The report's lines (``verdict`` the capped result's verdict line)."""
         r = self.result
+        if r is None:
+            return [
+                f"not computed: {self.failure} (the basal friction exceeds the material's strength at the base "
+                f"where h > {self.cap_thickness_m:.3g} m; set [base] strength_cap = true to compute it alone)"
+            ]
         head = f"{r.safety_factor:.6g}" if math.isfinite(r.safety_factor) else "inf"
         out = [
             f"{head}, with the basal resistance capped by the material's strength at the base where "
@@ -74,7 +81,11 @@ def capped_companion(
     info = result.details["basal_cap"]
     capped = with_strength_cap(problem, True)
     run = solve or _same_method(result, options)
-    return CappedFactor(run(capped), float(info["cap_thickness_m"]), float(info["max_thickness_m"]))
+    where = float(info["cap_thickness_m"]), float(info["max_thickness_m"])
+    try:
+        return CappedFactor(run(capped), *where)
+    except SolverError as exc:  # the paper's report is not lost for it
+        return CappedFactor(None, *where, failure=f"the solver failed ({exc})")
 
 
 def _same_method(result: SafetyFactor, options: dict | None) -> Callable[[Problem], SafetyFactor]:
@@ -93,9 +104,11 @@ def _same_method(result: SafetyFactor, options: dict | None) -> Callable[[Proble
     return run
 
 
-def capped_dict(c: CappedFactor, verdict: str, verdict_line: str) -> dict:
+def capped_dict(c: CappedFactor, verdict: str | None, verdict_line: str | None) -> dict:
     """report.json's "capped_base": the capped factor, its bounds and verdict, where the cap acts."""
     r = c.result
+    if r is None:
+        return {"safety_factor": None, "failure": c.failure, "cap_thickness_m": c.cap_thickness_m}
     d = {
         "safety_factor": _num(r.safety_factor),
         "verdict": verdict,

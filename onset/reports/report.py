@@ -74,10 +74,12 @@ def _content_dict(c: ReportContent, result: SafetyFactor) -> dict:
         if not c.contacts
         else (c.walls.to_dict() if c.walls is not None else {"walls": [x.describe() for x in c.contacts]}),
         "dvds_pieces": [dict(p.to_dict(), description=p.describe(_dim(c))) for p in c.pieces],
-        "capped_base": None
-        if c.capped is None
-        else capped_dict(c.capped, c.capped.result.verdict, verdict_line(c.capped.result)),
+        "capped_base": None if c.capped is None else capped_dict(c.capped, *_verdicts(c.capped.result)),
     }
+
+
+def _verdicts(r: SafetyFactor | None) -> tuple[str | None, str | None]:
+    return (None, None) if r is None else (r.verdict, verdict_line(r))
 
 
 def _dim(c: ReportContent) -> int:
@@ -116,7 +118,7 @@ def summary_lines(result: SafetyFactor, content: ReportContent | None = None) ->
     status = "exact (closed form)" if st is None else st.describe()
     capped = None if content is None else content.capped
     paper = " (the paper's basal friction, not capped: an over-estimate here)" if capped is not None else ""
-    lines = _item("capped base", capped.lines(verdict_line(capped.result))) if capped is not None else []
+    lines = _item("capped base", capped.lines(_verdicts(capped.result)[1])) if capped is not None else []
     lines += [
         (f"safety factor : {f:.6g}" if math.isfinite(f) else "safety factor : inf") + paper,
         f"verdict       : {verdict_line(result)}",
