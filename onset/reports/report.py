@@ -29,6 +29,7 @@ from .mechanism import plot_mechanism
 from .mechanism_summary import MOVING_THRESHOLD
 
 LABEL = 14  # width of the labels of the terminal summary
+PAPER_NOTE = " (the paper's basal friction, not capped: it may over-estimate the factor here)"
 
 
 def report_dict(result: SafetyFactor, problem: Problem, content: ReportContent | None = None) -> dict:
@@ -117,7 +118,7 @@ def summary_lines(result: SafetyFactor, content: ReportContent | None = None) ->
     st = result.status
     status = "exact (closed form)" if st is None else st.describe()
     capped = None if content is None else content.capped
-    paper = " (the paper's basal friction, not capped: an over-estimate here)" if capped is not None else ""
+    paper = PAPER_NOTE if capped is not None else ""
     lines = _item("capped base", capped.lines(_verdicts(capped.result)[1])) if capped is not None else []
     lines += [
         (f"safety factor : {f:.6g}" if math.isfinite(f) else "safety factor : inf") + paper,
