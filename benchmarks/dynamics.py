@@ -11,6 +11,8 @@ Every case runs in a child process (same conditions for both trees).
 
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py [--mesh-size 0.12] [--baseline-ref main] [--skip-baseline]
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --acceleration    # ALG2's acceleration on / off
+    OMP_NUM_THREADS=1 python benchmarks/dynamics.py --window 0.2 --baseline-ref c8981b8   # to t = 0.2 s,
+        # both trees at tolerances 1e-4 and 1e-3 (alternating, twice), the thickness against a 1e-6 run
 """
 
 from __future__ import annotations
@@ -53,10 +55,12 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "steps": r.summary["steps
     "median_alg2_iterations": float(np.median(its)), "mean_alg2_iterations": float(np.mean(its)),
     "arrest_time": r.summary["arrest_time"], "runout": r.summary["runout"],
     "n_cells": r.summary["n_cells"], "stop_reason": r.summary.get("stop_reason")}))
+if "save" in spec:  # the final thickness, for the accuracy against a reference run
+    np.save(spec["save"], r.state.h)
 """
 
 
-def dome_problem(mesh_size: float, t_end: float = 20.0, tolerance: float = 1e-4) -> dict:
+def dome_problem(mesh_size: float, t_end: float = 20.0, tolerance: float = 1e-4, max_iterations: int = 5000) -> dict:
     return {
         "slope": {"angle": 20.0},
         "material": {
@@ -74,7 +78,7 @@ def dome_problem(mesh_size: float, t_end: float = 20.0, tolerance: float = 1e-4)
             "cfl": 0.5,
             "output_interval": 0.5,
             "dry_threshold": 1e-3,
-            "alg2": {"tolerance": tolerance, "max_iterations": 5000},
+            "alg2": {"tolerance": tolerance, "max_iterations": max_iterations},
         },
     }
 
@@ -117,6 +121,7 @@ def baseline_tree(ref: str) -> Path:
 def compare_factorisations(mesh_size: float, reps: int = 20) -> dict:
     """QDLDL (used) against SuperLU (symmetric mode, MMD on A^T + A) on the full-layer v-step."""
     import numpy as np
+    import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
     import dynamics.alg2 as alg2
@@ -126,10 +131,10 @@ def compare_factorisations(mesh_size: float, reps: int = 20) -> dict:
     pb = parse_problem(dome_problem(mesh_size))
     setup = setup_flow(pb)
     system, _ = alg2.Alg2Solver().system(step_on(setup, np.full(setup.ops.n_cells, 0.5), 0.01), None)
-    H = system.matrix
+    H = system.full_matrix()
     rhs = np.random.default_rng(0).standard_normal(H.shape[0])
     options = {
-        "qdldl (used)": alg2.factorise,
+        "qdldl (used)": lambda A: alg2.factorise(sp.triu(A, format="csc")),
         "superlu symmetric MMD_AT_PLUS_A": lambda A: spla.splu(
             A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
         ),
@@ -165,13 +170,48 @@ def acceleration_table(mesh_size: float) -> dict:
     return out
 
 
+def window_table(mesh_size: float, t_end: float, trees: dict, tolerances, reference: Path | None) -> dict:
+    """The dome to ``t_end`` with every tree at every tolerance, alternating the trees, twice; the
+    final thickness against the reference run (this tree at 1e-6, or a saved one): relative L1."""
+    import numpy as np
+
+    folder = Path(tempfile.mkdtemp(prefix="onset-window-"))
+    if reference is None:
+        reference = folder / "reference.npy"
+        spec = {"problem": dome_problem(mesh_size, t_end, 1e-6, 100000), "save": str(reference)}
+        out = {"reference_1e-6": run_child(ROOT, spec)}
+    else:
+        out = {"reference_1e-6": str(reference)}
+    ref = np.load(reference)
+    for rep in range(2):
+        for tol in tolerances:
+            for name, tree in trees.items():
+                key, save = f"{name} tol {tol:g}", folder / f"{name}_{tol:g}.npy"
+                r = run_child(tree, {"problem": dome_problem(mesh_size, t_end, tol), "save": str(save)})
+                if "seconds" in r:
+                    r["h_rel_l1_to_reference"] = float(np.abs(np.load(save) - ref).sum() / np.abs(ref).sum())
+                out.setdefault(key, []).append(r)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--mesh-size", type=float, default=0.12)
     ap.add_argument("--baseline-ref", default="main")
     ap.add_argument("--skip-baseline", action="store_true")
     ap.add_argument("--acceleration", action="store_true", help="only: this tree with ALG2's acceleration on and off")
+    ap.add_argument("--window", type=float, help="only: the dome to this time, this tree and the baseline's")
+    ap.add_argument("--tolerances", default="1e-4,1e-3")
+    ap.add_argument("--reference", type=Path, help="saved final thickness of the 1e-6 run (.npy) for --window")
+    ap.add_argument("--tree", action="append", default=[], help="name=folder: a further tree for --window")
     args = ap.parse_args(argv)
+    if args.window:
+        trees = {"this": ROOT, "baseline": baseline_tree(args.baseline_ref)}
+        trees.update(dict(t.split("=", 1) for t in args.tree))
+        tols = [float(t) for t in args.tolerances.split(",")]
+        table = window_table(args.mesh_size, args.window, {k: Path(v) for k, v in trees.items()}, tols, args.reference)
+        print(json.dumps(table, indent=2))
+        return 0
     if args.acceleration:
         print(json.dumps(acceleration_table(args.mesh_size), indent=2))
         return 0

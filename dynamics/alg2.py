@@ -96,6 +96,86 @@ class _Factor:
 
 
 @dataclass(frozen=True)
+class _Pattern:
+    """The v-step matrix's sparsity pattern for one set of wet cells, active and prescribed nodes:
+    the upper triangle of H_FF in CSC (``indptr``, ``indices``), the positions of the wet cells'
+    Gram entries and of the diagonal in its values, and the same for the coupling H_FD (CSR).
+    Built once per set (``_pattern``); a new penalty or thickness only changes the values."""
+
+    n_free: int
+    indptr: np.ndarray
+    indices: np.ndarray
+    entries: np.ndarray  # (K,) flat indices into (m_wet, ld, ld) of the upper free-free entries
+    positions: np.ndarray  # (K,) their places in the values
+    diagonal: np.ndarray  # (n_free,) places of the diagonal in the values
+    free_dofs: np.ndarray | None = None  # indices into dofs of the unknowns (None: all)
+    fixed_dofs: np.ndarray | None = None  # indices into dofs of the prescribed values
+    coupling_shape: tuple = (0, 0)
+    coupling_indptr: np.ndarray | None = None
+    coupling_indices: np.ndarray | None = None
+    coupling_entries: np.ndarray | None = None
+    coupling_positions: np.ndarray | None = None
+
+    def cell_sum(self, weight: np.ndarray, gram: np.ndarray, coupling: bool = False) -> np.ndarray:
+        """The values of sum_T weight_T G_T on the pattern (H_FF's upper triangle, or H_FD)."""
+        entries, positions = (
+            (self.coupling_entries, self.coupling_positions) if coupling else (self.entries, self.positions)
+        )
+        size = len(self.coupling_indices) if coupling else len(self.indices)
+        vals = (weight[:, None, None] * gram).ravel()[entries]
+        return np.bincount(positions, weights=vals, minlength=size)
+
+
+def _compressed(major: np.ndarray, minor: np.ndarray, n_major: int, n_minor: int):
+    """(indptr, indices, positions) of the entries (major, minor) summed into a compressed
+    pattern with sorted indices (CSC: major = column)."""
+    keys, positions = np.unique(major.astype(np.int64) * n_minor + minor, return_inverse=True)
+    indptr = np.zeros(n_major + 1, dtype=np.int64)
+    np.cumsum(np.bincount(keys // n_minor, minlength=n_major), out=indptr[1:])
+    return indptr, (keys % n_minor).astype(np.int64), positions.ravel()
+
+
+def _pattern(element_index: np.ndarray, fixed: np.ndarray) -> _Pattern:
+    """The pattern of H_FF (upper triangle, with its whole diagonal) and of H_FD from the wet
+    cells' dofs ``element_index`` (m_wet, ld; -1 on walls) and the prescribed dofs ``fixed``."""
+    n_dofs = len(fixed)
+    new = -np.ones(n_dofs, dtype=np.int64)  # active dof -> free (>= 0) or fixed (-2 - k) number
+    free_dofs, fixed_dofs = np.flatnonzero(~fixed), np.flatnonzero(fixed)
+    new[free_dofs] = np.arange(len(free_dofs))
+    new[fixed_dofs] = -2 - np.arange(len(fixed_dofs))
+    mw, ld = element_index.shape
+    idx = np.where(element_index >= 0, new[np.maximum(element_index, 0)], -1)
+    rows = np.broadcast_to(idx[:, :, None], (mw, ld, ld)).ravel()
+    cols = np.broadcast_to(idx[:, None, :], (mw, ld, ld)).ravel()
+    nf = len(free_dofs)
+    upper = np.flatnonzero((rows >= 0) & (cols >= rows))
+    k = np.arange(nf)
+    indptr, indices, pos = _compressed(np.concatenate([cols[upper], k]), np.concatenate([rows[upper], k]), nf, nf)
+    extra = {}
+    if len(fixed_dofs):
+        coupled = np.flatnonzero((rows >= 0) & (cols <= -2))
+        cp, ci, cpos = _compressed(rows[coupled], -2 - cols[coupled], nf, len(fixed_dofs))
+        extra = {
+            "free_dofs": free_dofs,
+            "fixed_dofs": fixed_dofs,
+            "coupling_shape": (nf, len(fixed_dofs)),
+            "coupling_indptr": cp,
+            "coupling_indices": ci,
+            "coupling_entries": coupled,
+            "coupling_positions": cpos,
+        }
+    return _Pattern(nf, indptr, indices, upper, pos[: len(upper)], pos[len(upper) :], **extra)
+
+
+class _Factor:
+    """A QDLDL factorisation and the matrix whose values it holds (updated in place: a system
+    whose matrix is not ``matrix`` must refactorise before it solves)."""
+
+    def __init__(self, lu, matrix):
+        self.lu, self.matrix = lu, matrix
+
+
+@dataclass(frozen=True)
 class StepSystem:
     """ALG2's v-step of one velocity step (h, dt, penalties fixed), restricted to the active dofs."""
 
@@ -106,6 +186,7 @@ class StepSystem:
     prescribed: np.ndarray  # (n,) bool
     dofs: np.ndarray  # active dof indices into the component-major full vector
     S: sp.csr_matrix  # (ns * m_wet, n_dofs) strain map on the active set
+    ST: sp.csr_matrix  # its transpose
     mass: np.ndarray  # (n_active,) M_i (kg)
     b: np.ndarray  # (n_active,) lumped wet volume (m3): the friction penalty weights
     a: np.ndarray  # (m_wet,) hw_T |T| (m3)
@@ -113,19 +194,25 @@ class StepSystem:
     friction: np.ndarray  # (n_active,) F_i (N)
     load: np.ndarray  # (n_dofs,) l (N)
     viscous: np.ndarray  # (m_wet,) 4 etabar |T|
-    element_gram: np.ndarray  # (m_wet, ld, ld) Gram matrices of the wet cells
-    element_index: np.ndarray  # (m_wet, ld) their dofs in the active numbering, -1 on walls
+    pattern: _Pattern  # of the wet cells, active and prescribed nodes
+    gram: tuple  # values of sum_T 4 etabar |T| G_T and sum_T a_T G_T on H_FF (and H_FD) of the pattern
     adaptive: bool  # False when the user fixed the penalty
     cell_size: float
     density: float
     r: float = 0.0
     r_f: float = 0.0
-    matrix: sp.csc_matrix | None = None  # the v-step matrix (SPD), free block
+    matrix: sp.csc_matrix | None = None  # the v-step matrix (SPD), free block, upper triangle
     factor: _Factor | None = None  # its factorisation (None without unknowns)
     factor_seconds: float = 0.0
-    free_dofs: np.ndarray | None = None  # indices into dofs of the unknowns (None: all)
-    fixed_dofs: np.ndarray | None = None  # indices into dofs of the prescribed values
     coupling: sp.csr_matrix | None = None  # H_FD (n_free, n_fixed)
+
+    @property
+    def free_dofs(self) -> np.ndarray | None:
+        return self.pattern.free_dofs
+
+    @property
+    def fixed_dofs(self) -> np.ndarray | None:
+        return self.pattern.fixed_dofs
 
     @property
     def lu(self):
@@ -133,20 +220,44 @@ class StepSystem:
         if self.factor is None:
             return None
         if self.factor.matrix is not self.matrix:
-            self.factor.lu.update(self.matrix)
+            self.factor.lu.update(self.matrix, upper=True)
             self.factor.matrix = self.matrix
         return self.factor.lu
 
+    def full_matrix(self) -> sp.csc_matrix:
+        """H_FF with both triangles."""
+        return (self.matrix + sp.triu(self.matrix, 1).T).tocsc()
+
+
+def _same_sets(previous: StepSystem | None, step: VelocityStep) -> bool:
+    return (
+        previous is not None
+        and np.array_equal(previous.wet, step.wet)
+        and np.array_equal(previous.active, step.active)
+        and np.array_equal(previous.prescribed, step.prescribed)
+    )
+
 
 def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None) -> StepSystem:
-    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``)."""
+    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``).
+    The dofs, strain map and pattern of ``previous`` are kept when its wet cells, active and
+    prescribed nodes are those of the step."""
     t0 = time.perf_counter()
     ops = step.ops
-    n, dim = ops.n_nodes, ops.dim
-    act = np.flatnonzero(step.active)
-    dofs = np.concatenate([act + k * n for k in range(dim)])
     wcells = np.flatnonzero(step.wet)
     edofs, _, egram = ops.element_blocks
+    if _same_sets(previous, step):
+        dofs, S, ST, pattern = previous.dofs, previous.S, previous.ST, previous.pattern
+    else:
+        act = np.flatnonzero(step.active)
+        dofs = np.concatenate([act + k * ops.n_nodes for k in range(ops.dim)])
+        S = _active_strain(ops, wcells, dofs)
+        ST = S.T.tocsr()
+        pattern = _pattern(_active_index(ops, dofs)[edofs[wcells]], np.tile(step.prescribed[act], ops.dim))
+    a = step.h_wet[wcells] * ops.area[wcells]
+    viscous = step.viscous[wcells]
+    gram = egram[wcells]
+    coupled = pattern.fixed_dofs is not None
     system = StepSystem(
         h=step.h,
         dt=step.dt,
@@ -154,16 +265,22 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         active=step.active,
         prescribed=step.prescribed,
         dofs=dofs,
-        S=_active_strain(ops, wcells, dofs),
-        mass=step.mass[act],
-        b=step.volume[act],
-        a=step.h_wet[wcells] * ops.area[wcells],
+        S=S,
+        ST=ST,
+        mass=step.mass[step.active],
+        b=step.volume[step.active],
+        a=a,
         plastic=step.plastic[wcells],
-        friction=step.friction[act],
+        friction=step.friction[step.active],
         load=step.load[dofs],
-        viscous=step.viscous[wcells],
-        element_gram=egram[wcells],
-        element_index=_active_index(ops, dofs)[edofs[wcells]],
+        viscous=viscous,
+        pattern=pattern,
+        gram=(
+            pattern.cell_sum(viscous, gram),
+            pattern.cell_sum(a, gram),
+            pattern.cell_sum(viscous, gram, True) if coupled else None,
+            pattern.cell_sum(a, gram, True) if coupled else None,
+        ),
         adaptive=adaptive,
         cell_size=ops.cell_size,
         density=step.density,
@@ -175,24 +292,29 @@ def with_penalty(
     system: StepSystem, r: float, r_f: float, t0: float | None = None, previous: StepSystem | None = None
 ) -> StepSystem:
     """The system with penalties r, r_f: H = S^T diag(4 etabar |T| + r a) S + diag(M/dt + r_f b)
-    over the free dofs (the prescribed ones lifted: H_FD), factorised. When ``previous`` has a
-    matrix of the same sparsity pattern, its factorisation is updated in place (QDLDL's numeric
+    over the free dofs (the prescribed ones lifted: H_FD), factorised. The values are those of
+    the pattern (sum_T (4 etabar |T| + r a_T) G_T over the cells' Gram matrices G_T); when
+    ``previous`` has the same pattern its factorisation is updated in place (QDLDL's numeric
     refactorisation: the ordering and the symbolic analysis are kept)."""
     t0 = time.perf_counter() if t0 is None else t0
+    pat = system.pattern
     dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
-    H = _assemble(system, r, r_f, dim)
-    fixed = np.tile(system.prescribed[system.active], dim) if len(system.b) else np.zeros(0, bool)
-    free_dofs = fixed_dofs = coupling = None
-    if np.any(fixed):
-        free_dofs, fixed_dofs = np.flatnonzero(~fixed), np.flatnonzero(fixed)
-        Hr = H.tocsr()[free_dofs]
-        coupling = Hr[:, fixed_dofs].tocsr()
-        H = Hr[:, free_dofs].tocsc()
+    diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
+    data = system.gram[0] + r * system.gram[1]
+    coupling = None
+    if pat.free_dofs is None:
+        data[pat.diagonal] += diag
+    else:
+        data[pat.diagonal] += diag[pat.free_dofs]
+        coupling = sp.csr_matrix(
+            (system.gram[2] + r * system.gram[3], pat.coupling_indices, pat.coupling_indptr), shape=pat.coupling_shape
+        )
+    H = sp.csc_matrix((data, pat.indices, pat.indptr), shape=(pat.n_free, pat.n_free))
     if H.shape[0] == 0:
         factor = None
-    elif previous is not None and previous.factor is not None and _same_pattern(previous.matrix, H):
+    elif previous is not None and previous.factor is not None and previous.pattern is pat:
         factor = previous.factor
-        factor.lu.update(H)
+        factor.lu.update(H, upper=True)
         factor.matrix = H
     else:
         factor = _Factor(factorise(H), H)
@@ -202,20 +324,8 @@ def with_penalty(
         r_f=float(r_f),
         matrix=H,
         factor=factor,
-        free_dofs=free_dofs,
-        fixed_dofs=fixed_dofs,
         coupling=coupling,
         factor_seconds=time.perf_counter() - t0,
-    )
-
-
-def _same_pattern(A: sp.csc_matrix | None, B: sp.csc_matrix) -> bool:
-    return (
-        A is not None
-        and A.shape == B.shape
-        and A.nnz == B.nnz
-        and np.array_equal(A.indptr, B.indptr)
-        and np.array_equal(A.indices, B.indices)
     )
 
 
@@ -239,30 +349,12 @@ def _active_strain(ops: P1Operators, wcells: np.ndarray, dofs: np.ndarray) -> sp
     return sp.csr_matrix((vals, (rows[keep], cc[keep])), shape=(ns * mw, len(dofs)))
 
 
-def _assemble(system: StepSystem, r: float, r_f: float, dim: int) -> sp.csc_matrix:
-    """H = sum_T (4 etabar |T| + r a_T) sum_c s_c s_c^T + diag(M/dt + r_f b) on the active dofs,
-    from the cells' Gram matrices (= S^T diag(.) S without sparse products)."""
-    n_dofs = len(system.dofs)
-    w = system.viscous + r * system.a  # (mw,)
-    idx = system.element_index
-    ld = idx.shape[1] if idx is not None and idx.ndim == 2 else 0
-    rows = np.broadcast_to(idx[:, :, None], (len(w), ld, ld))
-    cols = np.broadcast_to(idx[:, None, :], (len(w), ld, ld))
-    keep = (rows >= 0) & (cols >= 0)
-    vals = (w[:, None, None] * system.element_gram)[keep]
-    diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
-    k = np.arange(n_dofs)
-    return sp.csc_matrix(
-        (np.concatenate([vals, diag]), (np.concatenate([rows[keep], k]), np.concatenate([cols[keep], k]))),
-        shape=(n_dofs, n_dofs),
-    )
-
-
 def factorise(H: sp.csc_matrix):
-    """LDL^T of the SPD v-step matrix with QDLDL (AMD ordering; ``qdldl``, the OSQP group's
-    factorisation, already a dependency of cvxpy): 1.5 times SuperLU's factorisation time but a
-    faster solve, and the solve is what every ALG2 iteration pays (benchmarks/dynamics.py)."""
-    return qdldl.Solver(sp.csc_matrix(H))
+    """LDL^T of the SPD v-step matrix, given by its upper triangle, with QDLDL (AMD ordering;
+    ``qdldl``, the OSQP group's factorisation, already a dependency of cvxpy): 1.5 times
+    SuperLU's factorisation time but a faster solve, and the solve is what every ALG2 iteration
+    pays (benchmarks/dynamics.py)."""
+    return qdldl.Solver(sp.csc_matrix(H), upper=True)
 
 
 @dataclass
@@ -482,7 +574,7 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     rhs0 = (system.mass / system.dt * us).ravel() + system.load
     wa = system.a / max(float(system.a.sum()), 1e-300)
     wb = system.mass / max(float(system.mass.sum()), 1e-300)  # mass weights of the velocity norms
-    ST = system.S.T.tocsr()
+    ST = system.ST
     lift = system.coupling @ v_fixed if v_fixed is not None else None
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
     acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
