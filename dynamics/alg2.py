@@ -576,6 +576,7 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     wb = system.mass / max(float(system.mass.sum()), 1e-300)  # mass weights of the velocity norms
     ST = system.ST
     lift = system.coupling @ v_fixed if v_fixed is not None else None
+    thresholds = _thresholds(system)
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
     acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
@@ -589,9 +590,10 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
                 x.v[system.free_dofs] = system.lu.solve(rhs[system.free_dofs] - lift)
         e = (system.S @ x.v).reshape(ns, mw)
         V = x.v.reshape(dim, na)
-        q_new, z_new = _shrinks(system, e, V, x, viscosity)
-        res = _residuals(system, ST, e, V, q_new, z_new, x, wa, wb)
-        new = (q_new, z_new, x.sig + system.r * (e - q_new), x.tau + system.r_f * (V - z_new))
+        q_new, z_new = _shrinks(system, thresholds, e, V, x, viscosity)
+        de, dV = e - q_new, V - z_new
+        res = _residuals(system, ST, de, dV, q_new, z_new, x, wa, wb)
+        new = (q_new, z_new, x.sig + system.r * de, x.tau + system.r_f * dV)
         if res.primal + res.dual <= tol_abs or system.lu is None or it == max_iterations:
             x.q, x.z, x.sig, x.tau = new
             break
@@ -601,6 +603,7 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
             if changed is not None:
                 system = with_penalty(system, *changed, previous=system)
                 lift = system.coupling @ v_fixed if v_fixed is not None else None
+                thresholds = _thresholds(system)
                 refac += 1
                 if acc:
                     x.q, x.z, x.sig, x.tau = new
@@ -636,11 +639,18 @@ class _Acceleration:
         return out
 
 
-def _shrinks(system, e, V, x: _Iterate, viscosity):
+def _thresholds(system: StepSystem) -> tuple[np.ndarray, np.ndarray]:
+    """The shrinks' thresholds 2 K / (a r) (1/s) and F / (b r_f) (m/s) of the system's penalties."""
+    return (
+        system.plastic / np.maximum(system.a * system.r, 1e-300),
+        system.friction / np.maximum(system.b * system.r_f, 1e-300),
+    )
+
+
+def _shrinks(system, thresholds, e, V, x: _Iterate, viscosity):
     """q-step (plastic shrink, or the power-law pointwise solve) and z-step (friction shrink)."""
     r, r_f = system.r, system.r_f
-    thr_q = system.plastic / np.maximum(system.a * r, 1e-300)  # 2 K / (a r)   (1/s)
-    thr_z = system.friction / np.maximum(system.b * r_f, 1e-300)  # F / (b r_f)   (m/s)
+    thr_q, thr_z = thresholds
     y = e + x.sig / r
     if viscosity.kind == "power-law":
         q_new, _ = power_law_shrink(y, thr_q, r, viscosity.consistency, viscosity.exponent)
@@ -650,17 +660,18 @@ def _shrinks(system, e, V, x: _Iterate, viscosity):
     return q_new, z_new
 
 
-def _residuals(system, ST, e, V, q_new, z_new, x: _Iterate, wa, wb) -> _Residuals:
-    """The parts of the velocity error estimate (m/s), see ``_Residuals``."""
-    dim, na = V.shape
+def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residuals:
+    """The parts of the velocity error estimate (m/s), see ``_Residuals``, from the primal
+    residuals de = e(v) - q and dV = v - z."""
+    dim, na = dV.shape
     dt = system.dt
     force = ST @ (system.a * (q_new - x.q)).ravel() * system.r  # (n_dofs,) N
     if system.fixed_dofs is not None:
         force[system.fixed_dofs] = 0.0  # the prescribed velocities are exact
     dv = (dt * force).reshape(dim, na) / np.maximum(system.mass, 1e-300)
     return _Residuals(
-        strain=system.cell_size * _rms(e - q_new, wa),
-        slip=_rms(V - z_new, wb),
+        strain=system.cell_size * _rms(de, wa),
+        slip=_rms(dV, wb),
         strain_dual=_rms(dv, wb),
         slip_dual=_rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(system.mass, 1e-300), wb),
     )

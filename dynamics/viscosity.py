@@ -32,8 +32,8 @@ def plastic_shrink(y: np.ndarray, threshold: np.ndarray) -> tuple[np.ndarray, np
     Returns (q, |y|). Exactly zero where |y| <= threshold.
     """
     ny = np.sqrt(np.einsum("ij,ij->j", y, y))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fac = np.where(ny > threshold, 1.0 - threshold / np.where(ny > 0, ny, 1.0), 0.0)
+    # 1 - threshold / |y| <= 0 where |y| <= threshold (|y| = 0 divides by the tiny floor instead)
+    fac = np.maximum(1.0 - threshold / np.maximum(ny, 1e-300), 0.0)
     return y * fac, ny
 
 
