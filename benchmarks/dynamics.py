@@ -170,27 +170,34 @@ def acceleration_table(mesh_size: float) -> dict:
     return out
 
 
-def window_table(mesh_size: float, t_end: float, trees: dict, tolerances, reference: Path | None) -> dict:
-    """The dome to ``t_end`` with every tree at every tolerance, alternating the trees, twice; the
-    final thickness against the reference run (this tree at 1e-6, or a saved one): relative L1."""
+def window_table(mesh_size: float, t_end: float, trees: dict, tolerances, reference: Path | None, repeats: int) -> dict:
+    """The dome to ``t_end`` with every tree at every tolerance (the trees alternating, ``repeats``
+    times); the final thickness against the reference run (this tree at 1e-6, or a saved one, read
+    when the runs are done): relative L1."""
     import numpy as np
 
     folder = Path(tempfile.mkdtemp(prefix="onset-window-"))
+    out = {"folder": str(folder)}
     if reference is None:
         reference = folder / "reference.npy"
         spec = {"problem": dome_problem(mesh_size, t_end, 1e-6, 100000), "save": str(reference)}
-        out = {"reference_1e-6": run_child(ROOT, spec)}
-    else:
-        out = {"reference_1e-6": str(reference)}
-    ref = np.load(reference)
-    for rep in range(2):
+        out["reference_1e-6"] = run_child(ROOT, spec)
+    saved = {}
+    for _ in range(repeats):
         for tol in tolerances:
             for name, tree in trees.items():
                 key, save = f"{name} tol {tol:g}", folder / f"{name}_{tol:g}.npy"
-                r = run_child(tree, {"problem": dome_problem(mesh_size, t_end, tol), "save": str(save)})
-                if "seconds" in r:
-                    r["h_rel_l1_to_reference"] = float(np.abs(np.load(save) - ref).sum() / np.abs(ref).sum())
-                out.setdefault(key, []).append(r)
+                out.setdefault(key, []).append(
+                    run_child(tree, {"problem": dome_problem(mesh_size, t_end, tol), "save": str(save)})
+                )
+                saved[key] = save
+    if reference.exists():
+        ref = np.load(reference)
+        for key, save in saved.items():
+            if save.exists():
+                out[f"{key}: final h, relative L1 to the 1e-6 run"] = float(
+                    np.abs(np.load(save) - ref).sum() / np.abs(ref).sum()
+                )
     return out
 
 
@@ -203,13 +210,16 @@ def main(argv=None) -> int:
     ap.add_argument("--window", type=float, help="only: the dome to this time, this tree and the baseline's")
     ap.add_argument("--tolerances", default="1e-4,1e-3")
     ap.add_argument("--reference", type=Path, help="saved final thickness of the 1e-6 run (.npy) for --window")
+    ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--tree", action="append", default=[], help="name=folder: a further tree for --window")
     args = ap.parse_args(argv)
     if args.window:
         trees = {"this": ROOT, "baseline": baseline_tree(args.baseline_ref)}
         trees.update(dict(t.split("=", 1) for t in args.tree))
         tols = [float(t) for t in args.tolerances.split(",")]
-        table = window_table(args.mesh_size, args.window, {k: Path(v) for k, v in trees.items()}, tols, args.reference)
+        table = window_table(
+            args.mesh_size, args.window, {k: Path(v) for k, v in trees.items()}, tols, args.reference, args.repeats
+        )
         print(json.dumps(table, indent=2))
         return 0
     if args.acceleration:
