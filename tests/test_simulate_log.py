@@ -38,7 +38,7 @@ def test_a_log_gets_one_line_per_output_and_no_carriage_return(tmp_path, capsys)
     assert main(["simulate", str(tmp_path / "p.toml"), "--out", str(tmp_path / "out")]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err
-    lines = [ln for ln in err.splitlines() if ln.startswith("output")]
+    lines = [ln for ln in err.splitlines() if ln.startswith("t = ")]
     assert len(lines) == 3  # t = 0, 0.1, 0.2
-    assert lines[0].startswith("output    0: t = 0 / 0.2 s, step 0")
-    assert lines[-1].startswith("output    2: t = 0.2 / 0.2 s")
+    assert lines[0].startswith("t = 0 / 0.2 s, step 0,")
+    assert lines[-1].startswith("t = 0.2 / 0.2 s")
