@@ -7,6 +7,8 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import numpy as np  # noqa: E402
+
 from onset import Base, Domain, Material, Problem, Slope, Thickness  # noqa: E402
 
 
@@ -80,3 +82,22 @@ def with_solver(problem, solver: str, floor: bool = True):
     if solver == "interior-point" and floor:
         v = dc.replace(v, tolerance=max(v.tolerance, INTERIOR_POINT_TOLERANCE))
     return dc.replace(problem, dynamics=dc.replace(problem.dynamics, velocity=v))
+
+
+LOBE_DOMAIN = ((0.0, 1.0), (12.0, -1.0), (26.0, 0.0), (31.0, 8.0), (27.0, 17.0), (12.0, 19.0), (1.0, 15.0))
+
+
+def write_lobe(path, seed=3):
+    """A rough mud lobe surveyed on a 1 m ESRI grid: a thinning rim, a toe bulge, 8 % noise, a
+    kinked front, and nodata in a corner (h = 0 there with outside = 'zero')."""
+    rng = np.random.default_rng(seed)
+    nx, ny, x0, y0 = 34, 22, -1.0, -2.0
+    X, Y = np.meshgrid(x0 + np.arange(nx) + 0.5, y0 + np.arange(ny) + 0.5)
+    r2 = ((X - 13) / 10) ** 2 + ((Y - 9 - 1.5 * np.sin(X / 3)) / 6) ** 2
+    h = 1.2 * np.clip(1 - r2, 0, None) ** 1.2 + 0.25 * np.exp(-((X - 20) ** 2 + (Y - 8) ** 2) / 6)
+    h = np.where(r2 < 1, h * (1 + 0.08 * rng.standard_normal(h.shape)), 0.0)
+    nodata = (X > 28) & (Y > 15)
+    rows = [" ".join("-9999" if n else f"{v:.4f}" for v, n in zip(r, m)) for r, m in zip(h[::-1], nodata[::-1])]
+    header = f"ncols {nx}\nnrows {ny}\nxllcorner {x0}\nyllcorner {y0}\ncellsize 1.0\nNODATA_value -9999\n"
+    path.write_text(header + "\n".join(rows) + "\n")
+    return path

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from conftest import make_problem
+from conftest import LOBE_DOMAIN, make_problem, write_lobe
 
 from onset import SolverError, Thickness, Wall, safety_factor
 from onset.bounds import bracket as bracket_module
@@ -25,24 +25,6 @@ from onset.bounds.static.stress_free import stress_free_bound
 from onset.fem import discretise
 from onset.fem.dry_walls import cells_meeting_wall, dry_walls
 from onset.model import ShallowLaw
-
-LOBE_DOMAIN = ((0.0, 1.0), (12.0, -1.0), (26.0, 0.0), (31.0, 8.0), (27.0, 17.0), (12.0, 19.0), (1.0, 15.0))
-
-
-def write_lobe(path, seed=3):
-    """A rough mud lobe surveyed on a 1 m ESRI grid: a thinning rim, a toe bulge, 8 % noise, a
-    kinked front, and nodata in a corner (h = 0 there with outside = 'zero')."""
-    rng = np.random.default_rng(seed)
-    nx, ny, x0, y0 = 34, 22, -1.0, -2.0
-    X, Y = np.meshgrid(x0 + np.arange(nx) + 0.5, y0 + np.arange(ny) + 0.5)
-    r2 = ((X - 13) / 10) ** 2 + ((Y - 9 - 1.5 * np.sin(X / 3)) / 6) ** 2
-    h = 1.2 * np.clip(1 - r2, 0, None) ** 1.2 + 0.25 * np.exp(-((X - 20) ** 2 + (Y - 8) ** 2) / 6)
-    h = np.where(r2 < 1, h * (1 + 0.08 * rng.standard_normal(h.shape)), 0.0)
-    nodata = (X > 28) & (Y > 15)
-    rows = [" ".join("-9999" if n else f"{v:.4f}" for v, n in zip(r, m)) for r, m in zip(h[::-1], nodata[::-1])]
-    header = f"ncols {nx}\nnrows {ny}\nxllcorner {x0}\nyllcorner {y0}\ncellsize 1.0\nNODATA_value -9999\n"
-    path.write_text(header + "\n".join(rows) + "\n")
-    return path
 
 
 def lobe_problem(tmp_path, walls=(), mesh_size=2.0):

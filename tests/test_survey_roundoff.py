@@ -3,46 +3,51 @@ where the barycentric weights' round-off makes the raw combination -1e-17 (a thi
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-from conftest import make_problem
+from conftest import write_lobe
 
-from onset import Wall
-from onset.fem import discretise
 from onset.model import Thickness
+from onset.model.survey import read_points, scattered_linear
+from onset.model.thickness import thickness_from_spec
 
-LOBE = ((0.0, 1.0), (12.0, -1.0), (26.0, 0.0), (31.0, 8.0), (27.0, 17.0), (12.0, 19.0), (1.0, 15.0))
 
-
-def _grid_lobe_csv(path, seed=3):
-    """A rough lobe surveyed on a 1 m grid (cell centres) and written as points: 8 % noise, a toe
-    bulge, zeros all round its rim, a corner without data."""
-    rng = np.random.default_rng(seed)
-    X, Y = np.meshgrid(np.arange(34) - 0.5, np.arange(22) - 1.5)
-    r2 = ((X - 13) / 10) ** 2 + ((Y - 9 - 1.5 * np.sin(X / 3)) / 6) ** 2
-    h = 1.2 * np.clip(1 - r2, 0, None) ** 1.2 + 0.25 * np.exp(-((X - 20) ** 2 + (Y - 8) ** 2) / 6)
-    h = np.where(r2 < 1, h * (1 + 0.08 * rng.standard_normal(h.shape)), 0.0)
-    keep = ~((X > 28) & (Y > 15))
-    rows = np.c_[X[keep], Y[keep], np.round(h[keep], 4)]
-    np.savetxt(path, rows, delimiter=",", header="x,y,h", comments="", fmt="%.4f")
+def _lobe_points_csv(tmp_path):
+    """The rough lobe of ``conftest.write_lobe`` as points: every grid cell with data, south row first."""
+    lines = write_lobe(tmp_path / "lobe.asc").read_text().splitlines()
+    head = {ln.split()[0]: float(ln.split()[1]) for ln in lines[:6]}
+    vals = np.array([[float(v) for v in ln.split()] for ln in lines[6:]])[::-1]
+    ny, nx = vals.shape
+    X, Y = np.meshgrid(head["xllcorner"] + np.arange(nx) + 0.5, head["yllcorner"] + np.arange(ny) + 0.5)
+    keep = vals != head["NODATA_value"]
+    path = tmp_path / "lobe.csv"
+    np.savetxt(path, np.c_[X[keep], Y[keep], vals[keep]], delimiter=",", header="x,y,h", comments="")
     return path
 
 
-def test_a_mesh_whose_quadrature_meets_the_round_off_is_accepted(tmp_path):
-    """The mesh of this wall puts rim quadrature points where scipy's barycentric combination of a
-    zero rim gives -5e-17 m; that was refused as a negative thickness."""
-    f = _grid_lobe_csv(tmp_path / "lobe.csv")
-    p = make_problem(
-        shape="polygon",
-        vertices=LOBE,
-        angle=28.0,
-        density=1900.0,
-        yield_stress=2000.0,
-        basal=0.42,
-        mesh_size=2.0,
-        thickness=Thickness("points", file=str(f), outside="zero"),
-    )
-    p = dataclasses.replace(p, walls=(Wall((18.0, 0.0), (18.0, 20.0)),))
-    d = discretise(p)
-    assert d.layer is not None and d.mesh.t.shape[1] > 100
+def _points_on_zero_edges(xy, h, tri, per_edge=50, seed=0):
+    """Points on the Delaunay edges that join two zero samples beside a positive one (where the
+    positive vertex's barycentric weight is a round-off of 0)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for s in tri.simplices:
+        for k in range(3):
+            a, b, c = s[k], s[(k + 1) % 3], s[(k + 2) % 3]
+            if h[a] == 0 and h[b] == 0 and h[c] > 0:
+                t = rng.uniform(0.0, 1.0, per_edge)[:, None]
+                out.append(xy[a] + t * (xy[b] - xy[a]))
+    return np.concatenate(out)
+
+
+def test_interpolant_is_zero_where_the_barycentric_round_off_is_negative(tmp_path):
+    from scipy.interpolate import LinearNDInterpolator
+
+    pts = read_points(_lobe_points_csv(tmp_path))
+    raw = LinearNDInterpolator(pts.xy, pts.h, fill_value=np.nan)
+    q = _points_on_zero_edges(pts.xy, pts.h, raw.tri)
+    r = raw(q)
+    assert np.nanmin(r) < 0.0, "the data must contain the round-off case the test is about"
+    val, missing = scattered_linear(pts, q[:, 0], q[:, 1])
+    assert not missing.any() and np.all(val >= 0.0)
+    assert np.array_equal(val, np.maximum(r, 0.0))
+    th = thickness_from_spec(Thickness("points", file=str(tmp_path / "lobe.csv"), outside="zero"))
+    assert th(q).min() == 0.0  # accepted as a thickness (it was "negative on the domain")
