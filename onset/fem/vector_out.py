@@ -21,6 +21,7 @@ Written atomically (a temporary name in the folder, then renamed).
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,8 +101,6 @@ def to_map_geometry(geom, frame: SiteFrame | None):
 
 def write_geopackage(path, layers: list[OutLayer], frame: SiteFrame | None) -> Path:
     """Write ``layers`` into the GeoPackage ``path`` (module docstring); returns the path."""
-    import pyogrio.raw
-    import shapely
 
     path = Path(path)
     tmp = path.with_name(".tmp-" + path.name)
@@ -118,17 +117,27 @@ def write_geopackage(path, layers: list[OutLayer], frame: SiteFrame | None) -> P
         for n, d in zip(names, data):
             if len(d) != len(geoms):
                 raise ValueError(f"layer {lay.name}: field {n} has {len(d)} values for {len(geoms)} geometries")
-        pyogrio.raw.write(
-            str(tmp),
-            shapely.to_wkb(geoms) if len(geoms) else np.array([], dtype=object),
-            data,
-            names,
-            layer=lay.name,
-            driver="GPKG",
-            geometry_type=kind if len(geoms) else "Unknown",
-            crs=frame.crs if frame is not None else None,
-            append=tmp.exists(),
-            promote_to_multi=promote or None,
-        )
+        with warnings.catch_warnings():  # slope coordinates have no CRS: said in docs/flow_outputs.md
+            warnings.filterwarnings("ignore", message="'crs' was not provided")
+            _write_layer(tmp, lay, geoms, data, names, kind, promote, frame)
     os.replace(tmp, path)
     return path
+
+
+def _write_layer(tmp: Path, lay: OutLayer, geoms, data, names, kind: str, promote: bool, frame) -> None:
+    """One layer into the GeoPackage being written (appended after the first)."""
+    import pyogrio.raw
+    import shapely
+
+    pyogrio.raw.write(
+        str(tmp),
+        shapely.to_wkb(geoms) if len(geoms) else np.array([], dtype=object),
+        data,
+        names,
+        layer=lay.name,
+        driver="GPKG",
+        geometry_type=kind if len(geoms) else "Unknown",
+        crs=frame.crs if frame is not None else None,
+        append=tmp.exists(),
+        promote_to_multi=promote or None,
+    )
