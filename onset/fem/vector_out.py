@@ -20,7 +20,6 @@ Written atomically (a temporary name in the folder, then renamed).
 
 from __future__ import annotations
 
-import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from onset.model.site import SiteFrame
+from onset.outdir import write_atomically
 
 
 @dataclass(frozen=True)
@@ -103,41 +103,43 @@ def write_geopackage(path, layers: list[OutLayer], frame: SiteFrame | None) -> P
     """Write ``layers`` into the GeoPackage ``path`` (module docstring); returns the path."""
 
     path = Path(path)
-    tmp = path.with_name(".tmp-" + path.name)
-    if tmp.exists():
-        tmp.unlink()
-    for lay in layers:
-        geoms = np.array([to_map_geometry(g, frame) for g in lay.geometries], dtype=object)
-        kinds = {g.geom_type for g in geoms}
-        multi = {k.removeprefix("Multi") for k in kinds}
-        promote = len(kinds) > 1 and len(multi) == 1  # LineString and MultiLineString: all Multi
-        kind = kinds.pop() if len(kinds) == 1 else "Multi" + multi.pop() if promote else "Unknown"
-        names = list(lay.fields)
-        data = [np.asarray(lay.fields[n]) for n in names]
-        for n, d in zip(names, data):
-            if len(d) != len(geoms):
-                raise ValueError(f"layer {lay.name}: field {n} has {len(d)} values for {len(geoms)} geometries")
-        with warnings.catch_warnings():  # slope coordinates have no CRS: said in docs/flow_outputs.md
-            warnings.filterwarnings("ignore", message="'crs' was not provided")
-            _write_layer(tmp, lay, geoms, data, names, kind, promote, frame)
-    os.replace(tmp, path)
-    return path
+
+    def write(tmp: Path) -> None:
+        for lay in layers:
+            _write_layer(tmp, lay, frame)
+
+    # through the output folder's own atomic write: the file is recorded as onset's (a rerun
+    # replaces it), and a kill leaves the earlier flow.gpkg / mechanism.gpkg as it was
+    return write_atomically(path, write)
 
 
-def _write_layer(tmp: Path, lay: OutLayer, geoms, data, names, kind: str, promote: bool, frame) -> None:
-    """One layer into the GeoPackage being written (appended after the first)."""
+def _write_layer(tmp: Path, lay: OutLayer, frame: SiteFrame | None) -> None:
+    """One layer into the GeoPackage being written (appended after the first); a layer of mixed
+    single and multi parts is written as multi parts."""
     import pyogrio.raw
     import shapely
 
-    pyogrio.raw.write(
-        str(tmp),
-        shapely.to_wkb(geoms) if len(geoms) else np.array([], dtype=object),
-        data,
-        names,
-        layer=lay.name,
-        driver="GPKG",
-        geometry_type=kind if len(geoms) else "Unknown",
-        crs=frame.crs if frame is not None else None,
-        append=tmp.exists(),
-        promote_to_multi=promote or None,
-    )
+    geoms = np.array([to_map_geometry(g, frame) for g in lay.geometries], dtype=object)
+    kinds = {g.geom_type for g in geoms}
+    multi = {k.removeprefix("Multi") for k in kinds}
+    promote = len(kinds) > 1 and len(multi) == 1  # LineString and MultiLineString: all Multi
+    kind = kinds.pop() if len(kinds) == 1 else "Multi" + multi.pop() if promote else "Unknown"
+    names = list(lay.fields)
+    data = [np.asarray(lay.fields[n]) for n in names]
+    for n, d in zip(names, data):
+        if len(d) != len(geoms):
+            raise ValueError(f"layer {lay.name}: field {n} has {len(d)} values for {len(geoms)} geometries")
+    with warnings.catch_warnings():  # slope coordinates have no CRS: said in docs/flow_outputs.md
+        warnings.filterwarnings("ignore", message="'crs' was not provided")
+        pyogrio.raw.write(
+            str(tmp),
+            shapely.to_wkb(geoms) if len(geoms) else np.array([], dtype=object),
+            data,
+            names,
+            layer=lay.name,
+            driver="GPKG",
+            geometry_type=kind if len(geoms) else "Unknown",
+            crs=frame.crs if frame is not None else None,
+            append=tmp.exists(),
+            promote_to_multi=promote or None,
+        )
