@@ -172,7 +172,7 @@ def _finish(plan: RunPlan, result: SimulationResult, recorder: FlowRecorder, sna
     s = result.summary
     first = initial_state(setup) if plan.restart else plan.state
     report = recorder.report(rows, first, s["mass_initial"] + s["mass_inflow"])
-    h0 = initial_state(setup).h
+    h0 = first.h  # the release: the run's own initial thickness (a given h0 included)
     runout = runout_point(report["front"], release_geometry(recorder, h0), setup.problem.site)
     reason = result.stop_reason
     summary = {
