@@ -139,6 +139,12 @@ def test_a_flow_state_is_read_per_cell_with_its_dry_cells_at_zero(tmp_path):
 
     disc = discretise(with_state)
     assert np.allclose(disc.layer.h_nodes, thickness_at_nodes(setup.mesh, MeshThickness(read, "cell")))
+    # and a factor of it says so: its bounds are those of the nodal reading, not of the cell values
+    from onset import safety_factor
+
+    res = safety_factor(with_state, "p1", discretisation=disc)
+    assert any("state_0000.npz" in w and "at each node" in w for w in res.warnings)
+    assert not any("flow's output" in w for w in safety_factor(problem, "p1").warnings)
     # another mesh is refused, naming the key
     coarse = dataclasses.replace(with_state, domain=dataclasses.replace(problem.domain, mesh_size=2.0))
     with pytest.raises(ProblemError, match="thickness.file"):

@@ -14,8 +14,10 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from onset.model import Problem
+from onset.model.flow_state import is_flow_output
 
 from .basal_cap import basal_cap_note, with_strength_cap
 from .result import SafetyFactor
@@ -96,7 +98,21 @@ def safety_factor(
     m = get_method(method)
     opts = make_options(m, options)
     result = m.compute(problem, opts, mesh=mesh, thickness=thickness, discretisation=discretisation)
-    return basal_cap_note(problem, result, thickness=thickness)
+    return flow_output_note(problem, basal_cap_note(problem, result, thickness=thickness), thickness)
+
+
+def flow_output_note(problem: Problem, result: SafetyFactor, thickness=None) -> SafetyFactor:
+    """The result with a note of what its thickness is when it is a flow's output (a state or a
+    snapshot of ``onset simulate``): values per cell read as the mean of the cells at each node
+    (``onset.fem.thickness``), so the factor and its bounds are those of that continuous reading."""
+    th = problem.thickness
+    if thickness is not None or th.kind != "file" or not is_flow_output(th.file or ""):
+        return result
+    note = (
+        f"the thickness is a flow's output ({Path(th.file).name}), given per cell and read as the mean of "
+        "the cells at each node (a continuous deposit): the factor and its bounds are those of that reading"
+    )
+    return dataclasses.replace(result, warnings=(*result.warnings, note))
 
 
 def paper_and_capped(problem: Problem, method: str = "p1", **options) -> tuple[SafetyFactor, SafetyFactor]:
