@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from onset.mesh import Mesh, build_mesh
 from onset.model import Problem, ShallowLaw, thickness_from_spec
 
+from .bed import problem_facets
 from .dry_walls import dry_walls
 from .layer import LayerIntegrals, layer_integrals
 
@@ -48,7 +49,7 @@ def discretise(
         skipped = dry_walls(mesh, thickness, problem.walls)
     skipped_walls = tuple(problem.walls[k] for k in skipped)
     law = ShallowLaw.from_problem(problem)
-    layer = layer_integrals(mesh, thickness, law)
+    layer = layer_integrals(mesh, thickness, law, bed=problem_facets(problem, mesh))
     return Discretisation(
         problem=problem, mesh=mesh, thickness=thickness, law=law, layer=layer, skipped_walls=skipped_walls
     )

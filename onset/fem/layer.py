@@ -6,10 +6,17 @@
 
     K[T]      = int_T kbar(h) dx                     (N m)
     P[T]      = int_T pbar(h) dx                     (N m)
-    G[T, i]   = int_T rho g sin(theta) h phi_i dx    (N)
+    G[T, i]   = int_T rho g sin(theta) h phi_i dx    (N)      (x1 component of the load)
+    G2[T, i]  = 0                                    (N)      (x2 component)
     F[T, i]   = int_T tf(h) phi_i dx                 (N)
     Ke[e, a]  = int_e kbar(h) phi_a ds               (N)      (1D: kbar at the point)
     Pe[e, a]  = int_e pbar(h) phi_a ds               (N)
+
+On a bed (``onset.fem.bed.FacetGeometry``: cell T a facet with area factor J_T, normal gravity
+g_n,T and load coefficients a_T, g . V = a_T . v) every cell integral carries J_T and the facet's
+g_n (in kbar, pbar, tf), and the load is G[T, i] = int_T rho h a_T1 J_T phi_i, G2 with a_T2; an
+edge's integrals are over its length on the bed (the projected length times
+sqrt(1 + (db/ds)^2)) with g_n the mean of its cells'. The plane bed gives the plane integrals.
 
 Because kbar, pbar, tf >= 0 and the dissipation is convex in the velocity,
 vertex quadrature with these weights bounds the exact dissipation of a P1
@@ -29,6 +36,7 @@ from onset.mesh.geometry import Facets, Mesh, cell_measures, mesh_facets
 from onset.model import ThicknessFunction
 from onset.model.constitutive import ShallowLaw
 
+from .bed import FacetGeometry
 from .quadrature import QUADRATURE_ORDER, cell_quadrature, facet_quadrature
 from .thickness import cell_thickness_range, thickness_at_cells, thickness_at_facets, thickness_at_nodes
 
@@ -45,36 +53,50 @@ class LayerIntegrals:
         np.ndarray
     )  # mean thickness per cell (m); a certified range per cell: onset.fem.thickness.cell_thickness_range
     h_nodes: np.ndarray  # thickness at the nodes (m)
-    area: np.ndarray  # cell measures (m2, or m in 1D)
+    area: np.ndarray  # cell measures (m2, or m in 1D), projected on the mesh plane
     facets: Facets
+    G2: np.ndarray | None = None  # x2 component of the load (N); None: 0 (the plane)
+    bed: FacetGeometry | None = None  # the bed's facets; None: the plane of the law
+
+    @property
+    def load_components(self) -> list:
+        """[G] in 1D, [G, G2] in 2D: the load per cell vertex and velocity component (N)."""
+        dim = self.facets.normal.shape[1]
+        G2 = np.zeros_like(self.G) if self.G2 is None else self.G2
+        return [self.G, G2][:dim]
 
 
 # subdivisions of the composite rule on rim cells and their facets: 4^4 triangles, 2^8 intervals
 RIM_LEVELS = {1: 8, 2: 4}
 
 
-def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRATURE_ORDER) -> LayerIntegrals:
-    """All thickness-weighted integrals of the layer on this mesh (see module docstring). On the
-    cells that a rim of a thickness function crosses (``rim_cells``), and on their facets, the
-    integrals use the composite rule of ``RIM_LEVELS`` subdivisions (a kink of h inside a cell
-    spoils one rule: the cell's friction and gravity then disagree with its facets' pressure)."""
+def layer_integrals(
+    mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRATURE_ORDER, bed: FacetGeometry | None = None
+) -> LayerIntegrals:
+    """All thickness-weighted integrals of the layer on this mesh (see module docstring), on the
+    plane of ``law`` or on ``bed``. On the cells that a rim of a thickness function crosses
+    (``rim_cells``), and on their facets, the integrals use the composite rule of ``RIM_LEVELS``
+    subdivisions (a kink of h inside a cell spoils one rule: the cell's friction and gravity then
+    disagree with its facets' pressure)."""
+    cw = _CellWeights.of(mesh, bed)
     pts, w, lam = cell_quadrature(mesh, order)
     hq = thickness_at_cells(mesh, thickness, pts, lam)  # (m, nq)
-    K, P, G, F, hw = _cell_integrals(law, w, hq, lam)
+    K, P, G, G2, F, hw = _cell_integrals(law, w, hq, lam, cw)
     fac = mesh_facets(mesh)
+    ew = _EdgeWeights.of(mesh, fac, bed)
     fp, fw, flam = facet_quadrature(mesh, fac, order)
     hf = thickness_at_facets(mesh, thickness, fac, fp, flam)
-    Ke, Pe = _facet_integrals(law, fw, hf, flam)
+    Ke, Pe = _facet_integrals(law, fw, hf, flam, ew)
     rim = rim_cells(mesh, thickness)
     if rim.size:
         levels = RIM_LEVELS[mesh.p.shape[0]]
         rp, rw, rlam = cell_quadrature(mesh, order, rim, levels)
-        K[rim], P[rim], G[rim], F[rim], hw[rim] = _cell_integrals(law, rw, thickness(rp), rlam)
+        K[rim], P[rim], G[rim], G2[rim], F[rim], hw[rim] = _cell_integrals(law, rw, thickness(rp), rlam, cw.at(rim))
         on_rim = np.zeros(mesh.t.shape[1], bool)
         on_rim[rim] = True
         rf = np.flatnonzero(on_rim[fac.cells[:, 0]] | ((fac.cells[:, 1] >= 0) & on_rim[np.maximum(fac.cells[:, 1], 0)]))
         fp, fw, flam = facet_quadrature(mesh, fac, order, rf, levels)
-        Ke[rf], Pe[rf] = _facet_integrals(law, fw, thickness(fp), flam)
+        Ke[rf], Pe[rf] = _facet_integrals(law, fw, thickness(fp), flam, ew.at(rf))
     area = cell_measures(mesh)
     return LayerIntegrals(
         K=K,
@@ -87,21 +109,82 @@ def layer_integrals(mesh: Mesh, thickness, law: ShallowLaw, order: int = QUADRAT
         h_nodes=thickness_at_nodes(mesh, thickness),
         area=area,
         facets=fac,
+        G2=None if bed is None else G2,
+        bed=bed,
     )
 
 
-def _cell_integrals(law: ShallowLaw, w, hq, lam):
-    """(K, P, G, F, int_T h) of the cells from quadrature values hq (m, nq), weights w (m, nq)."""
-    K = np.sum(w * law.shallow_yield_limit(hq), axis=1)
-    P = np.sum(w * law.depth_integrated_pressure(hq), axis=1)
-    G = np.einsum("mq,qv->mv", w * law.driving_force(hq), lam)
-    F = np.einsum("mq,qv->mv", w * law.basal_friction_threshold(hq), lam)
-    return K, P, G, F, np.sum(w * hq, axis=1)
+@dataclass(frozen=True)
+class _CellWeights:
+    """Per cell: area factor J (None: 1), normal gravity g_n (None: the law's), load a (m, 2)."""
+
+    J: np.ndarray | None
+    g_n: np.ndarray | None
+    a: np.ndarray | None
+
+    @classmethod
+    def of(cls, mesh: Mesh, bed: FacetGeometry | None) -> _CellWeights:
+        if bed is None:
+            return cls(None, None, None)
+        a = (
+            bed.load_gravity
+            if bed.load_gravity.shape[1] == 2
+            else np.c_[bed.load_gravity, np.zeros(len(bed.load_gravity))]
+        )
+        return cls(bed.area_factor, bed.normal_gravity, a)
+
+    def at(self, cells: np.ndarray) -> _CellWeights:
+        return self if self.J is None else _CellWeights(self.J[cells], self.g_n[cells], self.a[cells])
 
 
-def _facet_integrals(law: ShallowLaw, fw, hf, flam):
-    Ke = np.einsum("fq,qa->fa", fw * law.shallow_yield_limit(hf), flam)
-    Pe = np.einsum("fq,qa->fa", fw * law.depth_integrated_pressure(hf), flam)
+def _cell_integrals(law: ShallowLaw, w, hq, lam, cw: _CellWeights):
+    """(K, P, G, G2, F, int_T h) of the cells from quadrature values hq (m, nq), weights w (m, nq)."""
+    hw_proj = np.sum(w * hq, axis=1)
+    gn = None if cw.g_n is None else cw.g_n[:, None]
+    if cw.J is not None:
+        w = w * cw.J[:, None]
+    K = np.sum(w * law.shallow_yield_limit(hq, gn), axis=1)
+    P = np.sum(w * law.depth_integrated_pressure(hq, gn), axis=1)
+    F = np.einsum("mq,qv->mv", w * law.basal_friction_threshold(hq, gn), lam)
+    if cw.a is None:
+        G = np.einsum("mq,qv->mv", w * law.driving_force(hq), lam)
+        return K, P, G, np.zeros_like(G), F, hw_proj
+    mass = np.einsum("mq,qv->mv", w * law.density * hq, lam)  # int rho h J phi_i (kg)
+    return K, P, mass * cw.a[:, :1], mass * cw.a[:, 1:2], F, hw_proj
+
+
+@dataclass(frozen=True)
+class _EdgeWeights:
+    """Per edge: length factor |dX/ds| on the bed (None: 1) and g_n (mean of its cells; None: the law's)."""
+
+    stretch: np.ndarray | None
+    g_n: np.ndarray | None
+
+    @classmethod
+    def of(cls, mesh: Mesh, fac: Facets, bed: FacetGeometry | None) -> _EdgeWeights:
+        if bed is None:
+            return cls(None, None)
+        c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
+        g_n = np.where(
+            c1 >= 0, 0.5 * (bed.normal_gravity[c0] + bed.normal_gravity[np.maximum(c1, 0)]), bed.normal_gravity[c0]
+        )
+        if mesh.p.shape[0] == 1:
+            return cls(np.ones(len(c0)), g_n)
+        dx = mesh.p[:, fac.nodes[:, 1]] - mesh.p[:, fac.nodes[:, 0]]
+        db = bed.heights[fac.nodes[:, 1]] - bed.heights[fac.nodes[:, 0]]
+        L2 = np.sum(dx * dx, axis=0)
+        return cls(np.sqrt((L2 + db * db) / L2), g_n)
+
+    def at(self, edges: np.ndarray) -> _EdgeWeights:
+        return self if self.stretch is None else _EdgeWeights(self.stretch[edges], self.g_n[edges])
+
+
+def _facet_integrals(law: ShallowLaw, fw, hf, flam, ew: _EdgeWeights):
+    gn = None if ew.g_n is None else ew.g_n[:, None]
+    if ew.stretch is not None:
+        fw = fw * ew.stretch[:, None]
+    Ke = np.einsum("fq,qa->fa", fw * law.shallow_yield_limit(hf, gn), flam)
+    Pe = np.einsum("fq,qa->fa", fw * law.depth_integrated_pressure(hf, gn), flam)
     return Ke, Pe
 
 

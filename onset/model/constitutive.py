@@ -93,37 +93,44 @@ class ShallowLaw:
         """rho g sin(theta) (N/m3): weight per unit volume along the slope."""
         return self.density * self.gravity * math.sin(self.angle_radians)
 
-    def shallow_yield_limit(self, h):
-        """kbar(h) = kappa0 h + mu rho g cos(theta) h^2 / 2  (N/m)."""
+    def weight(self, normal_gravity=None):
+        """rho g_n (N/m3): the normal weight per unit volume, g_n = g cos(theta) on the plane or a
+        facet's own ``normal_gravity`` (m/s2, an array broadcast against h) on a bed."""
+        if normal_gravity is None:
+            return self.normal_weight
+        return self.density * np.asarray(normal_gravity, dtype=float)
+
+    def shallow_yield_limit(self, h, normal_gravity=None):
+        """kbar(h) = kappa0 h + mu rho g_n h^2 / 2  (N/m), g_n = g cos(theta) unless given."""
         h = np.asarray(h, dtype=float)
-        return self.yield_stress * h + 0.5 * self.friction_coefficient * self.normal_weight * h * h
+        return self.yield_stress * h + 0.5 * self.friction_coefficient * self.weight(normal_gravity) * h * h
 
     def shallow_viscosity(self, h):
         """etabar(h) = eta h  (Pa s m)."""
         return self.viscosity * np.asarray(h, dtype=float)
 
-    def depth_integrated_pressure(self, h):
-        """pbar(h) = rho g cos(theta) h^2 / 2  (N/m)."""
+    def depth_integrated_pressure(self, h, normal_gravity=None):
+        """pbar(h) = rho g_n h^2 / 2  (N/m), g_n = g cos(theta) unless given."""
         h = np.asarray(h, dtype=float)
-        return 0.5 * self.normal_weight * h * h
+        return 0.5 * self.weight(normal_gravity) * h * h
 
-    def basal_friction_threshold(self, h):
+    def basal_friction_threshold(self, h, normal_gravity=None):
         """tf(h) (Pa): Coulomb mu_f rho g cos(theta) h, capped by ``basal_shear_strength(h)`` when
         ``basal_strength_cap`` is set. Every method takes the basal threshold from here."""
-        tf = self.coulomb_friction_threshold(h)
+        tf = self.coulomb_friction_threshold(h, normal_gravity)
         if self.basal_strength_cap:
-            return np.minimum(tf, self.basal_shear_strength(h))
+            return np.minimum(tf, self.basal_shear_strength(h, normal_gravity))
         return tf
 
-    def coulomb_friction_threshold(self, h):
-        """mu_f rho g cos(theta) h  (Pa): the paper's basal threshold, never capped."""
-        return self.basal_friction * self.normal_weight * np.asarray(h, dtype=float)
+    def coulomb_friction_threshold(self, h, normal_gravity=None):
+        """mu_f rho g_n h  (Pa): the paper's basal threshold, never capped."""
+        return self.basal_friction * self.weight(normal_gravity) * np.asarray(h, dtype=float)
 
-    def basal_shear_strength(self, h):
+    def basal_shear_strength(self, h, normal_gravity=None):
         """kappa(p) at the base, kappa0 + mu rho g cos(theta) h  (Pa): the shear stress a band of
         the material just above the bed carries under the lithostatic pressure there
         (||sigma'|| is the shear stress in simple shear)."""
-        return self.yield_stress + self.friction_coefficient * self.normal_weight * np.asarray(h, dtype=float)
+        return self.yield_stress + self.friction_coefficient * self.weight(normal_gravity) * np.asarray(h, dtype=float)
 
     def strength_cap_thickness(self) -> float:
         """h* (m): the Coulomb threshold exceeds the basal shear strength exactly where h > h*,

@@ -30,6 +30,7 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+from .bed import Bed
 from .errors import ProblemError
 from .expression import compile_expression
 from .geometry import check_polygon
@@ -343,6 +344,7 @@ class Problem:
     inflow: tuple[Inflow, ...] = ()
     source: str | None = None  # directory that relative file names refer to
     site: SiteFrame | None = None  # map frame of the site (the geometry here is in the slope frame)
+    bed: Bed | None = None  # the bed's height over the mesh plane (onset.model.bed); None: the plane
 
     def __post_init__(self):
         # the site frame takes its angle from the slope, and a survey thickness its frame from the
