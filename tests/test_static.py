@@ -564,9 +564,9 @@ def test_pressure_weighted_node_values_are_exact():
 class CappedLaw(ShallowLaw):
     """tf(h) = min(mu_f rho g cos(theta) h, kappa0 + mu rho g cos(theta) h): concave, tf(0) = 0."""
 
-    def basal_friction_threshold(self, h):
+    def basal_friction_threshold(self, h, normal_gravity=None):
         h = np.asarray(h, dtype=float)
-        c = self.normal_weight
+        c = self.weight(normal_gravity)
         return np.minimum(self.basal_friction * c * h, self.yield_stress + self.friction_coefficient * c * h)
 
 

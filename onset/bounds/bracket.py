@@ -40,6 +40,8 @@ import numpy as np
 
 from onset.conic import SolverError
 from onset.fem import discretise
+from onset.fem.bed_operators import facet_strain_components
+from onset.fem.p1 import gradient_matrices
 from onset.mesh import Mesh
 from onset.model import MeshThickness, Problem, ProblemError
 from onset.model.constitutive import shallow_strain_norm
@@ -90,6 +92,8 @@ def gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarra
         eta = np.array(mech.dissipation, dtype=float)
         util = 1.0 - np.clip(static.stress.slack, 0.0, 1.0)
         return eta * (0.5 + 0.5 * util) if eta.sum() > 0 else util
+    if layer.bed is not None:
+        return bed_gap_indicator(disc, static, kin)
     v = mech.velocity  # (n_nodes, dim)
     vT = v[mesh.t]  # (nv, m, dim)
     d = mech.strain_rate  # (m, 3) or (m, 1)
@@ -113,6 +117,36 @@ def gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarra
     power_div = np.einsum("mid,imd->m", st.divergence_moment, vT)
     power_tau = power_div + lam * np.sum(layer.G * vT[:, :, 0].T, axis=1)
     return j_T - power_N - power_tau
+
+
+def bed_gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarray:
+    """``gap_indicator`` on a bed, the cells' share: with w = Q_T v and the facet strain D_T,
+
+        eta_T = 2 K_T ||D_T||_s + sum_i F_{T,i} |Q_T v_i|  -  [ D_T : (int_T S dA + lambda_s P_T I)
+                + sum_i Q_T v_i . int_T div_eta S phi_i dA + lambda_s sum_i (G_{T,i}, G2_{T,i}) . v_i ]
+
+    (the field's integrals are over the facet, dA = J dx). The kink jumps' dissipation and the
+    static field's work on them are the edges' share, left out: sum_T eta_T is the gap less the
+    edges' (a refinement indicator, not a bound)."""
+    mesh, layer, st = disc.mesh, disc.layer, static.stress
+    bed, lam = layer.bed, static.factor
+    v = kin.mechanism.velocity  # (n_nodes, dim), projected
+    vT = v[mesh.t]  # (nv, m, dim)
+    w = np.einsum("mij,imj->imi", bed.frame, vT) if mesh.p.shape[0] == 2 else vT * bed.area_factor[None, :, None]
+    comps = facet_strain_components(bed, gradient_matrices(mesh))
+    d = np.stack([M @ v.T.ravel() for M in comps], axis=1)  # (m, 3) or (m, 1)
+    j_T = 2 * layer.K * (np.abs(d[:, 0]) if d.shape[1] == 1 else shallow_strain_norm(d))
+    j_T = j_T + np.sum(layer.F * np.linalg.norm(w, axis=2).T, axis=1)
+    N = st.integral.copy()
+    N[:, 0] += lam * layer.P
+    if d.shape[1] == 3:
+        N[:, 1] += lam * layer.P
+        power_N = N[:, 0] * d[:, 0] + N[:, 1] * d[:, 1] + 2 * N[:, 2] * d[:, 2]
+    else:
+        power_N = N[:, 0] * d[:, 0]
+    power_div = np.einsum("mid,imd->m", st.divergence_moment, w)
+    load = sum(Gc * vT[:, :, k].T for k, Gc in enumerate(layer.load_components))
+    return j_T - power_N - power_div - lam * np.sum(load, axis=1)
 
 
 def refinement_indicator(disc, static: StaticResult, kin: KinematicResult, static_side: bool = True) -> np.ndarray:
@@ -158,7 +192,14 @@ def solve_pair(disc, walls, upper_method: str, solver_settings=None, static_degr
     t0 = time.perf_counter()
     try:
         st = solve_static_with_fallback(
-            disc.mesh, disc.thickness, disc.law, walls, solver_settings, degree=static_degree, weight=static_weight
+            disc.mesh,
+            disc.thickness,
+            disc.law,
+            walls,
+            solver_settings,
+            degree=static_degree,
+            weight=static_weight,
+            bed=disc.layer.bed,
         )
     except SolverError as exc:
         st = exc
@@ -236,7 +277,11 @@ class _StaticPlan:
 
 
 def _carried(previous_disc, previous: StaticResult, disc) -> StaticResult | None:
-    """The previous static result on the refined mesh (None if it cannot be carried over)."""
+    """The previous static result on the refined mesh (None if it cannot be carried over). Never on
+    a bed: the refined mesh interpolates the bed anew, so its facets (and lambda_c) are not the
+    previous level's, and a field admissible there proves nothing here."""
+    if disc.layer.bed is not None:
+        return None
     if previous.stress is None:  # the stress-free field: the same on every mesh
         return previous
     try:
@@ -259,9 +304,20 @@ class BracketRun:
     floor: float | None = None  # the stress-free lower bound (``static.stress_free``), None if not proved
 
     @property
+    def on_bed(self) -> bool:
+        """The problem has a bed: every level is the layer on its own mesh's piecewise-flat bed."""
+        return self.discretisation.layer.bed is not None
+
+    @property
     def best_bounds(self) -> tuple[float, float]:
         """(largest lower, smallest upper) over all the steps and the stress-free bound: every one
-        is rigorous for the same thickness function, so together they bracket lambda_c too."""
+        is rigorous for the same thickness function, so together they bracket lambda_c too.
+
+        On a bed each level interpolates the bed anew (its own piecewise-flat bed, its own
+        lambda_c), so bounds of different levels are not combined: the bracket is the last
+        level's pair (the finest bed), with that level's stress-free bound (``floor``)."""
+        if self.on_bed:
+            return max(self.static.factor, self.floor or 0.0), self.kinematic.factor
         lowers = [s.lower for s in self.history if s.lower is not None] + [self.floor or 0.0]
         uppers = [s.upper for s in self.history if s.upper is not None]
         return max(lowers), min(uppers)
@@ -330,7 +386,7 @@ def bracket_factor(
     _check_bracket_arguments(disc, upper_method, refine, target_gap, max_steps)
     history: list[BracketStep] = []
     last, notes, plan = None, [], _StaticPlan(static_degree)
-    degree, floor, failed_levels = static_degree, stress_free_bound(disc.mesh, disc.thickness, disc.law), 0
+    degree, floor, failed_levels = static_degree, _floor(disc), 0
 
     def record(step: BracketStep) -> None:
         history.append(step)
@@ -377,4 +433,13 @@ def bracket_factor(
             break
         degree = plan.next_degree(kin.factor - st.factor)
         disc = discretise(problem, mesh, disc.thickness, skip_dry_walls=True)
+        if disc.layer.bed is not None:  # a new piecewise-flat bed: its own stress-free bound
+            floor = _floor(disc)
+    if last is not None and last[0].layer.bed is not None and last[0] is not disc:
+        floor = _floor(last[0])  # the floor of the level whose pair is reported
     return BracketRun(*last, history=tuple(history), failure="; ".join(notes) or None, floor=floor)
+
+
+def _floor(disc) -> float | None:
+    """The stress-free bound of a discretisation (on a bed: of its own piecewise-flat bed)."""
+    return stress_free_bound(disc.mesh, disc.thickness, disc.law, disc.layer.bed)

@@ -78,6 +78,7 @@ def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFac
         options.solver_settings,
         degree=options.degree(disc.mesh.p.shape[0]),
         weight=options.weight(disc),
+        bed=disc.layer.bed,
     )
     return SafetyFactor(
         safety_factor=st.factor,
@@ -109,11 +110,25 @@ def _bracket_details(run: BracketRun, options: BracketOptions, lower: float, upp
         "history": [h.to_dict() for h in run.history],
         "failure": run.failure,
     }
+    if run.on_bed:
+        details["bracket_of"] = bed_note(run)
     if options.refine is not None:
         details.update(
             target_gap=options.target_gap, max_cells=options.max_cells, reached_target=bool(gap <= options.target_gap)
         )
     return details
+
+
+def bed_note(run: BracketRun) -> str:
+    """What a bracket on a bed is of: the layer on the piecewise-flat bed of the reported mesh."""
+    n = int(run.discretisation.mesh.t.shape[1])
+    note = f"the bracket is of the layer on the piecewise-flat bed of its mesh ({n} cells; the bed at its nodes)"
+    if len(run.history) > 1:
+        note += (
+            "; every refinement level interpolates the bed anew, so each level bounds its own bed's factor "
+            "and the bounds of different levels are not combined (the last level's pair is reported)"
+        )
+    return note
 
 
 def bracket_safety_factor(
@@ -155,6 +170,8 @@ def bracket_safety_factor(
     warnings = unconverged_warning(st.status) + unconverged_warning(kin.status)
     if run.failure:
         warnings += (run.failure + "; the bracket is the best one reached before it",)
+    if run.on_bed and len(run.history) > 1:
+        warnings += (bed_note(run),)
     return SafetyFactor(
         safety_factor=lower if method == "static" else upper,
         method=method,

@@ -87,14 +87,19 @@ def local_facet_points(nv: int, order: int = QUADRATURE_ORDER):
     return out
 
 
-def field_integrals(mesh: Mesh, grads: np.ndarray, stress_at) -> tuple[np.ndarray, np.ndarray]:
+def field_integrals(mesh: Mesh, grads: np.ndarray, stress_at, area_factor=None) -> tuple[np.ndarray, np.ndarray]:
     """(int_T S, int_T div S phi_i) for a field given by ``stress_at(bary) -> (m, nq, ncomp)``
-    (its values at barycentric points (nq, nv) of every cell, as seen from that cell)."""
+    (its values at barycentric points (nq, nv) of every cell, as seen from that cell). On a bed
+    (``area_factor`` J per cell, ``grads`` the facets' barycentric gradients) both are over the facet,
+    dA = J dx, with the facet's divergence and its edges' lengths and conormals."""
     m, nv, dim = grads.shape
     _, w, lam = cell_quadrature(mesh)
+    measure = cell_measures(mesh)
+    if area_factor is not None:
+        w, measure = w * area_factor[:, None], measure * area_factor
     integral = np.einsum("mq,mqc->mc", w, stress_at(lam))
     gnorm = np.linalg.norm(grads, axis=2)  # (m, nv)
-    size = 2.0 * cell_measures(mesh)[:, None] * gnorm if dim == 2 else np.ones((m, nv))
+    size = 2.0 * measure[:, None] * gnorm if dim == 2 else np.ones((m, nv))
     moment = np.zeros((m, nv, dim))
     for k, (flam, fw) in enumerate(local_facet_points(nv)):
         normal = -grads[:, k, :] / gnorm[:, k, None]  # outward

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from onset.mesh import mesh_facets
 from onset.model import ShallowLaw
 from onset.model.constitutive import membrane_yield_map
 
@@ -31,7 +32,7 @@ from .enclosure import interpolation_remainders, quadratic_net
 from .field import StressField, field_integrals, membrane_at_vertices
 from .operators import IDENTITY, Layout, cell_rows, divergence_weights, point_weights
 from .rows import ZERO_RHS, ConeRows, Constraints, degenerate_to_equalities
-from .traction import traction_rows
+from .traction import edge_frames, traction_rows
 
 
 @dataclass(frozen=True)
@@ -108,11 +109,13 @@ def _cols(h, n):
 
 
 def yield_constraints(
-    layout: Layout, pts: CellPoints, law: ShallowLaw, dim: int, sigma0: float, row_floor: float
+    layout: Layout, pts: CellPoints, law: ShallowLaw, dim: int, sigma0: float, row_floor: float, loads=None
 ) -> Constraints:
-    """|M (sigma0 C_a + lambda pbar(h) I)| <= kbar(h) at the points; S = 0 where kbar and pbar vanish."""
+    """|M (sigma0 C_a + lambda pbar(h) I)| <= kbar(h) at the points (pbar, kbar with each facet's g_n on
+    a bed: ``loads``, a ``FacetLoads``); S = 0 where kbar and pbar vanish."""
     M = membrane_yield_map(dim)
-    p, rhs = law.depth_integrated_pressure(pts.h), law.shallow_yield_limit(pts.h)
+    gn = None if loads is None else loads.gn(pts.cells)
+    p, rhs = law.depth_integrated_pressure(pts.h, gn), law.shallow_yield_limit(pts.h, gn)
     mats = tuple(cell_rows(layout, pts.cells, sigma0 * W) for W in point_weights(layout.n_ctrl, pts.ctrl, M))
     lamc = tuple(p * v for v in M @ IDENTITY[dim])
     rows = ConeRows("yield", mats, lamc, rhs, pts.cells)
@@ -137,8 +140,11 @@ def friction_constraints(
     hhi,
     row_floor,
     stress_free=None,
+    loads=None,
 ) -> Constraints:
-    """|sigma0 (div S)_b + lambda rho g sin(theta) h e1| <= tf(h) at the points (a dry cell's S is zero).
+    """|sigma0 (div S)_b + lambda rho g sin(theta) h e1| <= tf(h) at the points (a dry cell's S is zero);
+    on a bed (``loads``) |sigma0 (div_eta S)_b + lambda rho h g_t| <= tf(h) with the facet's g_t and g_n
+    (``grads`` are then the facet's, ``loads.grads``).
 
     ``stress_free`` (n_cells,) bool: cells whose every coefficient is pinned to 0 (S = 0, so div S = 0):
     there a friction point of (near-)zero radius is the exact cap lambda f(h) <= tf(h), not the
@@ -147,15 +153,21 @@ def friction_constraints(
     dim = grads.shape[2]
     W = divergence_weights(grads, degree, to_degree=0 if degree == 1 else 2)  # (dim, m, n_b, nc, ncomp)
     mats = tuple(cell_rows(layout, pts.cells, sigma0 * W[o, pts.cells, pts.ctrl]) for o in range(dim))
-    lamc = (law.driving_force(pts.h),) + tuple(np.zeros(len(pts.h)) for _ in range(dim - 1))
-    rows = ConeRows("friction", mats, lamc, law.basal_friction_threshold(pts.h), pts.cells)
-    fscale = max(float(np.max(law.basal_friction_threshold(hhi), initial=0.0)), 1e-300)
+    if loads is None or not loads.on_bed:
+        lamc = (law.driving_force(pts.h),) + tuple(np.zeros(len(pts.h)) for _ in range(dim - 1))
+        gn, gn_cells, drive = None, None, lamc[0]
+    else:
+        lamc = loads.driving(law, pts.h, pts.cells)
+        gn, gn_cells = loads.gn(pts.cells), loads.gn(slice(None))
+        drive = np.linalg.norm(np.stack(lamc), axis=0)
+    rows = ConeRows("friction", mats, lamc, law.basal_friction_threshold(pts.h, gn), pts.cells)
+    fscale = max(float(np.max(law.basal_friction_threshold(hhi, gn_cells), initial=0.0)), 1e-300)
     wet = hhi[pts.cells] > 0
     free = stress_free[pts.cells] if stress_free is not None else np.zeros(len(pts.h), dtype=bool)
     out = degenerate_to_equalities(rows, fscale, row_floor, keep_zero=wet & ~free, eq_scale=sigma0)
-    capped = wet & free & (rows.rhs <= ZERO_RHS * fscale) & (lamc[0] > 0)
+    capped = wet & free & (rows.rhs <= ZERO_RHS * fscale) & (drive > 0)
     if capped.any():
-        out += Constraints(lam_cap=float(np.min(rows.rhs[capped] / lamc[0][capped])))
+        out += Constraints(lam_cap=float(np.min(rows.rhs[capped] / drive[capped])))
     return out
 
 
@@ -180,47 +192,62 @@ class PolynomialSystem:
     h_range: tuple  # (h_min, h_max) per cell
 
 
-def stress_scale(law: ShallowLaw, hhi: np.ndarray) -> float:
-    """sigma0 = max(kbar, pbar) over the layer (N/m): the solver sees stresses near one."""
+def stress_scale(law: ShallowLaw, hhi: np.ndarray, gn=None) -> float:
+    """sigma0 = max(kbar, pbar) over the layer (N/m; ``gn`` per cell on a bed): the solver sees
+    stresses near one."""
     if not hhi.size:
         return 1e-300
-    return max(float(np.max(law.shallow_yield_limit(hhi))), float(np.max(law.depth_integrated_pressure(hhi))), 1e-300)
+    kb, pb = law.shallow_yield_limit(hhi, gn), law.depth_integrated_pressure(hhi, gn)
+    return max(float(np.max(kb)), float(np.max(pb)), 1e-300)
 
 
 def polynomial_system(
-    mesh, thickness, law: ShallowLaw, walls, degree: int, h_range, hv, grads, row_floor: float
+    mesh, thickness, law: ShallowLaw, walls, degree: int, h_range, hv, grads, row_floor: float, loads=None
 ) -> PolynomialSystem:
-    """Yield and friction cones and traction rows of the polynomial element of ``degree``."""
+    """Yield and friction cones and traction rows of the polynomial element of ``degree`` (on a bed:
+    ``loads`` a ``FacetLoads``, ``grads`` its facet gradients, the traction in the unfolded edge frames)."""
     dim, m, nv = mesh.p.shape[0], mesh.t.shape[1], mesh.t.shape[0]
     layout = Layout(m, len(bernstein.multi_indices(nv, degree)), 1 if dim == 1 else 3)
-    sigma0 = stress_scale(law, h_range[1])
+    bed = None if loads is None else loads.bed
+    sigma0 = stress_scale(law, h_range[1], None if bed is None else loads.gn(slice(None)))
     ypts = yield_points(mesh, thickness, hv, h_range, degree)
     fpts = friction_points(mesh, thickness, hv, h_range, degree)
-    cons = yield_constraints(layout, ypts, law, dim, sigma0, row_floor)
+    cons = yield_constraints(layout, ypts, law, dim, sigma0, row_floor, loads)
     free = stress_free_cells(layout, np.unique(cons.pinned))
-    cons += friction_constraints(layout, fpts, law, grads, degree, sigma0, h_range[1], row_floor, free)
-    Atr = traction_rows(layout, mesh, walls, degree)
+    cons += friction_constraints(layout, fpts, law, grads, degree, sigma0, h_range[1], row_floor, free, loads)
+    Atr = traction_rows(layout, mesh, walls, degree, frames=edge_frames(mesh, mesh_facets(mesh), bed))
     cons += Constraints(equalities=((Atr, np.zeros(Atr.shape[0])),))
     return PolynomialSystem(layout, cons, sigma0, degree, hv, h_range)
 
 
-def polynomial_field(mesh, law: ShallowLaw, grads, C, degree: int, hv, h_mid, factor, util, share) -> StressField:
+def polynomial_field(
+    mesh, law: ShallowLaw, grads, C, degree: int, hv, h_mid, factor, util, share, loads=None
+) -> StressField:
     """The certified field with Bernstein coefficients C (m, nc, ncomp) (N/m) at the vertices, with
     its divergence, basal shear (at the mid thickness h_mid of the cell) and integrals; ``util``:
-    the yield and friction utilisation per cell, ``share``: the resistance share per cell."""
+    the yield and friction utilisation per cell, ``share``: the resistance share per cell. On a bed
+    (``loads``) everything is in the facets' frames (``grads`` the facets' gradients)."""
     nv, deg = grads.shape[1], degree
     W = divergence_weights(grads, deg, to_degree=max(deg - 1, 1))
     div_v = np.einsum("ombac,mac->mbo", W, C)[:, :nv]  # div S at the vertices (m, nv, dim)
     tau = -div_v.mean(axis=1)
-    tau[:, 0] -= factor * law.driving_force(h_mid)
+    if loads is None or not loads.on_bed:
+        tau[:, 0] -= factor * law.driving_force(h_mid)
+        pv = law.depth_integrated_pressure(hv)
+    else:
+        tau -= factor * loads.driving_at(law, h_mid[:, None])[:, 0]
+        pv = law.depth_integrated_pressure(hv, loads.gn_cols())
     integral, moment = field_integrals(
-        mesh, grads, lambda bary: np.einsum("qa,mac->mqc", bernstein.basis(nv, deg, bary), C)
+        mesh,
+        grads,
+        lambda bary: np.einsum("qa,mac->mqc", bernstein.basis(nv, deg, bary), C),
+        None if loads is None else loads.area_factor(),
     )
     yu = util.get("yield", np.zeros(len(C)))
     fu = util.get("friction", np.zeros(len(C)))
     return StressField(
         total=C[:, :nv].copy(),
-        membrane=membrane_at_vertices(C[:, :nv], law.depth_integrated_pressure(hv), factor),
+        membrane=membrane_at_vertices(C[:, :nv], pv, factor),
         basal_shear=tau,
         resistance_share=share,
         yield_utilisation=yu,

@@ -13,11 +13,13 @@ import math
 import numpy as np
 
 from onset.conic import SolverError
+from onset.fem.bed import FacetGeometry
 from onset.fem.p1 import barycentric_gradients
 from onset.fem.thickness import cell_thickness_range, local_vertex_thickness
 from onset.mesh import Mesh
 from onset.model import MeshThickness, ShallowLaw, Wall
 
+from .facets import FacetLoads
 from .field import StaticResult
 from .polynomial import polynomial_field, polynomial_system
 from .program import reduce, solve_program
@@ -34,12 +36,12 @@ def default_weight(law: ShallowLaw) -> str:
     return "pressure" if law.yield_stress == 0.0 else "none"
 
 
-def _checked_on_lattice(mesh, thickness, law, grads, coef, degree, weight, cert, status):
+def _checked_on_lattice(mesh, thickness, law, grads, coef, degree, weight, cert, status, loads=None):
     """The certificate, scaled down further if the a-posteriori check at the true thickness
     (``verify``; thickness functions only: mesh values are enclosed exactly) finds a violation."""
     if isinstance(thickness, MeshThickness):
         return cert, status
-    t = lattice_violation(mesh, thickness, law, grads, coef, degree, weight, cert.factor)
+    t = lattice_violation(mesh, thickness, law, grads, coef, degree, weight, cert.factor, loads)
     if t <= 1.0 + 1e-12:
         return cert, status
     util = {k: u / t for k, u in cert.utilisation.items()}
@@ -65,6 +67,7 @@ def solve_static(
     row_floor: float = 1.0,
     degree: int = 1,
     weight: str = "none",
+    bed: FacetGeometry | None = None,
 ) -> StaticResult:
     """Largest lambda with a statically admissible field, certified (docs/static_bound.md):
 
@@ -76,17 +79,20 @@ def solve_static(
     with position (degree 2); weight "pressure": S = pbar(h) Q with Q a polynomial of ``degree``
     (the field of a cohesionless layer with a dry rim); "auto": ``default_weight(law)``.
     ``solver_options``: conic solver settings (``onset.conic``), tried first, then with the
-    retries of ``program.RETRY_SETTINGS``."""
+    retries of ``program.RETRY_SETTINGS``. ``bed``: the facets of a bed (``onset.fem.bed``; None:
+    the plane of the law): every cell's stress in its facet's frame with the facet's loads, the
+    traction matched in the unfolded edge frames (``facets``, ``traction``; docs/bed.md)."""
     _check(degree, weight)
     weight = default_weight(law) if weight == "auto" else weight
     m = mesh.t.shape[1]
-    grads = barycentric_gradients(mesh)
+    loads = None if bed is None else FacetLoads.of(mesh, bed)
+    grads = barycentric_gradients(mesh) if loads is None else loads.grads
     hlo, hhi = (np.asarray(a, dtype=float) for a in (h_range or cell_thickness_range(mesh, thickness)))
     if weight == "none":
         hv = local_vertex_thickness(mesh, thickness)
-        system = polynomial_system(mesh, thickness, law, walls, degree, (hlo, hhi), hv, grads, row_floor)
+        system = polynomial_system(mesh, thickness, law, walls, degree, (hlo, hhi), hv, grads, row_floor, loads)
     else:
-        system = weighted_system(mesh, thickness, law, walls, degree, grads, row_floor)
+        system = weighted_system(mesh, thickness, law, walls, degree, grads, row_floor, loads)
     prog = reduce(system.constraints, system.layout.n_z)
     sol = solve_program(prog, m, solver_options)
     cert = sol.certificate
@@ -98,14 +104,14 @@ def solve_static(
         return unit * system.layout.coefficients(prog.Z @ c.z)
 
     cert, status = _checked_on_lattice(
-        mesh, thickness, law, grads, coefficients(cert), degree, weight, cert, sol.status
+        mesh, thickness, law, grads, coefficients(cert), degree, weight, cert, sol.status, loads
     )
-    coef, util = coefficients(cert), cert.utilisation
+    coef, util, lam = coefficients(cert), cert.utilisation, cert.factor
     if weight == "none":
         mid = 0.5 * (hlo + hhi)
-        stress = polynomial_field(mesh, law, grads, coef, degree, system.hv, mid, cert.factor, util, sol.share)
+        stress = polynomial_field(mesh, law, grads, coef, degree, system.hv, mid, lam, util, sol.share, loads)
     else:
-        stress = weighted_field(mesh, thickness, law, grads, coef, degree, system.model, cert.factor, util, sol.share)
+        stress = weighted_field(mesh, thickness, law, grads, coef, degree, system.model, lam, util, sol.share, loads)
     return StaticResult(
         factor=cert.factor,
         no_load=False,

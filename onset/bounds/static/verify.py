@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from onset.fem.p1 import barycentric_gradients
 from onset.fem.thickness import values_in_cells
 from onset.mesh import Mesh
 from onset.model import ShallowLaw
@@ -31,8 +32,9 @@ VERIFY_ORDER = {2: 48, 3: 12}  # 49 points per interval, 91 per triangle
 FLOOR = 1e-12  # right-hand sides below FLOOR x their scale count as this much (dry points)
 
 
-def field_at(mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degree: int, weight: str, bary, pts, h):
-    """(S, div S) at barycentric points bary (nq, nv) of every cell (positions pts, thickness h)."""
+def field_at(mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degree: int, weight: str, bary, pts, h, loads=None):
+    """(S, div S) at barycentric points bary (nq, nv) of every cell (positions pts, thickness h); on a
+    bed (``loads``, ``grads`` the facets') in the facets' frames, with each facet's pbar."""
     nv = grads.shape[1]
     B = bernstein.basis(nv, degree, bary)
     D = np.einsum("ombac,mac->mbo", divergence_weights(grads, degree), coef)  # degree - 1 coefficients
@@ -40,23 +42,37 @@ def field_at(mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degree: int, w
     val, div = np.einsum("qa,mac->mqc", B, coef), np.einsum("qb,mbo->mqo", Bd, D)
     if weight == "none":
         return val, div
-    scale = 1.0 / np.linalg.norm(grads, axis=2).max(axis=1)  # about the cell's size
-    gh = finite_difference_gradient(thickness, pts, h, scale)
-    p = law.depth_integrated_pressure(h)[..., None]
-    return p * val, p * div + law.normal_weight * h[..., None] * tensor_vector(val, gh)
+    on_bed = loads is not None and loads.on_bed
+    scale = 1.0 / np.linalg.norm(barycentric_gradients(mesh) if on_bed else grads, axis=2).max(axis=1)
+    gh = finite_difference_gradient(thickness, pts, h, scale)  # projected
+    if not on_bed:
+        p = law.depth_integrated_pressure(h)[..., None]
+        return p * val, p * div + law.normal_weight * h[..., None] * tensor_vector(val, gh)
+    gcol = loads.gn_cols()
+    p = law.depth_integrated_pressure(h, gcol)[..., None]
+    c = law.weight(gcol)[..., None]
+    return p * val, p * div + c * h[..., None] * tensor_vector(val, loads.to_facet(gh))
 
 
-def lattice_violation(mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degree: int, weight: str, factor: float):
-    """Largest left / right of the yield and friction conditions on the lattice (<= 1: admissible)."""
+def lattice_violation(
+    mesh: Mesh, thickness, law: ShallowLaw, grads, coef, degree: int, weight: str, factor: float, loads=None
+):
+    """Largest left / right of the yield and friction conditions on the lattice (<= 1: admissible);
+    on a bed (``loads``) with each facet's loads, in its frame."""
     nv, dim = grads.shape[1], grads.shape[2]
     bary = lattice(nv, VERIFY_ORDER[nv])
     pts = np.einsum("qv,dvm->mqd", bary, mesh.p[:, mesh.t])
     h = values_in_cells(mesh, thickness, bary)
-    S, div = field_at(mesh, thickness, law, grads, coef, degree, weight, bary, pts, h)
-    p, kb, tf = law.depth_integrated_pressure(h), law.shallow_yield_limit(h), law.basal_friction_threshold(h)
+    S, div = field_at(mesh, thickness, law, grads, coef, degree, weight, bary, pts, h, loads)
+    gn = None if loads is None else loads.gn_cols()
+    p, kb = law.depth_integrated_pressure(h, gn), law.shallow_yield_limit(h, gn)
+    tf = law.basal_friction_threshold(h, gn)
     N = S + factor * p[..., None] * IDENTITY[dim]
     y = np.linalg.norm(N @ membrane_yield_map(dim).T, axis=2) / np.maximum(kb, FLOOR * max(kb.max(), 1e-300))
     tau = div.copy()
-    tau[..., 0] += factor * law.driving_force(h)
+    if loads is None or not loads.on_bed:
+        tau[..., 0] += factor * law.driving_force(h)
+    else:
+        tau += factor * loads.driving_at(law, h)
     f = np.linalg.norm(tau, axis=2) / np.maximum(tf, FLOOR * max(tf.max(), 1e-300))
     return float(max(y.max(initial=0.0), f.max(initial=0.0)))

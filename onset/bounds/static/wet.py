@@ -193,16 +193,21 @@ def _raw(thickness, pts: np.ndarray) -> np.ndarray:
     return np.broadcast_to(np.asarray(thickness.func(x, y), dtype=float), x.shape)
 
 
-def facet_side_weights(mesh: Mesh, thickness, law) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def facet_side_weights(mesh: Mesh, thickness, law, normal_gravity=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(keep, w0, w1) per facet for the traction rows of S = pbar(h) Q: a continuous thickness has
     the same pbar on both sides (w = 1 where the facet is wet somewhere, the facet dropped where it
-    is dry); P0 data the two cells' pbar, divided by the larger."""
+    is dry); P0 data the two cells' pbar, divided by the larger. On a bed (``normal_gravity`` g_n per
+    cell) each side's pbar carries its facet's g_n: w_c = g_n,c / max(g_n,0, g_n,1) for a continuous
+    thickness."""
     fac = mesh_facets(mesh)
     c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
+    g0 = g1 = None
+    if normal_gravity is not None:
+        g0, g1 = normal_gravity[c0], normal_gravity[np.maximum(c1, 0)]
     if isinstance(thickness, MeshThickness) and mesh_values(mesh, thickness)[0] == "cell":
         vals = np.asarray(mesh_values(mesh, thickness)[1], dtype=float)
-        p0 = law.depth_integrated_pressure(vals[c0])
-        p1 = np.where(c1 >= 0, law.depth_integrated_pressure(vals[np.maximum(c1, 0)]), 0.0)
+        p0 = law.depth_integrated_pressure(vals[c0], g0)
+        p1 = np.where(c1 >= 0, law.depth_integrated_pressure(vals[np.maximum(c1, 0)], g1), 0.0)
         top = np.maximum(p0, p1)
         keep = top > 0
         safe = np.where(keep, top, 1.0)
@@ -219,4 +224,7 @@ def facet_side_weights(mesh: Mesh, thickness, law) -> tuple[np.ndarray, np.ndarr
         pts = ends[0] if len(ends) == 1 else ends[0] * (1 - t) + ends[1] * t
         keep = thickness(pts).max(axis=1) > 0
     one = np.ones(len(keep))
-    return keep, one, one
+    if normal_gravity is None:
+        return keep, one, one
+    top = np.where(c1 >= 0, np.maximum(g0, g1), g0)
+    return keep, g0 / top, np.where(c1 >= 0, g1 / top, 0.0)
