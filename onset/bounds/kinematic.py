@@ -35,6 +35,7 @@ import scipy.sparse as sp
 
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
+from onset.fem.bed_operators import facet_jumps, facet_strain_blocks, facet_vertex_velocity, kink_jumps
 from onset.fem.layer import LayerIntegrals
 from onset.fem.velocity_step import P1Operators, mesh_operators
 from onset.mesh import Mesh, wall_facets
@@ -111,7 +112,10 @@ def p1_operators(
 ) -> KinematicOperators:
     """Continuous P1: dofs are the nodal velocities of the non-wall nodes, component-major. The
     strain, divergence and wall nodes are the mesh's shared operators (``ops``, the ones the
-    velocity step of the dynamics uses; built here when not given)."""
+    velocity step of the dynamics uses; built here when not given). On a bed (``layer.bed``):
+    ``_p1_bed_operators``."""
+    if layer.bed is not None:
+        return _p1_bed_operators(mesh, layer, walls, ops)
     ops = ops or mesh_operators(mesh, walls)
     dim, n = ops.dim, ops.n_nodes
     free = ~ops.wall
@@ -141,6 +145,107 @@ def p1_operators(
     )
 
 
+def _free_expand(free: np.ndarray, dim: int) -> sp.csr_matrix:
+    """(dim n, dim nfree): the free nodes' dofs -> the full component-major field (0 on walls)."""
+    n, nfree = len(free), int(free.sum())
+    pick = sp.csr_matrix((np.ones(nfree), (np.flatnonzero(free), np.arange(nfree))), shape=(n, nfree))
+    return sp.block_diag([pick] * dim, format="csr")
+
+
+def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None):
+    """Continuous projected P1 on the facets of ``layer.bed`` (docs/bed.md):
+
+        j(v) = sum_T 2 K_T ||D_T(v)||_s + sum_(T,i) F[T,i] |Q_T v_i| + sum_(e,a) Ke[e,a] sqrt(4 w_n^2 + w_t^2)
+        L(v) = sum_(T,i) (G[T,i] v1_i + G2[T,i] v2_i) + sum_T P_T div v + sum_(e,a) Pe[e,a] w_n
+
+    D_T the facet strain rate, |Q_T v_i| = |V| at vertex i of facet T (exact vertex quadrature of
+    tf |V| J; one nodal cone where every facet of a node has the same frame, so that a plane given
+    as a bed is the plane's program), w the kink jump of V across an interior edge (``kink_jumps``;
+    rows where it vanishes, every row on a plane, are left out)."""
+    bed = layer.bed
+    ops = ops or mesh_operators(mesh, walls)
+    dim, n = ops.dim, ops.n_nodes
+    expand = _free_expand(~ops.wall, dim)
+    strain = [(E @ expand).tocsr() for E in facet_strain_blocks(mesh, bed)]
+    friction, fweight = _bed_friction(mesh, bed, layer.F, expand)
+    fac = layer.facets
+    inner = np.flatnonzero(fac.interior)
+    jump, jweight, jload = _jump_rows(kink_jumps(mesh, bed, fac, inner), layer, inner, expand)
+    jump = jump if len(jweight) else []  # no kink: the plane's program (no jump group)
+    div = ops.divergence
+    gravity = np.concatenate([p1.nodal_sum(mesh, G) for G in layer.load_components])
+    gross = np.concatenate([p1.nodal_sum(mesh, np.abs(G)) for G in layer.load_components])
+    load = expand.T @ (gravity + div.T @ layer.P) + jload[0]
+    gross = expand.T @ (gross + abs(div).T @ layer.P) + jload[1]
+    return KinematicOperators(
+        strain=strain,
+        strain_weight=2 * layer.K,
+        friction=friction,
+        friction_weight=fweight,
+        jump=jump,
+        jump_weight=jweight,
+        load=load,
+        load_gross=gross,
+        expand=expand,
+        full_shape=(dim, n),
+    )
+
+
+def _bed_friction(mesh: Mesh, bed, F: np.ndarray, expand: sp.csr_matrix):
+    """Friction cones F[T,i] |Q_T v_i| of a continuous field (maps of the dofs behind ``expand``,
+    weights), one per (cell, vertex) with F > 0, merged into one nodal cone (weight sum_T F[T,i])
+    at the nodes whose facets all have the same frame Q (exactly). In 1D |Q_T v| = J_T |v|: one
+    nodal cone |v_i| with weight sum_T F[T,i] J_T at every node."""
+    nv, m = mesh.t.shape
+    n = mesh.p.shape[1]
+    cells = np.tile(np.arange(m), nv)
+    verts = np.repeat(np.arange(nv), m)
+    node = mesh.t.ravel()  # node of pair k = (cells[k], verts[k])
+    w = F.T.ravel()
+    if mesh.p.shape[0] == 1:
+        weight = np.bincount(node, weights=w * bed.area_factor[cells], minlength=n)
+        return _keep_cones([_selection(np.arange(n), n) @ expand], weight)
+    key = bed.frame.reshape(m, -1)[cells]
+    ref = np.zeros((n, key.shape[1]))
+    ref[node] = key  # one facet's frame per node
+    odd = np.zeros(n, dtype=bool)
+    np.logical_or.at(odd, node, np.any(key != ref[node], axis=1))
+    first = np.zeros(n, dtype=int)
+    first[node[::-1]] = np.arange(len(node))[::-1]  # a representative pair per node
+    merged = np.flatnonzero(~odd)
+    own = np.flatnonzero(odd[node])
+    pairs = np.concatenate([first[merged], own])
+    weight = np.concatenate([np.bincount(node, weights=w, minlength=n)[merged], w[own]])
+    return _keep_cones([M @ expand for M in facet_vertex_velocity(mesh, bed, cells[pairs], verts[pairs])], weight)
+
+
+def _keep_cones(maps: list, weight: np.ndarray):
+    """The cone rows with a positive weight that see a dof: (maps, weights)."""
+    maps = [M.tocsr() for M in maps]
+    keep = np.flatnonzero((weight > 0) & (_row_size(maps) > 0))
+    return [M[keep] for M in maps], weight[keep]
+
+
+def _row_size(maps: list) -> np.ndarray:
+    """sum of |entries| of each row over the component maps (0: a row that sees no dof)."""
+    return sum(abs(M).sum(axis=1).A1 for M in maps)
+
+
+def _jump_rows(maps: list, layer: LayerIntegrals, edges: np.ndarray, expand: sp.csr_matrix):
+    """Jump cones (2 w_n, w_t) (1D: 2 w_n) from the maps [w_n, w_t] of ``facet_jumps`` on
+    ``edges`` (composed with ``expand``), weighted by Ke at the end points, and the pressure's
+    power sum Pe w_n: (cone maps, weights, (load, gross load)). Rows whose map is zero are left out."""
+    ne = layer.facets.nodes.shape[1]
+    maps = [(M @ expand).tocsr() for M in maps]
+    ke = layer.Ke[edges][:, :ne].ravel()
+    pe = layer.Pe[edges][:, :ne].ravel()
+    keep = np.flatnonzero((ke > 0) & (_row_size(maps) > 0))
+    load = maps[0].T @ pe
+    gross = abs(maps[0]).T @ np.abs(pe)
+    cones = [(2.0 * maps[0][keep]).tocsr()] + [M[keep] for M in maps[1:]]
+    return cones, ke[keep], (load, gross)
+
+
 def _jump_sides(fac, on_wall: np.ndarray):
     """Facets with a jump and the cells on their two sides (-1: the wall, which does not move):
     interior facets off walls (cells0, cells1); every wall facet (cells0, wall); interior wall
@@ -159,7 +264,9 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
 
     Jumps w = v(cells[:,1]) - v(cells[:,0]) across interior facets, and w = -v across wall facets
     (the wall does not move; the field may slip along it, paying the jump); free boundary facets
-    cost nothing. No dof is removed at walls."""
+    cost nothing. No dof is removed at walls. On a bed: ``_p1_discontinuous_bed_operators``."""
+    if layer.bed is not None:
+        return _p1_discontinuous_bed_operators(mesh, layer, walls)
     dim = mesh.p.shape[0]
     nloc = mesh.t.size
     grads = p1.gradient_matrices(mesh, discontinuous=True)
@@ -200,6 +307,42 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
         load_gross=gross,
         expand=sp.identity(dim * nloc, format="csr"),
         full_shape=(dim, mesh.t.shape[1], mesh.t.shape[0]),
+    )
+
+
+def _p1_discontinuous_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> KinematicOperators:
+    """Discontinuous projected P1 on the facets of ``layer.bed`` (docs/bed.md): the facet strain
+    rate per cell, the friction F[T,i] |Q_T v_T,i| at every cell vertex, and the jumps of the
+    bed-tangent velocity across interior and wall edges in the unfolded edge frame (``facet_jumps``
+    from each side's own facet), with the load of ``_p1_bed_operators``."""
+    bed = layer.bed
+    dim, (nv, m) = mesh.p.shape[0], mesh.t.shape
+    nloc = mesh.t.size
+    strain = facet_strain_blocks(mesh, bed, discontinuous=True)
+    fw = layer.F.ravel()  # friction at every cell vertex, local dof T * nv + i
+    pos = np.flatnonzero(fw > 0)
+    friction = facet_vertex_velocity(mesh, bed, pos // nv, pos % nv, discontinuous=True)
+    fac = layer.facets
+    on_wall = wall_facets(mesh, walls) if walls else np.zeros(len(fac.nodes), dtype=bool)
+    fidx, minus, plus = _jump_sides(fac, on_wall)
+    expand = sp.identity(dim * nloc, format="csr")
+    maps = facet_jumps(mesh, bed, fac, fidx, minus, plus, discontinuous=True)
+    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, fidx, expand)
+    div = p1.divergence_matrix(mesh, discontinuous=True)
+    comps = layer.load_components
+    load = np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P + jload
+    gross = np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P + jgross
+    return KinematicOperators(
+        strain=strain,
+        strain_weight=2 * layer.K,
+        friction=friction,
+        friction_weight=fw[pos],
+        jump=jump,
+        jump_weight=jweight,
+        load=load,
+        load_gross=gross,
+        expand=expand,
+        full_shape=(dim, m, nv),
     )
 
 

@@ -19,7 +19,7 @@ from onset.mesh.geometry import Mesh
 from onset.model.constitutive import shallow_norm_map
 
 from .bed import FacetGeometry
-from .p1 import gradient_matrices, n_dofs_per_component
+from .p1 import gradient_matrices, local_vertex_index, n_dofs_per_component
 
 _PAIRS = ((0, 0), (1, 1), (0, 1))  # (i, j) of d11, d22, d12
 
@@ -77,3 +77,71 @@ def facet_vertex_velocity(
         v = np.concatenate([Q[:, k, a] for a in range(dim)])
         out.append(sp.csr_matrix((v, (r, c)), shape=(len(cells), dim * n)))
     return out
+
+
+def edge_slopes(mesh: Mesh, bed: FacetGeometry, fac, edges: np.ndarray) -> np.ndarray:
+    """beta = db/ds along each edge's unit tangent t = (-n2, n1) (n = fac.normal; -): the bed's
+    slope along the edge, the same on both of its facets (b is continuous). 0 in 1D."""
+    if mesh.p.shape[0] == 1:
+        return np.zeros(len(edges))
+    n0, n1 = fac.nodes[edges, 0], fac.nodes[edges, 1]
+    dx = mesh.p[:, n1] - mesh.p[:, n0]  # (2, ne)
+    t = np.stack([-fac.normal[edges, 1], fac.normal[edges, 0]])
+    return (bed.heights[n1] - bed.heights[n0]) * np.sign(np.sum(t * dx, axis=0)) / np.hypot(dx[0], dx[1])
+
+
+def facet_jumps(
+    mesh: Mesh, bed: FacetGeometry, fac, edges: np.ndarray, minus: np.ndarray, plus: np.ndarray, discontinuous=True
+) -> list:
+    """The jump w = V(plus) - V(minus) of the bed-tangent velocity across ``edges`` at their end
+    points, in the unfolded edge frame (docs/bed.md), as sparse maps of the component-major dofs
+    (discontinuous: local dofs T * nv + i; continuous: nodal dofs): [w_n, w_t] in 2D, [w_n] in 1D,
+    row e * ne + a at end point a of edges[e]. minus, plus: the cells on either side (-1: a side
+    that does not move, a wall). With n the edge's unit normal in the mesh (from minus to plus),
+    t = (-n2, n1), beta = db/ds along t and s = sqrt(1 + beta^2), a side T contributes
+
+        V_T . nu_T = J_T (n . v_T) / s,    V_T . tau = (t + beta c_T) . v_T / s
+
+    (tau the edge's unit tangent on the bed, nu_T the facet's unit conormal across it: the facet's
+    own frame rotated onto the other's about the edge). The plane: w = v(plus) - v(minus) in (n, t)."""
+    edges = np.asarray(edges)
+    dim, nv = mesh.p.shape[0], mesh.t.shape[0]
+    ne = fac.nodes.shape[1]
+    ndof = n_dofs_per_component(mesh, discontinuous)
+    nrm = fac.normal[edges]  # (nf, dim)
+    beta = edge_slopes(mesh, bed, fac, edges)
+    s = np.sqrt(1.0 + beta * beta)
+    tng = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1) if dim == 2 else None
+    rows, cols, vn, vt = [], [], [], []
+    for a in range(ne):  # edge end points (1 or 2), not a loop over cells
+        r = np.arange(len(edges)) * ne + a
+        for cells, sign in ((minus, -1.0), (plus, 1.0)):
+            ii = np.flatnonzero(np.asarray(cells) >= 0)
+            T = np.asarray(cells)[ii]
+            node = fac.nodes[edges[ii], a]
+            dof = T * nv + local_vertex_index(mesh, T, node) if discontinuous else node
+            J = bed.area_factor[T]
+            for k in range(dim):
+                rows.append(r[ii])
+                cols.append(dof + k * ndof)
+                vn.append(sign * J * nrm[ii, k] / s[ii])
+                if dim == 2:
+                    vt.append(sign * (tng[ii, k] + beta[ii] * bed.grad_b[T, k]) / s[ii])
+    shape = (len(edges) * ne, dim * ndof)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    out = [sp.csr_matrix((np.concatenate(vn), (rows, cols)), shape=shape)]
+    if dim == 2:
+        out.append(sp.csr_matrix((np.concatenate(vt), (rows, cols)), shape=shape))
+    return out
+
+
+def kink_jumps(mesh: Mesh, bed: FacetGeometry, fac, edges: np.ndarray) -> list:
+    """``facet_jumps`` of a continuous projected P1 field across interior ``edges`` (cells[:, 0]
+    to cells[:, 1]): maps of the nodal dofs. V = M_T v is not continuous where two facets meet at
+    a kink: with the same v at an end point the jump is
+
+        w_n = (J_L - J_K) (n . v) / s,    w_t = beta (c_L - c_K) . v / s
+
+    (K = cells[:, 0], L = cells[:, 1]); zero where the two facets are coplanar."""
+    edges = np.asarray(edges)
+    return facet_jumps(mesh, bed, fac, edges, fac.cells[edges, 0], fac.cells[edges, 1], discontinuous=False)
