@@ -26,6 +26,11 @@ from .rows import ConeRows, Constraints
 # Clarabel occasionally stops with "insufficient progress" on these (feasible) problems; the same
 # problem without equilibration, or with shorter steps, then solves. Tried on top of any settings.
 RETRY_SETTINGS = ({"equilibrate_enable": False}, {"max_step_fraction": 0.8})
+# On a bed (traction rows in the facets' unfolded edge frames) Clarabel also stopped with a
+# numerical error on the quadratic S = pbar(h) Q under all of those (a 560-cell dome on a
+# curved bed); a larger static regularisation solved it to "optimal". Tried last, on a bed only, so
+# the plane's attempts are those they were.
+BED_RETRY_SETTINGS = RETRY_SETTINGS + ({"static_regularization_constant": 1e-7},)
 
 
 @dataclass(frozen=True)
@@ -96,8 +101,8 @@ class Solution:
     share: np.ndarray
 
 
-def solve_program(prog: Program, n_cells: int, settings: dict | None = None) -> Solution:
-    """Solve (with RETRY_SETTINGS after the first attempt) and certify; the best certified answer
+def solve_program(prog: Program, n_cells: int, settings: dict | None = None, retries=RETRY_SETTINGS) -> Solution:
+    """Solve (with ``retries`` after the first attempt) and certify; the best certified answer
     is kept. Raises SolverError when no attempt gave a certifiable field (saying why the
     certification refused each answer)."""
     problem, z, lam, groups = build_problem(prog)
@@ -118,7 +123,7 @@ def solve_program(prog: Program, n_cells: int, settings: dict | None = None) -> 
         )
 
     try:
-        value, status = solve_conic(problem, evaluate, settings=settings, retries=RETRY_SETTINGS)
+        value, status = solve_conic(problem, evaluate, settings=settings, retries=retries)
     except SolverError as exc:
         if not refused:
             raise

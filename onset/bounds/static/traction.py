@@ -30,9 +30,11 @@ from .operators import TENSOR_VECTOR, Layout
 
 
 def edge_frames(mesh: Mesh, fac, bed) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """(E0, nu0, E1, nu1) per facet: the output directions E_c (n_f, 2, 2) = rows (t_c, nu_c) and the
-    conormal nu_c (n_f, 2) of each side in its facet components (module docstring); None on the
-    plane and in 1D (a point's conormal is the segment's direction on both sides: S_0 = S_1)."""
+    """(E0, nu0, E1, nu1) per facet: the output map E_c (n_f, 2, 2) = t_x t_c^T + n_x nu_c^T (the
+    traction's components (t_c, nu_c) in the unfolded edge frame, laid on the projected edge's axes
+    (t_x, n_x): an invertible map of the rows of the module docstring) and the conormal nu_c (n_f, 2)
+    of each side in its facet components; None on the plane and in 1D (a point's conormal is the
+    segment's direction on both sides: S_0 = S_1)."""
     if bed is None or mesh.p.shape[0] == 1:
         return None
     tx = (mesh.p[:, fac.nodes[:, 1]] - mesh.p[:, fac.nodes[:, 0]]).T
@@ -45,7 +47,11 @@ def edge_frames(mesh: Mesh, fac, bed) -> tuple[np.ndarray, np.ndarray, np.ndarra
         nu = np.einsum("fij,fj->fi", bed.frame_inverse[c], nx)
         t /= np.linalg.norm(t, axis=1, keepdims=True)
         nu /= np.linalg.norm(nu, axis=1, keepdims=True)
-        out += [np.stack([t, nu], axis=1), nu]
+        # rows (t_c . S nu_c) t_x + (nu_c . S nu_c) n_x: the same conditions in the projected axes,
+        # so that on a plane (Q = I) they are the plane's rows (S_0 - S_1) n; the interior-point
+        # method solved those where the rows in (t, nu) failed
+        E = np.einsum("fo,fk->fok", tx, t) + np.einsum("fo,fk->fok", nx, nu)
+        out += [E, nu]
     return tuple(out)
 
 
