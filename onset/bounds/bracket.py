@@ -132,7 +132,7 @@ def bed_gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.nd
     bed, lam = layer.bed, static.factor
     v = kin.mechanism.velocity  # (n_nodes, dim), projected
     vT = v[mesh.t]  # (nv, m, dim)
-    w = np.einsum("mij,imj->imi", bed.frame, vT) if mesh.p.shape[0] == 2 else vT * bed.area_factor[None, :, None]
+    w = np.einsum("mab,imb->ima", bed.frame, vT) if mesh.p.shape[0] == 2 else vT * bed.area_factor[None, :, None]
     comps = facet_strain_components(bed, gradient_matrices(mesh))
     d = np.stack([M @ v.T.ravel() for M in comps], axis=1)  # (m, 3) or (m, 1)
     j_T = 2 * layer.K * (np.abs(d[:, 0]) if d.shape[1] == 1 else shallow_strain_norm(d))
