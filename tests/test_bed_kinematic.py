@@ -118,3 +118,40 @@ def test_a_flat_bed_is_the_plane_path(method, shape):
     o1 = OPERATORS[method](bed.mesh, bed.layer, bed.walls)
     assert [M.shape for M in o1.friction + o1.jump] == [M.shape for M in o0.friction + o0.jump]
     assert solve_kinematic(o1).factor == pytest.approx(solve_kinematic(o0).factor, rel=1e-10)
+
+
+T35, T15 = math.tan(math.radians(35.0)), math.tan(math.radians(15.0))
+FLATTENING = f"{-T35!r} * x + {(T35 - T15) / 20!r} * x**2"  # 35 deg at x = 0 to 15 deg at x = 10 (1D)
+
+
+def _flattening_1d(**kw):
+    p = make_problem(**kw)
+    return dc.replace(p, slope=Slope(0.0, 9.81), bed=Bed(expression=FLATTENING))
+
+
+@pytest.mark.parametrize("method", ["p1", "p1-discontinuous"])
+def test_a_dome_sliding_down_a_flattening_bed_has_the_exact_sliding_factor(method):
+    """A rigid slide along the bed (|V| uniform, no strain: a field continuous along the bed) costs
+    int mu_f rho g_n h J dx = mu_f rho g int h dx against int rho h g . tau J dx = rho g int h (-b') dx:
+    for the dome h = 1 - (x - 5)^2 / 25 on b' = -t35 + (t35 - t15) x / 10, lambda = 2 mu_f / (t35 + t15).
+    A continuous projected field would pay the kinks between facets (about 1.7 % more here)."""
+    dome = Thickness("dome", center=(5.0, 0.0), radius=5.0, height=1.0)
+    p = _flattening_1d(basal=0.45, yield_stress=500.0, mu=0.3, thickness=dome)
+    exact = 2 * 0.45 / (T35 + T15)
+    for n in (20, 80):
+        f = safety_factor(p, method, mesh=structured_interval(10.0, n))
+        assert f.safety_factor == pytest.approx(exact, rel=1e-7)
+        assert np.allclose(f.mechanism.strain_rate, 0.0, atol=1e-6 * np.abs(f.mechanism.velocity).max())
+
+
+def test_edge_collapse_on_a_flattening_bed_converges_at_first_order_to_the_last_facets_factor():
+    """A uniform Bingham sheet too rough to slide collapses at its lower edge, where the bed is
+    15 deg: lambda = 2 kbar / pbar with the normal gravity there, 4 kappa0 / (rho g cos 15 h). P1
+    spreads the jump over one cell: first order; the Richardson extrapolation meets the formula."""
+    p = _flattening_1d(basal=0.9, yield_stress=2000.0)
+    exact = 4 * 2000.0 / (1000.0 * 9.81 * math.cos(math.radians(15.0)))
+    f = [safety_factor(p, "p1", mesh=structured_interval(10.0, n)).safety_factor for n in (80, 160, 320)]
+    assert all(a > exact for a in f)
+    rates = np.log2(np.diff(f)[:-1] / np.diff(f)[1:])
+    assert abs(rates[0] - 1.0) < 0.1, rates
+    assert 2 * f[2] - f[1] == pytest.approx(exact, rel=1e-3)

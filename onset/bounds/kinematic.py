@@ -35,7 +35,13 @@ import scipy.sparse as sp
 
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
-from onset.fem.bed_operators import facet_jumps, facet_strain_blocks, facet_vertex_velocity, kink_jumps
+from onset.fem.bed_operators import (
+    bed_continuous_blocks,
+    facet_jumps,
+    facet_strain_blocks,
+    facet_vertex_velocity,
+    local_block_map,
+)
 from onset.fem.layer import LayerIntegrals
 from onset.fem.velocity_step import P1Operators, mesh_operators
 from onset.mesh import Mesh, wall_facets
@@ -153,70 +159,91 @@ def _free_expand(free: np.ndarray, dim: int) -> sp.csr_matrix:
 
 
 def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None):
-    """Continuous projected P1 on the facets of ``layer.bed`` (docs/bed.md):
+    """Continuous P1 along the bed (docs/bed.md): dofs are the projected velocities v_i of the
+    non-wall nodes, turned into each facet T of node i as v_Ti = A_Ti v_i
+    (``bed_continuous_blocks``; A = I on a plane). With C that map (nodal -> local dofs):
 
-        j(v) = sum_T 2 K_T ||D_T(v)||_s + sum_(T,i) F[T,i] |Q_T v_i| + sum_(e,a) Ke[e,a] sqrt(4 w_n^2 + w_t^2)
-        L(v) = sum_(T,i) (G[T,i] v1_i + G2[T,i] v2_i) + sum_T P_T div v + sum_(e,a) Pe[e,a] w_n
+        j(v) = sum_T 2 K_T ||D_T(C v)||_s + sum_(T,i) F[T,i] |Q_T A_Ti v_i| + sum_(e,a) Ke sqrt(4 w_n^2 + w_t^2)
+        L(v) = sum_(T,i) (G, G2)[T,i] . A_Ti v_i + sum_T P_T div(C v)_T + sum_(e,a) Pe w_n
 
-    D_T the facet strain rate, |Q_T v_i| = |V| at vertex i of facet T (exact vertex quadrature of
-    tf |V| J; one nodal cone where every facet of a node has the same frame, so that a plane given
-    as a bed is the plane's program), w the kink jump of V across an interior edge (``kink_jumps``;
-    rows where it vanishes, every row on a plane, are left out)."""
+    D_T the facet strain rate, w the (second-order small) jump of C v across interior edges in the
+    unfolded frame (``facet_jumps``). Friction: one nodal cone where the blocks Q_T A_Ti of a
+    node agree (a plane: the plane's program). Rows that are round-off are left out (``_ROUNDOFF``)."""
     bed = layer.bed
     ops = ops or mesh_operators(mesh, walls)
-    dim, n = ops.dim, ops.n_nodes
-    expand = _free_expand(~ops.wall, dim)
-    strain = [(E @ expand).tocsr() for E in facet_strain_blocks(mesh, bed)]
-    friction, fweight = _bed_friction(mesh, bed, layer.F, expand)
+    expand = _free_expand(~ops.wall, ops.dim)
+    A = bed_continuous_blocks(mesh, bed)
+    C = (local_block_map(mesh, A) @ expand).tocsr()
+    strain = [(M @ C).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
+    nv = mesh.t.shape[0]
+    W = np.einsum("kij,kjl->kil", bed.frame[np.arange(A.shape[0]) // nv], A)  # w = Q_T A_Ti v_i
+    friction, fweight = _bed_friction(mesh, W, layer.F, expand)
     fac = layer.facets
     inner = np.flatnonzero(fac.interior)
-    jump, jweight, jload = _jump_rows(kink_jumps(mesh, bed, fac, inner), layer, inner, expand)
-    jump = jump if len(jweight) else []  # no kink: the plane's program (no jump group)
-    div = ops.divergence
-    gravity = np.concatenate([p1.nodal_sum(mesh, G) for G in layer.load_components])
-    gross = np.concatenate([p1.nodal_sum(mesh, np.abs(G)) for G in layer.load_components])
-    load = expand.T @ (gravity + div.T @ layer.P) + jload[0]
-    gross = expand.T @ (gross + abs(div).T @ layer.P) + jload[1]
+    maps = [_drop_roundoff(M @ C) for M in facet_jumps(mesh, bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])]
+    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, inner, sp.identity(C.shape[1], format="csr"))
+    comps = layer.load_components
+    div = p1.divergence_matrix(mesh, discontinuous=True)
+    load = C.T @ (np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P) + jload
+    gross = abs(C).T @ (np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P) + jgross
     return KinematicOperators(
         strain=strain,
         strain_weight=2 * layer.K,
         friction=friction,
         friction_weight=fweight,
-        jump=jump,
+        jump=jump if len(jweight) else [],  # no jump: the plane's program (no jump group)
         jump_weight=jweight,
         load=load,
         load_gross=gross,
         expand=expand,
-        full_shape=(dim, n),
+        full_shape=(ops.dim, ops.n_nodes),
     )
 
 
-def _bed_friction(mesh: Mesh, bed, F: np.ndarray, expand: sp.csr_matrix):
-    """Friction cones F[T,i] |Q_T v_i| of a continuous field (maps of the dofs behind ``expand``,
-    weights), one per (cell, vertex) with F > 0, merged into one nodal cone (weight sum_T F[T,i])
-    at the nodes whose facets all have the same frame Q (exactly). In 1D |Q_T v| = J_T |v|: one
-    nodal cone |v_i| with weight sum_T F[T,i] J_T at every node."""
+_ROUNDOFF = 1e-13  # a coefficient this small relative to the unit of a map is round-off of a zero
+
+
+def _drop_roundoff(M: sp.spmatrix) -> sp.csr_matrix:
+    """M with its round-off entries (|.| <= _ROUNDOFF; the maps' coefficients are of order one)
+    set to zero: a plane given as a bed has no jump rows, and its dissipation would be below the
+    recomputation's own round-off."""
+    M = sp.csr_matrix(M)
+    M.data[np.abs(M.data) <= _ROUNDOFF] = 0.0
+    M.eliminate_zeros()
+    return M
+
+
+def _bed_friction(mesh: Mesh, blocks: np.ndarray, F: np.ndarray, expand: sp.csr_matrix):
+    """Friction cones F[T,i] |W_Ti v_i| of a continuous field (W_Ti = blocks[T * nv + i], the
+    facet-frame velocity at vertex i of T; maps of the dofs behind ``expand``, weights): one per
+    (cell, vertex) with F > 0, merged into one nodal cone (weight sum_T F[T,i]) at the nodes where
+    every W_Ti agrees to round-off (``_ROUNDOFF``; 1D: always, W = J_i)."""
     nv, m = mesh.t.shape
-    n = mesh.p.shape[1]
-    cells = np.tile(np.arange(m), nv)
-    verts = np.repeat(np.arange(nv), m)
-    node = mesh.t.ravel()  # node of pair k = (cells[k], verts[k])
-    w = F.T.ravel()
-    if mesh.p.shape[0] == 1:
-        weight = np.bincount(node, weights=w * bed.area_factor[cells], minlength=n)
-        return _keep_cones([_selection(np.arange(n), n) @ expand], weight)
-    key = bed.frame.reshape(m, -1)[cells]
+    n, dim = mesh.p.shape[1], mesh.p.shape[0]
+    node = mesh.t.T.ravel()  # node of local pair k = T * nv + i
+    w = F.ravel()
+    key = blocks.reshape(len(node), -1)
     ref = np.zeros((n, key.shape[1]))
-    ref[node] = key  # one facet's frame per node
+    ref[node] = key  # one facet's block per node
     odd = np.zeros(n, dtype=bool)
-    np.logical_or.at(odd, node, np.any(key != ref[node], axis=1))
+    np.logical_or.at(odd, node, np.any(np.abs(key - ref[node]) > _ROUNDOFF * (1.0 + np.abs(ref[node])), axis=1))
     first = np.zeros(n, dtype=int)
     first[node[::-1]] = np.arange(len(node))[::-1]  # a representative pair per node
-    merged = np.flatnonzero(~odd)
+    merged = np.flatnonzero(~odd & (np.bincount(node, minlength=n) > 0))
     own = np.flatnonzero(odd[node])
     pairs = np.concatenate([first[merged], own])
     weight = np.concatenate([np.bincount(node, weights=w, minlength=n)[merged], w[own]])
-    return _keep_cones([M @ expand for M in facet_vertex_velocity(mesh, bed, cells[pairs], verts[pairs])], weight)
+    B = blocks[pairs]
+    rows = np.arange(len(pairs))
+    maps = [
+        sp.csr_matrix(
+            (B[:, k, :].T.ravel(), (np.tile(rows, dim), np.concatenate([node[pairs] + a * n for a in range(dim)]))),
+            shape=(len(pairs), dim * n),
+        )
+        @ expand
+        for k in range(dim)
+    ]
+    return _keep_cones(maps, weight)
 
 
 def _keep_cones(maps: list, weight: np.ndarray):

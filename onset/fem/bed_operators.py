@@ -7,7 +7,12 @@ the tangent velocity w = Q_T v in an orthonormal basis of the facet and the surf
 
 (a flat facet: no curvature term; tr D = div v). On the plane (Q = I) both are the plane maps of
 ``onset.fem.p1`` exactly. These are the only places the bed enters a velocity's dissipation: the
-norms of D and w are the plane model's.
+norms of D and w are the plane model's. Across an edge (docs/bed.md):
+
+    facet_jumps             the jump of V between the edge's two facets in the unfolded edge frame
+    kink_jumps              the same for a continuous projected field (V jumps where facets kink)
+    bed_continuous_blocks   a continuous P1 field along the bed: node i's velocity turned into each
+                            facet of the node (A_Ti), so that the jumps are O(angle^2), not O(angle)
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from onset.mesh.geometry import Mesh
+from onset.mesh.geometry import Mesh, cell_measures
 from onset.model.constitutive import shallow_norm_map
 
 from .bed import FacetGeometry
@@ -145,3 +150,70 @@ def kink_jumps(mesh: Mesh, bed: FacetGeometry, fac, edges: np.ndarray) -> list:
     (K = cells[:, 0], L = cells[:, 1]); zero where the two facets are coplanar."""
     edges = np.asarray(edges)
     return facet_jumps(mesh, bed, fac, edges, fac.cells[edges, 0], fac.cells[edges, 1], discontinuous=False)
+
+
+def node_gradients(mesh: Mesh, bed: FacetGeometry) -> np.ndarray:
+    """c_i: the mean of the bed gradients of the facets around each node, weighted by their
+    projected areas (n_nodes, dim): the node's tangent plane x3 = b_i + c_i . (x - x_i)."""
+    nv, m = mesh.t.shape
+    area = np.abs(cell_measures(mesh))
+    w = np.bincount(mesh.t.ravel(), weights=np.tile(area, nv), minlength=mesh.p.shape[1])
+    c = [
+        np.bincount(mesh.t.ravel(), weights=np.tile(area * bed.grad_b[:, k], nv), minlength=len(w))
+        for k in range(bed.grad_b.shape[1])
+    ]
+    return np.stack(c, axis=1) / np.maximum(w, 1e-300)[:, None]
+
+
+def _lift(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M = [I; c^T] (k, dim + 1, dim), unit normal (-c, 1) / J (k, dim + 1)) for gradients c (k, dim)."""
+    k, dim = c.shape
+    M = np.concatenate([np.broadcast_to(np.eye(dim), (k, dim, dim)), c[:, None, :]], axis=1)
+    nrm = np.concatenate([-c, np.ones((k, 1))], axis=1)
+    return M, nrm / np.linalg.norm(nrm, axis=1)[:, None]
+
+
+def _rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotations (k, d, d), d = 2 or 3, that take unit vectors a to unit vectors b about
+    their common perpendicular (the least rotation; a . b > 0 on a bed below max_slope)."""
+    cos = np.sum(a * b, axis=1)
+    if a.shape[1] == 2:
+        sin = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        return np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], axis=1)
+    k = np.cross(a, b)
+    K = np.zeros((len(a), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K = K - np.transpose(K, (0, 2, 1))
+    return np.eye(3) + K + np.einsum("kij,kjl->kil", K, K) / (1.0 + cos)[:, None, None]
+
+
+def bed_continuous_blocks(mesh: Mesh, bed: FacetGeometry) -> np.ndarray:
+    """A continuous P1 field along the bed: node i's projected velocity v_i lifts to the node's
+    tangent plane (V_i = M_i v_i, c_i from ``node_gradients``), is turned into each facet T of
+    the node by the least rotation R_Ti of the node's normal onto the facet's, and read there as
+    the facet's projected vertex velocity
+
+        v_Ti = A_Ti v_i,   A_Ti = (M_T^T M_T)^-1 M_T^T R_Ti M_i      (|Q_T v_Ti| = |V_i|)
+
+    Returns A (m nv, dim, dim) in local dof order T * nv + i. On a plane (c_i = c_T) A = I; on a
+    curved bed the facets' fields meet across an edge up to O(angle^2) (1D: exactly, J_T v_Ti =
+    J_i v_i is the speed along the bed)."""
+    nv, m = mesh.t.shape
+    cells = np.repeat(np.arange(m), nv)
+    Mi, ni = _lift(node_gradients(mesh, bed)[mesh.t.T.ravel()])
+    MT, nT = _lift(bed.grad_b[cells])
+    A = np.einsum("kji,kjl,klm->kim", MT, _rotations(ni, nT), Mi)  # M_T^T R M_i
+    return np.einsum("kij,kjl->kil", np.linalg.inv(np.einsum("kji,kjl->kil", MT, MT)), A)
+
+
+def local_block_map(mesh: Mesh, blocks: np.ndarray) -> sp.csr_matrix:
+    """The sparse (dim n_local, dim n_nodes) map v_Ti = blocks[T * nv + i] v_i of nodal to local
+    dofs (component-major), e.g. of ``bed_continuous_blocks``."""
+    nv, m = mesh.t.shape
+    dim, n = mesh.p.shape
+    nodes = mesh.t.T.ravel()
+    pairs = [(a, b) for a in range(dim) for b in range(dim)]
+    rows = np.concatenate([np.arange(m * nv) + a * m * nv for a, _ in pairs])
+    cols = np.concatenate([nodes + b * n for _, b in pairs])
+    vals = np.concatenate([blocks[:, a, b] for a, b in pairs])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(dim * m * nv, dim * n))
