@@ -155,3 +155,51 @@ def test_edge_collapse_on_a_flattening_bed_converges_at_first_order_to_the_last_
     rates = np.log2(np.diff(f)[:-1] / np.diff(f)[1:])
     assert abs(rates[0] - 1.0) < 0.1, rates
     assert 2 * f[2] - f[1] == pytest.approx(exact, rel=1e-3)
+
+
+CHANNEL = f"{-T35!r} * x + {(T35 - T15) / 24!r} * x**2 + 0.04 * (y - 4)**2"  # 35 to 15 deg, a channel
+
+
+def _channel_dome():
+    p = make_problem(
+        "rectangle", angle=0.0, basal=0.6, yield_stress=1500.0, length=12.0, width=8.0,
+        thickness=Thickness("dome", center=(6.0, 4.0), radius=4.0, height=1.2),
+    )  # fmt: skip
+    return dc.replace(p, bed=Bed(expression=CHANNEL))
+
+
+def _refined(p, sizes, discontinuous=True):
+    """(p1 factors, their jump shares, p1-discontinuous factors on the same meshes) for mesh sizes."""
+    f, share, fd = [], [], []
+    for h in sizes:
+        sf = safety_factor(dc.replace(p, domain=dc.replace(p.domain, mesh_size=h)), "p1")
+        f.append(sf.safety_factor)
+        share.append(sf.mechanism.jump_dissipation.sum() / sf.safety_factor)
+        if discontinuous:
+            disc = sf.discretisation
+            fd.append(safety_factor(disc.problem, "p1-discontinuous", mesh=disc.mesh).safety_factor)
+    return f, share, fd
+
+
+def test_p1_jumps_on_a_curved_bed_vanish_at_first_order():
+    """A dome in a channel that flattens from 35 to 15 deg: P1 (continuous along the bed) pays
+    jumps between facets of O(angle^2) per edge, so their share of the factor halves with h (a
+    continuous projected field's kinks kept 0.5 % at every h); p1-discontinuous is below it."""
+    f, share, fd = _refined(_channel_dome(), (0.8, 0.4))
+    assert 0 < share[1] < share[0] < 1e-3
+    assert math.log2(share[0] / share[1]) == pytest.approx(1.0, abs=0.15)
+    assert fd[0] <= f[0] * (1 + 1e-7) and fd[1] <= f[1] * (1 + 1e-7)
+    assert f[1] < f[0]
+
+
+@pytest.mark.slow
+def test_p1_on_a_curved_bed_converges_with_p1_discontinuous():
+    """The same at h = 0.8, 0.4, 0.2: P1 converges at first order and its Richardson extrapolation
+    agrees with p1-discontinuous's (0.8 < rate < 1.4; 1.1 observed)."""
+    f, share, fd = _refined(_channel_dome(), (0.8, 0.4, 0.2))
+    rate = math.log2((f[0] - f[1]) / (f[1] - f[2]))
+    assert 0.8 < rate < 1.4, rate
+    assert math.log2(share[1] / share[2]) == pytest.approx(1.0, abs=0.15)
+    richardson, richardson_d = 2 * f[2] - f[1], 2 * fd[2] - fd[1]
+    assert richardson == pytest.approx(richardson_d, rel=3e-4)
+    assert f[2] - richardson > 5 * abs(richardson - richardson_d)  # the agreement is not the meshes'
