@@ -13,8 +13,9 @@ import skfem
 from conftest import make_problem
 
 from onset import Slope, Thickness, Wall, safety_factor
-from onset.bounds.kinematic import OPERATORS, solve_kinematic
+from onset.bounds.kinematic import OPERATORS, bed_jump_weights, solve_kinematic
 from onset.fem import discretise
+from onset.fem.bed_operators import bed_continuous_blocks, local_block_map
 from onset.mesh import structured_interval
 from onset.model.bed import Bed
 from onset.model.thickness import ThicknessFunction
@@ -169,37 +170,50 @@ def _channel_dome():
 
 
 def _refined(p, sizes, discontinuous=True):
-    """(p1 factors, their jump shares, p1-discontinuous factors on the same meshes) for mesh sizes."""
-    f, share, fd = [], [], []
+    """(p1 factors, p1-discontinuous factors on the same meshes) for mesh sizes."""
+    f, fd = [], []
     for h in sizes:
         sf = safety_factor(dc.replace(p, domain=dc.replace(p.domain, mesh_size=h)), "p1")
         f.append(sf.safety_factor)
-        share.append(sf.mechanism.jump_dissipation.sum() / sf.safety_factor)
         if discontinuous:
             disc = sf.discretisation
             fd.append(safety_factor(disc.problem, "p1-discontinuous", mesh=disc.mesh).safety_factor)
-    return f, share, fd
+    return f, fd
+
+
+def _jump_shares(p, h):
+    """sum B_i / sum F_i: the jumps' bound against the friction, for P1 along the bed and for a
+    continuous projected field (its kinks; the same bound with A = I)."""
+    disc = discretise(dc.replace(p, domain=dc.replace(p.domain, mesh_size=h)))
+    mesh, layer = disc.mesh, disc.layer
+    F = layer.F.sum()
+    along = local_block_map(mesh, bed_continuous_blocks(mesh, layer.bed))
+    projected = local_block_map(mesh, np.broadcast_to(np.eye(2), (mesh.t.size, 2, 2)))
+    return [bed_jump_weights(mesh, layer, C)[0].sum() / F for C in (along, projected)]
 
 
 def test_p1_jumps_on_a_curved_bed_vanish_at_first_order():
-    """A dome in a channel that flattens from 35 to 15 deg: P1 (continuous along the bed) pays
-    jumps between facets of O(angle^2) per edge, so their share of the factor halves with h (a
-    continuous projected field's kinks kept 0.5 % at every h); p1-discontinuous is below it."""
-    f, share, fd = _refined(_channel_dome(), (0.8, 0.4))
-    assert 0 < share[1] < share[0] < 1e-3
-    assert math.log2(share[0] / share[1]) == pytest.approx(1.0, abs=0.15)
-    assert fd[0] <= f[0] * (1 + 1e-7) and fd[1] <= f[1] * (1 + 1e-7)
-    assert f[1] < f[0]
+    """A dome in a channel that flattens from 35 to 15 deg: P1 continuous along the bed pays jumps
+    between facets of O(angle^2) per edge, so their bound's share halves with h, where the kinks of
+    a continuous projected field keep theirs (O(angle) per edge, O(1) in total); p1-discontinuous
+    is below P1 on each mesh."""
+    p = _channel_dome()
+    (a0, k0), (a1, k1), (a2, k2) = (_jump_shares(p, h) for h in (0.8, 0.4, 0.2))
+    assert 0 < a2 < a1 < a0 < 2e-3
+    assert math.log2(a0 / a1) == pytest.approx(1.0, abs=0.15) and math.log2(a1 / a2) == pytest.approx(1.0, abs=0.15)
+    assert k2 == pytest.approx(k0, rel=0.05) and k2 > 10 * a0
+    f, fd = _refined(p, (0.8,))
+    assert fd[0] <= f[0] * (1 + 1e-7)
 
 
 @pytest.mark.slow
 def test_p1_on_a_curved_bed_converges_with_p1_discontinuous():
     """The same at h = 0.8, 0.4, 0.2: P1 converges at first order and its Richardson extrapolation
     agrees with p1-discontinuous's (0.8 < rate < 1.4; 1.1 observed)."""
-    f, share, fd = _refined(_channel_dome(), (0.8, 0.4, 0.2))
+    f, fd = _refined(_channel_dome(), (0.8, 0.4, 0.2))
     rate = math.log2((f[0] - f[1]) / (f[1] - f[2]))
     assert 0.8 < rate < 1.4, rate
-    assert math.log2(share[1] / share[2]) == pytest.approx(1.0, abs=0.15)
+    assert all(a <= b * (1 + 1e-7) for a, b in zip(fd, f))
     richardson, richardson_d = 2 * f[2] - f[1], 2 * fd[2] - fd[1]
     assert richardson == pytest.approx(richardson_d, rel=3e-4)
     assert f[2] - richardson > 5 * abs(richardson - richardson_d)  # the agreement is not the meshes'

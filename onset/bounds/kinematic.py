@@ -161,38 +161,40 @@ def _free_expand(free: np.ndarray, dim: int) -> sp.csr_matrix:
 def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None):
     """Continuous P1 along the bed (docs/bed.md): dofs are the projected velocities v_i of the
     non-wall nodes, turned into each facet T of node i as v_Ti = A_Ti v_i
-    (``bed_continuous_blocks``; A = I on a plane). With C that map (nodal -> local dofs):
+    (``bed_continuous_blocks``; A = I on a plane), C that map (nodal -> local dofs):
 
-        j(v) = sum_T 2 K_T ||D_T(C v)||_s + sum_(T,i) F[T,i] |Q_T A_Ti v_i| + sum_(e,a) Ke sqrt(4 w_n^2 + w_t^2)
+        j(v) = sum_T 2 K_T ||D_T(C v)||_s + sum_i (F_i + B_i) |V_i|
         L(v) = sum_(T,i) (G, G2)[T,i] . A_Ti v_i + sum_T P_T div(C v)_T + sum_(e,a) Pe w_n
 
-    D_T the facet strain rate, w the (second-order small) jump of C v across interior edges in the
-    unfolded frame (``facet_jumps``). Friction: one nodal cone where the blocks Q_T A_Ti of a
-    node agree (a plane: the plane's program). Rows that are round-off are left out (``_ROUNDOFF``)."""
+    D_T the facet strain rate; |V_i| = |W_Ti v_i| (W = Q_T A_Ti) the bed-tangent speed at node i,
+    the same on every facet of the node (a rotation keeps lengths), so the friction
+    sum_T F[T,i] |V_i| is one nodal cone F_i |V_i| exactly; w the jump of C v across interior edges
+    in the unfolded frame (``facet_jumps``; O(angle^2)): its dissipation Ke sqrt(4 w_n^2 + w_t^2)
+    is bounded by B_i |V_i| (``bed_jump_weights``), so that the program has the plane's cones."""
     bed = layer.bed
     ops = ops or mesh_operators(mesh, walls)
     expand = _free_expand(~ops.wall, ops.dim)
     A = bed_continuous_blocks(mesh, bed)
-    C = (local_block_map(mesh, A) @ expand).tocsr()
-    strain = [(M @ C).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
+    C = local_block_map(mesh, A)
+    strain = [(M @ C @ expand).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
     nv = mesh.t.shape[0]
     W = np.einsum("kij,kjl->kil", bed.frame[np.arange(A.shape[0]) // nv], A)  # w = Q_T A_Ti v_i
-    friction, fweight = _bed_friction(mesh, W, layer.F, expand)
-    fac = layer.facets
-    inner = np.flatnonzero(fac.interior)
-    maps = [_drop_roundoff(M @ C) for M in facet_jumps(mesh, bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])]
-    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, inner, sp.identity(C.shape[1], format="csr"))
+    bound, w_n = bed_jump_weights(mesh, layer, C)
+    friction, fweight = _nodal_friction(mesh, W, p1.nodal_sum(mesh, layer.F) + bound, expand)
+    inner = np.flatnonzero(layer.facets.interior)
+    pe = layer.Pe[inner][:, : layer.facets.nodes.shape[1]].ravel()
     comps = layer.load_components
     div = p1.divergence_matrix(mesh, discontinuous=True)
-    load = C.T @ (np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P) + jload
-    gross = abs(C).T @ (np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P) + jgross
+    load = expand.T @ (C.T @ (np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P) + w_n.T @ pe)
+    gross = abs(C).T @ (np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P)
+    gross = expand.T @ (gross + abs(w_n).T @ np.abs(pe))
     return KinematicOperators(
         strain=strain,
         strain_weight=2 * layer.K,
         friction=friction,
         friction_weight=fweight,
-        jump=jump if len(jweight) else [],  # no jump: the plane's program (no jump group)
-        jump_weight=jweight,
+        jump=[],
+        jump_weight=np.zeros(0),
         load=load,
         load_gross=gross,
         expand=expand,
@@ -203,47 +205,67 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
 _ROUNDOFF = 1e-13  # a coefficient this small relative to the unit of a map is round-off of a zero
 
 
+def bed_jump_weights(mesh: Mesh, layer: LayerIntegrals, C: sp.spmatrix) -> tuple[np.ndarray, sp.csr_matrix]:
+    """(B (n_nodes,) in N, the map of w_n): for the field C v (C: nodal -> local dofs), the jump
+    w = U_r v_i at end point a of an interior edge (node i; ``facet_jumps``), its dissipation
+
+        Ke[e,a] sqrt(4 w_n^2 + w_t^2) = Ke[e,a] |S U_r v_i| <= Ke[e,a] s_max(S U_r) |V_i|
+
+    (S = diag(2, 1), s_max the largest singular value, |v_i| <= |V_i|): B_i = sum over the end
+    points at node i of Ke s_max(S U_r). Entries that are round-off (``_ROUNDOFF``; the maps are of
+    order one) count as zero: a plane given as a bed has B = 0."""
+    fac = layer.facets
+    inner = np.flatnonzero(fac.interior)
+    dim, n = mesh.p.shape
+    ne = fac.nodes.shape[1]
+    maps = [
+        _drop_roundoff(M @ C)
+        for M in facet_jumps(mesh, layer.bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])
+    ]
+    node = fac.nodes[inner].ravel()  # row r = e * ne + a
+    rows = np.arange(len(node))
+    U = np.stack(
+        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
+    )  # (rows, n components of w, dim)
+    U[:, 0, :] *= 2.0
+    smax = _largest_singular_values(U)
+    ke = layer.Ke[inner][:, :ne].ravel()
+    return np.bincount(node, weights=ke * smax, minlength=n), maps[0]
+
+
+def _largest_singular_values(U: np.ndarray) -> np.ndarray:
+    """s_max of each (k, r, c) block with c = 1 or 2 (closed form: the larger eigenvalue of U^T U)."""
+    G = np.transpose(U, (0, 2, 1)) @ U
+    if G.shape[1] == 1:
+        return np.sqrt(G[:, 0, 0])
+    a, b, d = G[:, 0, 0], G[:, 0, 1], G[:, 1, 1]
+    return np.sqrt(0.5 * (a + d) + np.hypot(0.5 * (a - d), b))
+
+
 def _drop_roundoff(M: sp.spmatrix) -> sp.csr_matrix:
-    """M with its round-off entries (|.| <= _ROUNDOFF; the maps' coefficients are of order one)
-    set to zero: a plane given as a bed has no jump rows, and its dissipation would be below the
-    recomputation's own round-off."""
+    """M with its round-off entries (|.| <= _ROUNDOFF) set to zero."""
     M = sp.csr_matrix(M)
     M.data[np.abs(M.data) <= _ROUNDOFF] = 0.0
     M.eliminate_zeros()
     return M
 
 
-def _bed_friction(mesh: Mesh, blocks: np.ndarray, F: np.ndarray, expand: sp.csr_matrix):
-    """Friction cones F[T,i] |W_Ti v_i| of a continuous field (W_Ti = blocks[T * nv + i], the
-    facet-frame velocity at vertex i of T; maps of the dofs behind ``expand``, weights): one per
-    (cell, vertex) with F > 0, merged into one nodal cone (weight sum_T F[T,i]) at the nodes where
-    every W_Ti agrees to round-off (``_ROUNDOFF``; 1D: always, W = J_i)."""
-    nv, m = mesh.t.shape
+def _nodal_friction(mesh: Mesh, blocks: np.ndarray, weight: np.ndarray, expand: sp.csr_matrix):
+    """Nodal cones weight_i |W v_i| with W = blocks[k] of one pair k = T * nv + i of each node
+    (every pair of the node gives the same |W v_i|: the bed-tangent speed there): (maps of the dofs
+    behind ``expand``, weights), the cones with a positive weight that see a dof."""
     n, dim = mesh.p.shape[1], mesh.p.shape[0]
     node = mesh.t.T.ravel()  # node of local pair k = T * nv + i
-    w = F.ravel()
-    key = blocks.reshape(len(node), -1)
-    ref = np.zeros((n, key.shape[1]))
-    ref[node] = key  # one facet's block per node
-    odd = np.zeros(n, dtype=bool)
-    np.logical_or.at(odd, node, np.any(np.abs(key - ref[node]) > _ROUNDOFF * (1.0 + np.abs(ref[node])), axis=1))
     first = np.zeros(n, dtype=int)
     first[node[::-1]] = np.arange(len(node))[::-1]  # a representative pair per node
-    merged = np.flatnonzero(~odd & (np.bincount(node, minlength=n) > 0))
-    own = np.flatnonzero(odd[node])
-    pairs = np.concatenate([first[merged], own])
-    weight = np.concatenate([np.bincount(node, weights=w, minlength=n)[merged], w[own]])
-    B = blocks[pairs]
-    rows = np.arange(len(pairs))
+    B = blocks[first]
+    rows = np.arange(n)
+    cols = np.concatenate([rows + a * n for a in range(dim)])
     maps = [
-        sp.csr_matrix(
-            (B[:, k, :].T.ravel(), (np.tile(rows, dim), np.concatenate([node[pairs] + a * n for a in range(dim)]))),
-            shape=(len(pairs), dim * n),
-        )
-        @ expand
+        sp.csr_matrix((B[:, k, :].T.ravel(), (np.tile(rows, dim), cols)), shape=(n, dim * n)) @ expand
         for k in range(dim)
     ]
-    return _keep_cones(maps, weight)
+    return _keep_cones(maps, np.asarray(weight, dtype=float))
 
 
 def _keep_cones(maps: list, weight: np.ndarray):

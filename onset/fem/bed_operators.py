@@ -36,17 +36,21 @@ def facet_strain_components(bed: FacetGeometry, grads: list) -> list:
     if len(grads) == 1:
         return [grads[0].tocsr()]
     Q, Qi = bed.frame, bed.frame_inverse
+    g = [G.tocoo() for G in grads]
     m, n = grads[0].shape
-    Z = sp.csr_matrix((m, n))
-    G = {(a, b): sp.hstack([grads[b] if k == a else Z for k in range(2)]).tocsr() for a in range(2) for b in range(2)}
+    if not (np.array_equal(g[0].row, g[1].row) and np.array_equal(g[0].col, g[1].col)):
+        g = [G.tocsr() + 0.0 * grads[1 - k].tocsr() for k, G in enumerate(grads)]  # one pattern for both
+        g = [G.tocoo() for G in g]
+    T = g[0].row
+    rows = np.concatenate([T, T])
+    cols = np.concatenate([g[0].col, g[0].col + n])
     out = []
     for i, j in _PAIRS:
-        acc = sp.csr_matrix((m, 2 * n))
-        for (a, b), Gab in G.items():
-            c = 0.5 * (Q[:, i, a] * Qi[:, b, j] + Q[:, j, a] * Qi[:, b, i])
-            if np.any(c):
-                acc = acc + sp.diags(c) @ Gab
-        out.append(acc.tocsr())
+        vals = []
+        for a in range(2):  # D_ij = sum_ab 0.5 (Q_ia Qinv_bj + Q_ja Qinv_bi) dv_a/dx_b
+            c = [0.5 * (Q[T, i, a] * Qi[T, b, j] + Q[T, j, a] * Qi[T, b, i]) for b in range(2)]
+            vals.append(c[0] * g[0].data + c[1] * g[1].data)
+        out.append(sp.csr_matrix((np.concatenate(vals), (rows, cols)), shape=(m, 2 * n)))
     return out
 
 
@@ -184,7 +188,7 @@ def _rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     K = np.zeros((len(a), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
     K = K - np.transpose(K, (0, 2, 1))
-    return np.eye(3) + K + np.einsum("kij,kjl->kil", K, K) / (1.0 + cos)[:, None, None]
+    return np.eye(3) + K + (K @ K) / (1.0 + cos)[:, None, None]
 
 
 def bed_continuous_blocks(mesh: Mesh, bed: FacetGeometry) -> np.ndarray:
@@ -202,8 +206,9 @@ def bed_continuous_blocks(mesh: Mesh, bed: FacetGeometry) -> np.ndarray:
     cells = np.repeat(np.arange(m), nv)
     Mi, ni = _lift(node_gradients(mesh, bed)[mesh.t.T.ravel()])
     MT, nT = _lift(bed.grad_b[cells])
-    A = np.einsum("kji,kjl,klm->kim", MT, _rotations(ni, nT), Mi)  # M_T^T R M_i
-    return np.einsum("kij,kjl->kil", np.linalg.inv(np.einsum("kji,kjl->kil", MT, MT)), A)
+    MTt = np.transpose(MT, (0, 2, 1))
+    A = MTt @ (_rotations(ni, nT) @ Mi)  # M_T^T R M_i
+    return np.linalg.solve(MTt @ MT, A)
 
 
 def local_block_map(mesh: Mesh, blocks: np.ndarray) -> sp.csr_matrix:
