@@ -44,7 +44,7 @@ from onset.fem.bed_operators import (
 )
 from onset.fem.layer import LayerIntegrals
 from onset.fem.velocity_step import P1Operators, mesh_operators
-from onset.mesh import Mesh, wall_facets
+from onset.mesh import Mesh, wall_facets, wall_nodes
 from onset.model import Wall
 from onset.model.constitutive import shallow_norm_map
 
@@ -172,8 +172,9 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
     in the unfolded frame (``facet_jumps``; O(angle^2)): its dissipation Ke sqrt(4 w_n^2 + w_t^2)
     is bounded by B_i |V_i| (``bed_jump_weights``), so that the program has the plane's cones."""
     bed = layer.bed
-    ops = ops or mesh_operators(mesh, walls)
-    expand = _free_expand(~ops.wall, ops.dim)
+    wall = ops.wall if ops is not None else wall_nodes(mesh, walls)
+    dim, n = mesh.p.shape
+    expand = _free_expand(~wall, dim)
     A = bed_continuous_blocks(mesh, bed)
     C = local_block_map(mesh, A)
     strain = [(M @ C @ expand).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
@@ -198,7 +199,7 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
         load=load,
         load_gross=gross,
         expand=expand,
-        full_shape=(ops.dim, ops.n_nodes),
+        full_shape=(dim, n),
     )
 
 

@@ -206,9 +206,10 @@ def bed_continuous_blocks(mesh: Mesh, bed: FacetGeometry) -> np.ndarray:
     cells = np.repeat(np.arange(m), nv)
     Mi, ni = _lift(node_gradients(mesh, bed)[mesh.t.T.ravel()])
     MT, nT = _lift(bed.grad_b[cells])
-    MTt = np.transpose(MT, (0, 2, 1))
-    A = MTt @ (_rotations(ni, nT) @ Mi)  # M_T^T R M_i
-    return np.linalg.solve(MTt @ MT, A)
+    A = np.transpose(MT, (0, 2, 1)) @ (_rotations(ni, nT) @ Mi)  # M_T^T R M_i
+    c = bed.grad_b[cells]
+    cc = c[:, :, None] * c[:, None, :] / (1.0 + np.sum(c * c, axis=1))[:, None, None]
+    return A - cc @ A  # (M_T^T M_T)^-1 = (I + c c^T)^-1 = I - c c^T / J^2
 
 
 def local_block_map(mesh: Mesh, blocks: np.ndarray) -> sp.csr_matrix:
