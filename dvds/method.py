@@ -155,8 +155,15 @@ def dvds_safety_factor(
     grid (``dvds.quadrature.FrictionGrid``, a looser rigorous bound and a smaller SOCP); the best
     split is re-evaluated with one row per mesh vertex. None: always one row per mesh vertex.
     The factor is j / L of the best split's rigid motion: an upper bound whatever the accuracy of
-    its SOCP (the status says whether it converged; a warning when it did not).
+    its SOCP (the status says whether it converged; a warning when it did not). A problem with a
+    ``[bed]`` is refused (a ProblemError naming ``bed``): a piece of a curved bed has no rigid motion
+    along it.
     """
+    if problem.bed is not None:
+        raise ProblemError(
+            "bed: DVDS moves rigid pieces on one plane and is not available on a bed; "
+            "use --method p1, p1-discontinuous or bracket"
+        )
     options = options or DvdsOptions()
     t0 = time.perf_counter()
     disc = discretisation or discretise(problem, mesh, thickness)

@@ -217,3 +217,11 @@ def test_p1_on_a_curved_bed_converges_with_p1_discontinuous():
     richardson, richardson_d = 2 * f[2] - f[1], 2 * fd[2] - fd[1]
     assert richardson == pytest.approx(richardson_d, rel=3e-4)
     assert f[2] - richardson > 5 * abs(richardson - richardson_d)  # the agreement is not the meshes'
+
+
+def test_dvds_refuses_a_bed_naming_it():
+    from onset.model import ProblemError
+
+    p = dc.replace(make_problem(), bed=Bed(expression="0.1 * x**2"))
+    with pytest.raises(ProblemError, match=r"^bed: DVDS"):
+        safety_factor(p, "dvds")
