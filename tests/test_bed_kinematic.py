@@ -225,3 +225,32 @@ def test_dvds_refuses_a_bed_naming_it():
     p = dc.replace(make_problem(), bed=Bed(expression="0.1 * x**2"))
     with pytest.raises(ProblemError, match=r"^bed: DVDS"):
         safety_factor(p, "dvds")
+
+
+def test_p1_along_the_bed_is_a_discontinuous_field_whose_jumps_it_overestimates():
+    """P1's field C v is a p1-discontinuous field: the same load power, and p1's dissipation (the
+    jumps bounded at the nodes) at least the discontinuous one's (the jumps counted exactly) but
+    not more than their bound: j_d <= j <= j_d + sum_i B_i |V_i|, on a bowl with two walls."""
+    from onset.bounds.kinematic import dissipation_parts, p1_discontinuous_operators, p1_operators
+    from onset.fem.bed_operators import node_gradients
+
+    p = make_problem(
+        "polygon", angle=10.0, basal=0.4, yield_stress=700.0, mu=0.25, mesh_size=0.7,
+        vertices=[[0, 0], [14, 0], [16, 6], [9, 11], [1, 9]],
+        thickness=Thickness("dome", center=(7.0, 5.0), radius=4.5, height=1.3),
+        walls=(Wall((11, 2), (12, 6)), Wall((4, 7), (7, 9))),
+    )  # fmt: skip
+    disc = discretise(dc.replace(p, bed=Bed(expression="0.02 * ((x - 8)**2 + (y - 5)**2)")))
+    mesh, layer = disc.mesh, disc.layer
+    ops = p1_operators(mesh, layer, disc.walls)
+    dops = p1_discontinuous_operators(mesh, layer, disc.walls)
+    x = ops.expand.T @ solve_kinematic(ops).mechanism.velocity.T.ravel()
+    C = local_block_map(mesh, bed_continuous_blocks(mesh, layer.bed))
+    xd = C @ (ops.expand @ x)
+    assert dops.load @ xd == pytest.approx(ops.load @ x, rel=1e-12)
+    B, _ = bed_jump_weights(mesh, layer, C)
+    v = (ops.expand @ x).reshape(2, -1)
+    c = node_gradients(mesh, layer.bed).T
+    speed = np.sqrt(np.sum(v * v, axis=0) + np.sum(c * v, axis=0) ** 2)  # |V_i| = |(v_i, c_i . v_i)|
+    j, jd = dissipation_parts(ops, x)[0], dissipation_parts(dops, xd)[0]
+    assert 0 < j - jd <= float(np.sum(B * speed)) * (1 + 1e-9)
