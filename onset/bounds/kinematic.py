@@ -35,10 +35,16 @@ import scipy.sparse as sp
 
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
-from onset.fem.bed_operators import facet_jumps, facet_strain_blocks, facet_vertex_velocity, kink_jumps
+from onset.fem.bed_operators import (
+    bed_continuous_blocks,
+    facet_jumps,
+    facet_strain_blocks,
+    facet_vertex_velocity,
+    local_block_map,
+)
 from onset.fem.layer import LayerIntegrals
 from onset.fem.velocity_step import P1Operators, mesh_operators
-from onset.mesh import Mesh, wall_facets
+from onset.mesh import Mesh, wall_facets, wall_nodes
 from onset.model import Wall
 from onset.model.constitutive import shallow_norm_map
 
@@ -153,37 +159,43 @@ def _free_expand(free: np.ndarray, dim: int) -> sp.csr_matrix:
 
 
 def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None):
-    """Continuous projected P1 on the facets of ``layer.bed`` (docs/bed.md):
+    """Continuous P1 along the bed (docs/bed.md): dofs are the projected velocities v_i of the
+    non-wall nodes, turned into each facet T of node i as v_Ti = A_Ti v_i
+    (``bed_continuous_blocks``; A = I on a plane), C that map (nodal -> local dofs):
 
-        j(v) = sum_T 2 K_T ||D_T(v)||_s + sum_(T,i) F[T,i] |Q_T v_i| + sum_(e,a) Ke[e,a] sqrt(4 w_n^2 + w_t^2)
-        L(v) = sum_(T,i) (G[T,i] v1_i + G2[T,i] v2_i) + sum_T P_T div v + sum_(e,a) Pe[e,a] w_n
+        j(v) = sum_T 2 K_T ||D_T(C v)||_s + sum_i (F_i + B_i) |V_i|
+        L(v) = sum_(T,i) (G, G2)[T,i] . A_Ti v_i + sum_T P_T div(C v)_T + sum_(e,a) Pe w_n
 
-    D_T the facet strain rate, |Q_T v_i| = |V| at vertex i of facet T (exact vertex quadrature of
-    tf |V| J; one nodal cone where every facet of a node has the same frame, so that a plane given
-    as a bed is the plane's program), w the kink jump of V across an interior edge (``kink_jumps``;
-    rows where it vanishes, every row on a plane, are left out)."""
+    D_T the facet strain rate; |V_i| = |W_Ti v_i| (W = Q_T A_Ti) the bed-tangent speed at node i,
+    the same on every facet of the node (a rotation keeps lengths), so the friction
+    sum_T F[T,i] |V_i| is one nodal cone F_i |V_i| exactly; w the jump of C v across interior edges
+    in the unfolded frame (``facet_jumps``; O(angle^2)): its dissipation Ke sqrt(4 w_n^2 + w_t^2)
+    is bounded by B_i |V_i| (``bed_jump_weights``), so that the program has the plane's cones."""
     bed = layer.bed
-    ops = ops or mesh_operators(mesh, walls)
-    dim, n = ops.dim, ops.n_nodes
-    expand = _free_expand(~ops.wall, dim)
-    strain = [(E @ expand).tocsr() for E in facet_strain_blocks(mesh, bed)]
-    friction, fweight = _bed_friction(mesh, bed, layer.F, expand)
-    fac = layer.facets
-    inner = np.flatnonzero(fac.interior)
-    jump, jweight, jload = _jump_rows(kink_jumps(mesh, bed, fac, inner), layer, inner, expand)
-    jump = jump if len(jweight) else []  # no kink: the plane's program (no jump group)
-    div = ops.divergence
-    gravity = np.concatenate([p1.nodal_sum(mesh, G) for G in layer.load_components])
-    gross = np.concatenate([p1.nodal_sum(mesh, np.abs(G)) for G in layer.load_components])
-    load = expand.T @ (gravity + div.T @ layer.P) + jload[0]
-    gross = expand.T @ (gross + abs(div).T @ layer.P) + jload[1]
+    wall = ops.wall if ops is not None else wall_nodes(mesh, walls)
+    dim, n = mesh.p.shape
+    expand = _free_expand(~wall, dim)
+    A = bed_continuous_blocks(mesh, bed)
+    C = local_block_map(mesh, A)
+    strain = [(M @ C @ expand).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
+    nv = mesh.t.shape[0]
+    W = np.einsum("kij,kjl->kil", bed.frame[np.arange(A.shape[0]) // nv], A)  # w = Q_T A_Ti v_i
+    bound, w_n = bed_jump_weights(mesh, layer, C)
+    friction, fweight = _nodal_friction(mesh, W, p1.nodal_sum(mesh, layer.F) + bound, expand)
+    inner = np.flatnonzero(layer.facets.interior)
+    pe = layer.Pe[inner][:, : layer.facets.nodes.shape[1]].ravel()
+    comps = layer.load_components
+    div = p1.divergence_matrix(mesh, discontinuous=True)
+    load = expand.T @ (C.T @ (np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P) + w_n.T @ pe)
+    gross = abs(C).T @ (np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P)
+    gross = expand.T @ (gross + abs(w_n).T @ np.abs(pe))
     return KinematicOperators(
         strain=strain,
         strain_weight=2 * layer.K,
         friction=friction,
         friction_weight=fweight,
-        jump=jump,
-        jump_weight=jweight,
+        jump=[],
+        jump_weight=np.zeros(0),
         load=load,
         load_gross=gross,
         expand=expand,
@@ -191,32 +203,70 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
     )
 
 
-def _bed_friction(mesh: Mesh, bed, F: np.ndarray, expand: sp.csr_matrix):
-    """Friction cones F[T,i] |Q_T v_i| of a continuous field (maps of the dofs behind ``expand``,
-    weights), one per (cell, vertex) with F > 0, merged into one nodal cone (weight sum_T F[T,i])
-    at the nodes whose facets all have the same frame Q (exactly). In 1D |Q_T v| = J_T |v|: one
-    nodal cone |v_i| with weight sum_T F[T,i] J_T at every node."""
-    nv, m = mesh.t.shape
-    n = mesh.p.shape[1]
-    cells = np.tile(np.arange(m), nv)
-    verts = np.repeat(np.arange(nv), m)
-    node = mesh.t.ravel()  # node of pair k = (cells[k], verts[k])
-    w = F.T.ravel()
-    if mesh.p.shape[0] == 1:
-        weight = np.bincount(node, weights=w * bed.area_factor[cells], minlength=n)
-        return _keep_cones([_selection(np.arange(n), n) @ expand], weight)
-    key = bed.frame.reshape(m, -1)[cells]
-    ref = np.zeros((n, key.shape[1]))
-    ref[node] = key  # one facet's frame per node
-    odd = np.zeros(n, dtype=bool)
-    np.logical_or.at(odd, node, np.any(key != ref[node], axis=1))
+_ROUNDOFF = 1e-13  # a coefficient this small relative to the unit of a map is round-off of a zero
+
+
+def bed_jump_weights(mesh: Mesh, layer: LayerIntegrals, C: sp.spmatrix) -> tuple[np.ndarray, sp.csr_matrix]:
+    """(B (n_nodes,) in N, the map of w_n): for the field C v (C: nodal -> local dofs), the jump
+    w = U_r v_i at end point a of an interior edge (node i; ``facet_jumps``), its dissipation
+
+        Ke[e,a] sqrt(4 w_n^2 + w_t^2) = Ke[e,a] |S U_r v_i| <= Ke[e,a] s_max(S U_r) |V_i|
+
+    (S = diag(2, 1), s_max the largest singular value, |v_i| <= |V_i|): B_i = sum over the end
+    points at node i of Ke s_max(S U_r). Entries that are round-off (``_ROUNDOFF``; the maps are of
+    order one) count as zero: a plane given as a bed has B = 0."""
+    fac = layer.facets
+    inner = np.flatnonzero(fac.interior)
+    dim, n = mesh.p.shape
+    ne = fac.nodes.shape[1]
+    maps = [
+        _drop_roundoff(M @ C)
+        for M in facet_jumps(mesh, layer.bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])
+    ]
+    node = fac.nodes[inner].ravel()  # row r = e * ne + a
+    rows = np.arange(len(node))
+    U = np.stack(
+        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
+    )  # (rows, n components of w, dim)
+    U[:, 0, :] *= 2.0
+    smax = _largest_singular_values(U)
+    ke = layer.Ke[inner][:, :ne].ravel()
+    return np.bincount(node, weights=ke * smax, minlength=n), maps[0]
+
+
+def _largest_singular_values(U: np.ndarray) -> np.ndarray:
+    """s_max of each (k, r, c) block with c = 1 or 2 (closed form: the larger eigenvalue of U^T U)."""
+    G = np.transpose(U, (0, 2, 1)) @ U
+    if G.shape[1] == 1:
+        return np.sqrt(G[:, 0, 0])
+    a, b, d = G[:, 0, 0], G[:, 0, 1], G[:, 1, 1]
+    return np.sqrt(0.5 * (a + d) + np.hypot(0.5 * (a - d), b))
+
+
+def _drop_roundoff(M: sp.spmatrix) -> sp.csr_matrix:
+    """M with its round-off entries (|.| <= _ROUNDOFF) set to zero."""
+    M = sp.csr_matrix(M)
+    M.data[np.abs(M.data) <= _ROUNDOFF] = 0.0
+    M.eliminate_zeros()
+    return M
+
+
+def _nodal_friction(mesh: Mesh, blocks: np.ndarray, weight: np.ndarray, expand: sp.csr_matrix):
+    """Nodal cones weight_i |W v_i| with W = blocks[k] of one pair k = T * nv + i of each node
+    (every pair of the node gives the same |W v_i|: the bed-tangent speed there): (maps of the dofs
+    behind ``expand``, weights), the cones with a positive weight that see a dof."""
+    n, dim = mesh.p.shape[1], mesh.p.shape[0]
+    node = mesh.t.T.ravel()  # node of local pair k = T * nv + i
     first = np.zeros(n, dtype=int)
     first[node[::-1]] = np.arange(len(node))[::-1]  # a representative pair per node
-    merged = np.flatnonzero(~odd)
-    own = np.flatnonzero(odd[node])
-    pairs = np.concatenate([first[merged], own])
-    weight = np.concatenate([np.bincount(node, weights=w, minlength=n)[merged], w[own]])
-    return _keep_cones([M @ expand for M in facet_vertex_velocity(mesh, bed, cells[pairs], verts[pairs])], weight)
+    B = blocks[first]
+    rows = np.arange(n)
+    cols = np.concatenate([rows + a * n for a in range(dim)])
+    maps = [
+        sp.csr_matrix((B[:, k, :].T.ravel(), (np.tile(rows, dim), cols)), shape=(n, dim * n)) @ expand
+        for k in range(dim)
+    ]
+    return _keep_cones(maps, np.asarray(weight, dtype=float))
 
 
 def _keep_cones(maps: list, weight: np.ndarray):
