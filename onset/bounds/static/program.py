@@ -26,10 +26,13 @@ from .rows import ConeRows, Constraints
 # Clarabel occasionally stops with "insufficient progress" on these (feasible) problems; the same
 # problem without equilibration, or with shorter steps, then solves. Tried on top of any settings.
 RETRY_SETTINGS = ({"equilibrate_enable": False}, {"max_step_fraction": 0.8})
-# On a bed (traction rows in the facets' unfolded edge frames) Clarabel also stopped with a
-# numerical error on the quadratic S = pbar(h) Q under all of those (a 560-cell dome on a
-# curved bed); a larger static regularisation solved it to "optimal". Tried last, on a bed only, so
-# the plane's attempts are those they were.
+# On a bed (traction rows in the facets' unfolded edge frames) Clarabel stopped with a numerical
+# error on the quadratic S = pbar(h) Q under its defaults and the retries above (a dome on a curved
+# bed, 560 and 2160 cells: 4 attempts, 9.5 s and 44 s); a larger static regularisation solved every
+# bed measured to "optimal" at the first attempt (2.9 s, 16 s; the same factor to 1e-7). It is the
+# first attempt on a bed only (the caller's settings override it), so the plane's attempts are those
+# they were.
+BED_SETTINGS = {"static_regularization_constant": 1e-7}
 BED_RETRY_SETTINGS = RETRY_SETTINGS + ({"static_regularization_constant": 1e-7},)
 
 

@@ -22,7 +22,7 @@ from onset.model import MeshThickness, ShallowLaw, Wall
 from .facets import FacetLoads
 from .field import StaticResult
 from .polynomial import polynomial_field, polynomial_system
-from .program import BED_RETRY_SETTINGS, RETRY_SETTINGS, reduce, solve_program
+from .program import BED_RETRY_SETTINGS, BED_SETTINGS, reduce, solve_program
 from .verify import lattice_violation
 from .weighted import weighted_field, weighted_system
 
@@ -94,7 +94,10 @@ def solve_static(
     else:
         system = weighted_system(mesh, thickness, law, walls, degree, grads, row_floor, loads)
     prog = reduce(system.constraints, system.layout.n_z)
-    sol = solve_program(prog, m, solver_options, RETRY_SETTINGS if bed is None else BED_RETRY_SETTINGS)
+    if bed is None:
+        sol = solve_program(prog, m, solver_options)
+    else:
+        sol = solve_program(prog, m, {**BED_SETTINGS, **(solver_options or {})}, BED_RETRY_SETTINGS)
     cert = sol.certificate
     if cert is None:
         return StaticResult(math.inf, True, None, sol.status, prog.n_unknowns, math.inf, 0.0, (hlo, hhi))
