@@ -76,7 +76,7 @@ def _static(disc, degree, weight, walls=None):
     return solve_static(disc.mesh, disc.thickness, disc.law, walls, degree=degree, weight=weight, bed=disc.layer.bed)
 
 
-DOME = Thickness("dome", center=(6.0, 4.0), radius=4.0, height=1.2)
+DOME = Thickness("dome", center=(6.0, 4.0), radius=3.8, height=1.2)  # inside the rectangle: no rim on its sides
 WALL = (Wall((9.0, 1.5), (9.0, 6.5)),)
 
 
@@ -89,8 +89,9 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_static_bound(degree, weig
     """Every cell's stress in its facet frame, the traction in the unfolded edge frames, the facet's
     loads: on a plane seen from the horizontal (fall line at 30 deg to the mesh axes, with a wall) the
     certified bound is the plane model's to solver tolerance, for every field (rel 2e-6 where Clarabel
-    said optimal on both; its "almost solved" stops at a relative gap of up to 5e-5 on each side, and the
-    quadratic S = pbar(h) Q of the Drucker-Prager case gave 1.7e-4 between the two)."""
+    said optimal on both, 2e-5 where it said "almost solved" on one: observed 1e-11 to 1.7e-6). The
+    dome stays inside the rectangle: a rim tangent to a free side makes that side "wet" by round-off on
+    one mesh and dry on the other, and its traction rows (S = pbar(h) Q) then differ (1.7e-4)."""
     p = make_problem(
         "rectangle", angle=THETA, basal=0.35, yield_stress=500.0, mu=mu, law=law, length=12.0, width=8.0,
         mesh_size=1.2, thickness=DOME, walls=WALL,
@@ -99,7 +100,7 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_static_bound(degree, weig
     assert bed.layer.bed is not None and not np.all(bed.layer.bed.grad_b == 0)
     f0, f1 = _static(plane, degree, weight), _static(bed, degree, weight)
     optimal = all(f.status.outcome is Outcome.OPTIMAL for f in (f0, f1))
-    assert f1.factor == pytest.approx(f0.factor, rel=2e-6 if optimal else 5e-4)
+    assert f1.factor == pytest.approx(f0.factor, rel=2e-6 if optimal else 2e-5)
     assert f1.equality_residual < 1e-9
     assert stress_free_bound(bed.mesh, bed.thickness, bed.law, bed.layer.bed) == pytest.approx(
         stress_free_bound(plane.mesh, plane.thickness, plane.law), rel=1e-12
@@ -290,7 +291,7 @@ def _gaps(sizes):
 
 def test_the_bracket_closes_under_refinement_on_a_smooth_bed():
     """Each mesh's bracket of its own piecewise-flat bed: the gap shrinks at better than order 0.7 per
-    halving of the mesh size (observed 9.5 % -> 3.7 %, order 1.4; 6.4 % -> 2.6 % -> 1.4 % from 1.2 m)."""
+    halving of the mesh size (observed 8.8 % -> 3.1 %, order 1.5; 5.8 % -> 1.9 % -> 0.7 % from 1.2 m)."""
     g = _gaps((1.6, 0.8))
     assert g[0] < 0.12 and np.log2(g[0] / g[1]) > 0.7
 
@@ -299,7 +300,7 @@ def test_the_bracket_closes_under_refinement_on_a_smooth_bed():
 def test_the_bracket_closes_under_refinement_on_a_smooth_bed_three_levels():
     g = _gaps((1.2, 0.6, 0.3))
     rates = np.log2(g[:-1] / g[1:])
-    assert np.all(rates > 0.7) and g[-1] < 0.02  # observed 6.4 %, 2.6 %, 1.37 %
+    assert np.all(rates > 0.7) and g[-1] < 0.02  # observed 5.8 %, 1.9 %, 0.7 %
 
 
 def test_the_adaptive_bracket_on_a_bed_is_of_its_last_mesh():
