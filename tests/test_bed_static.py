@@ -207,7 +207,7 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
     """For every interior edge of a random bed: the facet basis U = M Q^-1 is orthonormal, the
     conormal nu_c lifts to the unit vector of facet c normal to the common edge, pointing from cell
     0 to cell 1, and the rows E_c S nu_c are the components of the lifted traction U S nu_c along the
-    lifted edge and that conormal, laid on (t_x, n_x)."""
+    lifted edge and that conormal, written in facet 0's basis (the unfolding of facet 1 onto 0)."""
     rng = np.random.default_rng(4)
     mesh = skfem.MeshTri.init_symmetric().refined(2)
     mesh = skfem.MeshTri(mesh.p + 0.01 * rng.normal(size=mesh.p.shape) * (mesh.p > 0) * (mesh.p < 1), mesh.t)
@@ -220,8 +220,8 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
         n0, n1 = fac.nodes[e]
         lift = [np.r_[mesh.p[:, k], bed.heights[k]] for k in (n0, n1)]
         t3 = (lift[1] - lift[0]) / np.linalg.norm(lift[1] - lift[0])
-        tx = (mesh.p[:, n1] - mesh.p[:, n0]) / np.linalg.norm(mesh.p[:, n1] - mesh.p[:, n0])
         mid = 0.5 * (lift[0] + lift[1])
+        basis0 = None
         for side, (E, nu) in enumerate(((E0, nu0), (E1, nu1))):
             T = fac.cells[e, side]
             M = np.vstack([np.eye(2), bed.grad_b[T]])
@@ -234,11 +234,13 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
             if (n3 @ (c3 - mid) > 0) == (side == 0):  # cell 0 lies behind the conormal, cell 1 ahead
                 n3 = -n3
             assert np.allclose(U @ nu[e], n3, atol=1e-12)
+            if side == 0:
+                basis0 = (U.T @ t3, U.T @ n3)  # the unfolded edge frame in facet 0's components
             S = rng.normal(size=3)
             St = np.array([[S[0], S[2]], [S[2], S[1]]])
             traction = U @ St @ nu[e]
             rows = E[e] @ (St @ nu[e])
-            assert np.allclose(rows, tx * (t3 @ traction) + fac.normal[e] * (n3 @ traction), atol=1e-12)
+            assert np.allclose(rows, basis0[0] * (t3 @ traction) + basis0[1] * (n3 @ traction), atol=1e-12)
 
 
 # ---------------------------------------------------------------------------

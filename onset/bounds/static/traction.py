@@ -30,38 +30,40 @@ from .operators import TENSOR_VECTOR, Layout
 
 
 def edge_frames(mesh: Mesh, fac, bed) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """(E0, nu0, E1, nu1) per facet: the output map E_c (n_f, 2, 2) = t_x t_c^T + n_x nu_c^T (the
-    traction's components (t_c, nu_c) in the unfolded edge frame, laid on the projected edge's axes
-    (t_x, n_x): an invertible map of the rows of the module docstring) and the conormal nu_c (n_f, 2)
-    of each side in its facet components; None on the plane and in 1D (a point's conormal is the
-    segment's direction on both sides: S_0 = S_1)."""
+    """(E0, nu0, E1, nu1) per facet: the output maps E_c (n_f, 2, 2) of the rows E_0 S_0 nu_0 =
+    E_1 S_1 nu_1, E_0 = I and E_1 = R the unfolding of facet 1's components into facet 0's (an
+    orthogonal map of the rows of the module docstring), and the conormal nu_c (n_f, 2) of each side
+    in its facet components; None on the plane and in 1D (a point's conormal is the segment's
+    direction on both sides: S_0 = S_1)."""
     if bed is None or mesh.p.shape[0] == 1:
         return None
     tx = (mesh.p[:, fac.nodes[:, 1]] - mesh.p[:, fac.nodes[:, 0]]).T
     tx = tx / np.linalg.norm(tx, axis=1, keepdims=True)
-    nx = fac.normal
-    out = []
+    frames = []
     for side in (0, 1):
         c = np.maximum(fac.cells[:, side], 0)
         t = np.einsum("fij,fj->fi", bed.frame[c], tx)
-        nu = np.einsum("fij,fj->fi", bed.frame_inverse[c], nx)
-        t /= np.linalg.norm(t, axis=1, keepdims=True)
-        nu /= np.linalg.norm(nu, axis=1, keepdims=True)
-        # rows (t_c . S nu_c) t_x + (nu_c . S nu_c) n_x: the same conditions in the projected axes,
-        # so that on a plane (Q = I) they are the plane's rows (S_0 - S_1) n; the interior-point
-        # method solved those where the rows in (t, nu) failed
-        E = np.einsum("fo,fk->fok", tx, t) + np.einsum("fo,fk->fok", nx, nu)
-        out += [E, nu]
-    return tuple(out)
+        nu = np.einsum("fij,fj->fi", bed.frame_inverse[c], fac.normal)
+        frames.append((t / np.linalg.norm(t, axis=1, keepdims=True), nu / np.linalg.norm(nu, axis=1, keepdims=True)))
+    (t0, nu0), (t1, nu1) = frames
+    # rows S_0 nu_0 - R S_1 nu_1 = 0 with R = t_0 t_1^T + nu_0 nu_1^T (orthogonal: side 1's traction
+    # unfolded into facet 0's components): the rows of the module docstring times the orthogonal
+    # [t_0 nu_0], and side 0's rows are the plane's (two stress components each)
+    R = np.einsum("fo,fk->fok", t0, t1) + np.einsum("fo,fk->fok", nu0, nu1)
+    eye = np.zeros_like(R)
+    eye[:, 0, 0] = eye[:, 1, 1] = 1.0
+    return eye, nu0, R, nu1
 
 
 def _side_coefficients(E: np.ndarray, nu: np.ndarray, dim: int):
-    """{(row o, comp): coefficient (n_f,)} of (E S nu)_o in the tensor components of S."""
+    """{(row o, comp): coefficient (n_f,)} of (E S nu)_o in the tensor components of S (the entries
+    of E that are exactly zero left out: E = I gives the plane's two components per row)."""
     out: dict = {}
     for k, pairs in enumerate(TENSOR_VECTOR[dim]):
         for comp, d in pairs:
             for o in range(E.shape[1]):
-                out[(o, comp)] = out.get((o, comp), 0.0) + E[:, o, k] * nu[:, d]
+                if np.any(E[:, o, k] != 0):
+                    out[(o, comp)] = out.get((o, comp), 0.0) + E[:, o, k] * nu[:, d]
     return out
 
 
@@ -100,10 +102,13 @@ def traction_rows(
     for k in range(n_pts):
         a0, a1 = L[loc0[0], loc0[1], k], L[loc1[0], loc1[1], k]
         for (o, comp), v0 in coef0.items():
-            r = (k * dim + o) * nf + np.arange(nf)
-            rows += [r, r[inner]]
-            cols += [layout.col(comp, c0, a0), layout.col(comp, c1[inner], a1)]
-            vals += [v0 * w0[f], -coef1[(o, comp)][inner] * w1[f[inner]]]
+            rows.append((k * dim + o) * nf + np.arange(nf))
+            cols.append(layout.col(comp, c0, a0))
+            vals.append(v0 * w0[f])
+        for (o, comp), v1 in coef1.items():
+            rows.append((k * dim + o) * nf + inner)
+            cols.append(layout.col(comp, c1[inner], a1))
+            vals.append(-v1[inner] * w1[f[inner]])
     return sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_pts * dim * nf, layout.n_z)
     )
