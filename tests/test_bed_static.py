@@ -266,10 +266,13 @@ def _bed_problem(expr, mesh_size, mu=0.0, walls=()):
 def test_on_curved_and_rough_beds_the_lower_bound_is_below_the_upper(expr, mu, walls):
     """Both fields: certified (traction residual at round-off, every cone within its radius), at least
     the stress-free field's bound, at most the p1 bound of the same mesh and bed (which counts the kink
-    jumps); with a wall the bound is at least the one without it."""
+    jumps); with a wall the bound is at least the one without it. The cells' gap shares (the facets'
+    own, without the jumps between them) add up to most of the gap (observed 99.1 % on the curved bed,
+    95.5 % on the rough one) and none is negative beyond round-off of the solvers."""
     disc = discretise(_bed_problem(expr, 1.2, mu, walls))
     assert np.ptp(disc.layer.bed.slope_degrees()) > 5.0  # the facets do differ
-    up = solve_kinematic(OPERATORS["p1"](disc.mesh, disc.layer, disc.walls)).factor
+    kin = solve_kinematic(OPERATORS["p1"](disc.mesh, disc.layer, disc.walls))
+    up = kin.factor
     floor = stress_free_bound(disc.mesh, disc.thickness, disc.law, disc.layer.bed)
     for degree, weight in ((1, "none"), (2, "pressure")):
         st = _static(disc, degree, weight)
@@ -278,6 +281,8 @@ def test_on_curved_and_rough_beds_the_lower_bound_is_below_the_upper(expr, mu, w
         assert floor * (1 - 1e-7) <= st.factor <= up
         if walls:
             assert st.factor >= _static(disc, degree, weight, walls=()).factor * (1 - 1e-6)
+    eta = bed_gap_indicator(disc, st, kin)
+    assert eta.min() > -1e-3 * (up - st.factor) and 0.9 < eta.sum() / (up - st.factor) <= 1 + 1e-6
 
 
 def _gaps(sizes):

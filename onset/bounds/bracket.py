@@ -40,7 +40,7 @@ import numpy as np
 
 from onset.conic import SolverError
 from onset.fem import discretise
-from onset.fem.bed_operators import facet_strain_components
+from onset.fem.bed_operators import bed_continuous_blocks, facet_strain_components, local_block_map
 from onset.fem.p1 import gradient_matrices
 from onset.mesh import Mesh
 from onset.model import MeshThickness, Problem, ProblemError
@@ -120,21 +120,26 @@ def gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarra
 
 
 def bed_gap_indicator(disc, static: StaticResult, kin: KinematicResult) -> np.ndarray:
-    """``gap_indicator`` on a bed, the cells' share: with w = Q_T v and the facet strain D_T,
+    """``gap_indicator`` on a bed, the cells' share: with the p1 field's facet vertex velocities
+    v_Ti = A_Ti v_i (node i's velocity turned into facet T, ``bed_continuous_blocks``; A = I on a
+    plane), w = Q_T v_Ti and the facet strain D_T of the v_Ti,
 
         eta_T = 2 K_T ||D_T||_s + sum_i F_{T,i} |Q_T v_i|  -  [ D_T : (int_T S dA + lambda_s P_T I)
                 + sum_i Q_T v_i . int_T div_eta S phi_i dA + lambda_s sum_i (G_{T,i}, G2_{T,i}) . v_i ]
 
-    (the field's integrals are over the facet, dA = J dx). The kink jumps' dissipation and the
-    static field's work on them are the edges' share, left out: sum_T eta_T is the gap less the
-    edges' (a refinement indicator, not a bound)."""
+    (the field's integrals are over the facet, dA = J dx). The jumps between facets (their
+    dissipation and the static field's work on them) are the edges' share, left out: sum_T eta_T is
+    the gap less the edges' (exactly the gap on a bed without kinks; a refinement indicator, not a
+    bound)."""
     mesh, layer, st = disc.mesh, disc.layer, static.stress
     bed, lam = layer.bed, static.factor
+    (nv, m), dim = mesh.t.shape, mesh.p.shape[0]
     v = kin.mechanism.velocity  # (n_nodes, dim), projected
-    vT = v[mesh.t]  # (nv, m, dim)
-    w = np.einsum("mab,imb->ima", bed.frame, vT) if mesh.p.shape[0] == 2 else vT * bed.area_factor[None, :, None]
-    comps = facet_strain_components(bed, gradient_matrices(mesh))
-    d = np.stack([M @ v.T.ravel() for M in comps], axis=1)  # (m, 3) or (m, 1)
+    local = local_block_map(mesh, bed_continuous_blocks(mesh, bed)) @ v.T.ravel()  # component-major, T nv + i
+    vT = np.moveaxis(local.reshape(dim, m, nv), 0, -1).transpose(1, 0, 2)  # (nv, m, dim)
+    w = np.einsum("mab,imb->ima", bed.frame, vT) if dim == 2 else vT * bed.area_factor[None, :, None]
+    comps = facet_strain_components(bed, gradient_matrices(mesh, discontinuous=True))
+    d = np.stack([M @ local for M in comps], axis=1)  # (m, 3) or (m, 1)
     j_T = 2 * layer.K * (np.abs(d[:, 0]) if d.shape[1] == 1 else shallow_strain_norm(d))
     j_T = j_T + np.sum(layer.F * np.linalg.norm(w, axis=2).T, axis=1)
     N = st.integral.copy()
