@@ -36,20 +36,17 @@ def facet_strain_components(bed: FacetGeometry, grads: list) -> list:
     if len(grads) == 1:
         return [grads[0].tocsr()]
     Q, Qi = bed.frame, bed.frame_inverse
-    g = [G.tocoo() for G in grads]
+    g = [G.tocoo() for G in grads]  # d/dx_b of one component: entries (cell, dof, value)
     m, n = grads[0].shape
-    if not (np.array_equal(g[0].row, g[1].row) and np.array_equal(g[0].col, g[1].col)):
-        g = [G.tocsr() + 0.0 * grads[1 - k].tocsr() for k, G in enumerate(grads)]  # one pattern for both
-        g = [G.tocoo() for G in g]
-    T = g[0].row
-    rows = np.concatenate([T, T])
-    cols = np.concatenate([g[0].col, g[0].col + n])
+    rows = np.concatenate([g[b].row for _ in range(2) for b in range(2)])
+    cols = np.concatenate([g[b].col + a * n for a in range(2) for b in range(2)])
     out = []
-    for i, j in _PAIRS:
-        vals = []
-        for a in range(2):  # D_ij = sum_ab 0.5 (Q_ia Qinv_bj + Q_ja Qinv_bi) dv_a/dx_b
-            c = [0.5 * (Q[T, i, a] * Qi[T, b, j] + Q[T, j, a] * Qi[T, b, i]) for b in range(2)]
-            vals.append(c[0] * g[0].data + c[1] * g[1].data)
+    for i, j in _PAIRS:  # D_ij = sum_ab 0.5 (Q_ia Qinv_bj + Q_ja Qinv_bi) dv_a/dx_b
+        vals = [
+            0.5 * (Q[g[b].row, i, a] * Qi[g[b].row, b, j] + Q[g[b].row, j, a] * Qi[g[b].row, b, i]) * g[b].data
+            for a in range(2)
+            for b in range(2)
+        ]
         out.append(sp.csr_matrix((np.concatenate(vals), (rows, cols)), shape=(m, 2 * n)))
     return out
 
