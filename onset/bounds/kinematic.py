@@ -179,7 +179,7 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
     C = local_block_map(mesh, A)
     strain = [(M @ C @ expand).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
     nv = mesh.t.shape[0]
-    W = np.einsum("kij,kjl->kil", bed.frame[np.arange(A.shape[0]) // nv], A)  # w = Q_T A_Ti v_i
+    W = bed.frame[np.arange(A.shape[0]) // nv] @ A  # w = Q_T A_Ti v_i
     bound, w_n = bed_jump_weights(mesh, layer, C)
     friction, fweight = _nodal_friction(mesh, W, p1.nodal_sum(mesh, layer.F) + bound, expand)
     inner = np.flatnonzero(layer.facets.interior)
