@@ -12,6 +12,7 @@ import skfem
 from conftest import make_problem
 
 from onset import ShallowLaw, Thickness, Wall, safety_factor
+from onset.bounds.static import solve_static
 from onset.fem import discretise
 from onset.fem.p1 import barycentric_gradients
 from onset.fem.thickness import cell_thickness_range
@@ -619,3 +620,21 @@ def test_capped_friction_dome_is_certified_inside_cells(weight):
     up = safety_factor(p, "p1-discontinuous", discretisation=disc).safety_factor
     assert (up - lam) / up < 0.01
     assert lam < static(p, mesh=disc.mesh, static_degree=2).lower * (1 - 1e-3)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_pressure_field_on_a_thickness_with_a_jump_stays_below_p1(degree):
+    """h = 1.5 m inside an ellipse and 0 outside (an expression with ``where``): S = pbar(h) Q would
+    jump with h inside the cells the ellipse crosses, a traction nothing balances (it gave 0.70, above
+    the exact rigid-sliding upper bound mu_f / tan(theta) = 0.6997 and p1's 0.074). The cells where the
+    samples are not those of a continuous h get S = 0: the bound stays below p1 of the same mesh."""
+    ellipse = Thickness("expression", expression="where(((x - 30)/20)**2 + ((y - 20)/16)**2 < 1, 1.5, 0)")
+    p = make_problem(
+        "rectangle", angle=30.0, yield_stress=300.0, basal=0.404, density=1800.0, length=60.0, width=40.0,
+        mesh_size=4.0, thickness=ellipse,
+    )  # fmt: skip
+    disc = discretise(p)
+    up = safety_factor(p, "p1", discretisation=disc).safety_factor
+    lo = solve_static(disc.mesh, disc.thickness, disc.law, degree=degree, weight="pressure").factor
+    assert up < 0.5 * 0.404 / math.tan(math.radians(30.0))  # the edge's collapse, far below sliding
+    assert 0 < lo <= up

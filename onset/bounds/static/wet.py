@@ -59,6 +59,38 @@ def lattice(nv: int, n: int) -> np.ndarray:
     return np.array(pts)
 
 
+def lattice_neighbours(nv: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (a, b) of neighbouring points of ``lattice(nv, n)`` (one step i / n apart)."""
+    if nv == 2:
+        return np.arange(n), np.arange(1, n + 1)
+    index = {(i, j): k for k, (i, j) in enumerate((i, j) for i in range(n + 1) for j in range(n + 1 - i))}
+    pairs = [
+        (k, index[(i + di, j + dj)])
+        for (i, j), k in index.items()
+        for di, dj in ((1, 0), (0, 1), (1, -1))
+        if (i + di, j + dj) in index
+    ]
+    a, b = zip(*pairs)
+    return np.array(a), np.array(b)
+
+
+# a thickness function must be continuous for S = pbar(h) Q: two neighbouring lattice samples may
+# differ by at most JUMP_SLACK x their distance x the larger of their sampled gradients
+JUMP_SLACK = 2.0
+
+
+def jumps(pts: np.ndarray, h: np.ndarray, dh: np.ndarray, nv: int, n: int) -> np.ndarray:
+    """(m,) cells where the samples of h are not those of a continuous function with the sampled
+    gradients: |h_a - h_b| > JUMP_SLACK |x_a - x_b| max(|grad h_a|, |grad h_b|) for two neighbouring
+    lattice points (a jump of h inside the cell, e.g. an expression with ``where``). There
+    S = pbar(h) Q would jump with h, a traction that nothing balances: such cells get S = 0."""
+    a, b = lattice_neighbours(nv, n)
+    dist = np.linalg.norm(pts[:, a] - pts[:, b], axis=2)
+    slope = np.maximum(np.linalg.norm(dh[:, a], axis=2), np.linalg.norm(dh[:, b], axis=2))
+    tol = 1e-9 * max(float(np.abs(h).max(initial=0.0)), 1e-300)
+    return np.any(np.abs(h[:, a] - h[:, b]) > JUMP_SLACK * dist * slope + tol, axis=1)
+
+
 def model_gradient(q_net: np.ndarray, grads: np.ndarray) -> np.ndarray:
     """Vertex values (m, nv, dim) of grad q for quadratic Bernstein coefficients q_net."""
     be, al, kk = bernstein.derivative_table(grads.shape[1], 2)
@@ -111,6 +143,8 @@ def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
     dh = finite_difference_gradient(thickness, pts, h, size)
     e = np.linalg.norm(dh - np.einsum("sv,mvd->msd", bary, q_grad), axis=2)
     up = np.where(wet_pt, h - hv @ bary.T, -np.inf).max(axis=1)
+    grad_error = np.where(wet_pt, e, 0.0).max(axis=1)
+    grad_error[jumps(pts, h, dh, nv, LATTICE_ORDER[nv])] = np.inf  # unresolved: S = 0 there
     return WetModel(
         wet=wet_pt.any(axis=1),
         hv=hv,
@@ -118,7 +152,7 @@ def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
         q_grad=q_grad,
         r_lo=np.minimum(r.min(axis=1), 0.0),
         r_hi=np.maximum(r.max(axis=1), 0.0),
-        grad_error=np.where(wet_pt, e, 0.0).max(axis=1),
+        grad_error=grad_error,
         h_max=h.max(axis=1),
         h_up=hv + np.where(np.isfinite(up), up, 0.0)[:, None],
     )
