@@ -132,11 +132,17 @@ def interval_factor(
     walls: tuple[float, ...] = (),
     n_samples: int = 4001,
     polish: bool = True,
+    pieces: tuple[SheetPiece, ...] | None = None,
+    kink_jumps: bool = False,
 ) -> SheetFactor:
     """Exact 1D safety factor for a thickness h(x) (vectorised callable, m) on [origin, origin+length].
 
     walls: positions (m) where the velocity vanishes, inside [origin, origin + length].
-    Returns the factor and its block.
+    pieces: the facets of a bed of piecewise-constant slope (``SheetPiece``, contiguous, covering
+    the sheet; ``onset.bounds.sheet_bed`` builds them); None: the plane of ``law``.
+    kink_jumps: count the jump of the bed-tangent velocity at every kink (the pieces' weights
+    then make the mechanisms those of a continuous projected velocity, docs/sheet_factor.md,
+    section 8.5). Returns the factor and its block.
     """
     if not length > 0:
         raise ValueError(f"length must be > 0, got {length}")
@@ -145,6 +151,7 @@ def interval_factor(
     outside = [w for w in walls if not x0 - tol <= float(w) <= x1 + tol]
     if outside:
         raise ValueError(f"walls {outside} lie outside the sheet [{x0}, {x1}]")
+    facets = _Pieces((SheetPiece(x0, x1, law),) if pieces is None else tuple(pieces), x0, x1, kink_jumps)
     cuts = sorted({min(max(float(w), x0), x1) for w in walls})
     bounds = [x0] + cuts + [x1]
     best = SheetFactor(math.inf, x0, x1, 1, "none", n_samples, no_load=True)
@@ -152,7 +159,7 @@ def interval_factor(
         if d - c <= tol:
             continue
         n = max(3, int(round(n_samples * (d - c) / length)))
-        seg = _Segment(law, h, c, d, wall_c=c in cuts, wall_d=d in cuts, n=n)
+        seg = _Segment(facets, h, c, d, wall_c=c in cuts, wall_d=d in cuts, n=n)
         res = _segment_factor(seg, polish)
         if res.factor < best.factor:
             best = res
@@ -162,61 +169,146 @@ def interval_factor(
 
 
 @dataclass(frozen=True)
+class SheetPiece:
+    """A stretch [start, end] (m) of the sheet's axis on which the layer lies on one flat facet.
+
+    law: the facet's own law (its angle theta_k to the horizontal, signed: g_n = g cos(theta_k)
+    and the downslope weight rho g sin(theta_k), negative where the facet rises along x1);
+    stretch: J_k = ds / dx, the bed's arc length per unit of the axis; weight: a factor on every
+    term of j and L on this piece (1: velocities continuous along the bed; J_k: a continuous
+    projected velocity, whose bed-tangent speed is J_k v). docs/sheet_factor.md, section 8."""
+
+    start: float
+    end: float
+    law: ShallowLaw
+    stretch: float = 1.0
+    weight: float = 1.0
+
+
+class _Pieces:
+    """The facets under a sheet and every coefficient read on them: per piece k, the cut's
+    cost 2 kbar_k(h) w_k and pressure pbar_k(h) w_k, the friction density tf_k(h) J_k w_k and the
+    load density rho g sin(theta_k) J_k w_k h per unit of the axis (w_k the piece's weight)."""
+
+    def __init__(self, pieces: tuple[SheetPiece, ...], x0: float, x1: float, kink_jumps: bool):
+        tol = 1e-12 * (x1 - x0)
+        starts = np.array([p.start for p in pieces])
+        ends = np.array([p.end for p in pieces])
+        if abs(starts[0] - x0) > tol or abs(ends[-1] - x1) > tol or np.any(np.abs(starts[1:] - ends[:-1]) > tol):
+            raise ValueError(f"pieces must cover the sheet [{x0}, {x1}] contiguously")
+        if np.any(ends <= starts):
+            raise ValueError("every piece must have a positive length")
+        self.items = pieces
+        self.single = len(pieces) == 1
+        self.law = pieces[0].law  # the coefficient functions below take each piece's g_n
+        self.inner = starts[1:]
+        self.g_n = None if self.single else np.array([p.law.normal_gravity for p in pieces])
+        self.weight = np.array([p.weight for p in pieces])
+        self.friction = np.array([p.stretch * p.weight for p in pieces])
+        load = np.array([p.law.downslope_weight * p.stretch * p.weight for p in pieces])
+        # a single piece keeps the plane's arithmetic: P = w int h + ..., w = load_scale
+        self.load_scale = float(load[0]) if self.single else 1.0
+        self.load = np.ones(1) if self.single else load
+        self.kink_jumps = bool(kink_jumps) and not self.single
+
+    def index(self, x):
+        """The piece of points x (strictly inside a piece; at a break: the right one)."""
+        return np.searchsorted(self.inner, x, side="right")
+
+    def _gn(self, k, shape_of=None):
+        if self.g_n is None:
+            return None
+        g = self.g_n[k]
+        return g if shape_of is None or np.ndim(g) == 0 else g.reshape(np.shape(g) + (1,) * (np.ndim(shape_of) - 1))
+
+    def cut(self, h, k):
+        """(2 kbar w, pbar w) of a cut at thickness h on piece k (N/m)."""
+        g = self._gn(k)
+        w = self.weight[k]
+        return 2 * self.law.shallow_yield_limit(h, g) * w, self.law.depth_integrated_pressure(h, g) * w
+
+    def cells(self, hq, weights, half, k):
+        """(load / load_scale, friction) of intervals from Gauss values hq (n, nq), per unit weight."""
+        H = half * (hq @ weights)
+        T = half * (self.law.basal_friction_threshold(hq, self._gn(k, hq)) @ weights) * self.friction[k]
+        return H * self.load[k if not self.single else 0], T
+
+    def kink(self, h, k):
+        """(friction, load / load_scale) of the velocity jump at the break between pieces k - 1 and
+        k with a continuous projected velocity: 2 kbar |J_k - J_k-1| and pbar (J_k - J_k-1), with
+        g_n the mean of the two facets' (zero without kink jumps)."""
+        if not self.kink_jumps:
+            return 0.0, 0.0
+        dJ = self.items[k].stretch - self.items[k - 1].stretch
+        g = 0.5 * (self.g_n[k] + self.g_n[k - 1])
+        return 2 * abs(dJ) * float(self.law.shallow_yield_limit(h, g)), dJ * float(
+            self.law.depth_integrated_pressure(h, g)
+        )
+
+
+@dataclass(frozen=True)
 class _End:
     """An end point of the wet layer: a segment bound or a dry rim, with the side the layer is on."""
 
     index: int  # its sample index
     direction: int  # -1: the layer lies at smaller x (blocks [a, e]); +1: at larger x (blocks [e, b])
     free: bool  # a free end of the layer (costs nothing to cut)
-    slope: float  # |h'| there when h = 0 (a rim), else nan
+    slope: float  # |dh/ds| there when h = 0 (a rim; s the arc length on the bed), else nan
+    piece: int = 0  # the facet the layer lies on next to it
 
 
 class _Segment:
-    """The samples of one wall-free stretch [c, d] and their integrals (docs/sheet_factor.md, section 4)."""
+    """The samples of one wall-free stretch [c, d] and their integrals (docs/sheet_factor.md,
+    section 4). At a break between two facets the break is sampled twice, once with each facet's
+    coefficients (a cut there may take either side's), with a cell of zero length between them."""
 
-    def __init__(self, law, h, c, d, wall_c, wall_d, n):
-        self.law, self.h, self.c, self.d = law, h, c, d
+    def __init__(self, facets: _Pieces, h, c, d, wall_c, wall_d, n):
+        self.facets, self.h, self.c, self.d = facets, h, c, d
         self.wall_c, self.wall_d = wall_c, wall_d
-        xs = np.linspace(c, d, n)
-        hx = _h(h, xs)
-        if np.any(hx < 0) or not np.all(np.isfinite(hx)):
-            raise ValueError("thickness must be finite and >= 0 on the sheet")
-        delta = (d - c) / (n - 1)
-        rims = _rims(h, xs, hx)
-        kinks = _kinks(law, h, xs, hx)
-        graded = [_graded(e, dr, delta, c, d) for e, dr in rims]
-        if hx[0] > 0:
-            graded.append(_graded(c, 1, delta, c, d))
-        if hx[-1] > 0:
-            graded.append(_graded(d, -1, delta, c, d))
-        dry = [e for e, _ in rims]
-        xs = np.unique(np.concatenate([xs, dry, kinks, *graded]))
-        hx = np.array(_h(h, xs))
-        hx[np.isin(xs, dry)] = 0.0  # the rims are dry points by construction (bisection ends)
-        self.xs, self.hx = xs, hx
-        self.cut = np.ones(len(xs))
+        self.load_scale = facets.load_scale
+        parts, rims = [], []
+        for k, p in enumerate(facets.items):
+            lo, hi = max(c, p.start), min(d, p.end)
+            if hi - lo <= 1e-12 * (d - c):
+                continue
+            nk = n if facets.single else max(3, int(round(n * (hi - lo) / (d - c))))
+            xs, hx, found = _piece_samples(p.law, h, lo, hi, nk)
+            base = sum(len(q[0]) for q in parts)
+            rims += [(e, dr, k, base + int(np.searchsorted(xs, e))) for e, dr in found]
+            parts.append((xs, hx, np.full(len(xs), k)))
+        self.xs = np.concatenate([q[0] for q in parts])
+        self.hx = np.concatenate([q[1] for q in parts])
+        self.piece = np.concatenate([q[2] for q in parts])  # the facet of each sample
+        self.cut = np.ones(len(self.xs))
         self.cut[0], self.cut[-1] = float(wall_c), float(wall_d)
-        self.alpha = 2 * law.shallow_yield_limit(hx) * self.cut  # cost of a cut (N/m)
-        self.p = law.depth_integrated_pressure(hx) * self.cut  # pressure power of a cut (N/m)
-        self.cell_h, self.cell_t = self._cell_integrals(xs[:-1], xs[1:])
+        alpha, p = facets.cut(self.hx, self.piece)
+        self.alpha, self.p = alpha * self.cut, p * self.cut  # cost and pressure power of a cut (N/m)
+        self.cell_g, self.cell_t = self._cell_integrals(self.xs[:-1], self.xs[1:], self.piece[:-1])
+        for i in np.flatnonzero(self.piece[1:] != self.piece[:-1]):  # the zero-length cells at breaks
+            t, g = facets.kink(self.hx[i], int(self.piece[i + 1]))
+            self.cell_t[i] += t
+            self.cell_g[i] += g
         self.ends = self._ends(rims)
 
-    def _cell_integrals(self, a, b):
-        """(int_a^b h, int_a^b tf(h)) for arrays of intervals, 8-point Gauss-Legendre."""
+    def _cell_integrals(self, a, b, k=None):
+        """(int of the load density / load_scale, int of the friction density) for arrays of
+        intervals inside one piece each (k: their pieces; default from their midpoints), 8-point
+        Gauss-Legendre."""
         g, w = _GAUSS
         mid, half = 0.5 * (a + b), 0.5 * (b - a)
+        k = self.facets.index(mid) if k is None else k
         hq = _h(self.h, mid[:, None] + half[:, None] * g[None, :])
-        return half * (hq @ w), half * (self.law.basal_friction_threshold(hq) @ w)
+        return self.facets.cells(hq, w, half, k)
 
     def _ends(self, rims):
         xs, ends = self.xs, []
         for i, free, direction in ((0, not self.wall_c, 1), (len(xs) - 1, not self.wall_d, -1)):
             if self.hx[i] > 0:
-                ends.append(_End(i, direction, free, math.nan))
-        for e, direction in rims:
-            i = int(np.searchsorted(xs, e))
+                ends.append(_End(i, direction, free, math.nan, int(self.piece[i])))
+        for e, direction, k, i in rims:
             extent = self._wet_extent(i, direction)
-            ends.append(_End(i, direction, True, rim_slope(self.h, e, direction, extent)))
+            slope = rim_slope(self.h, e, direction, extent) / self.facets.items[k].stretch
+            ends.append(_End(i, direction, True, slope, k))
         return ends
 
     def _wet_extent(self, i, direction):
@@ -229,9 +321,9 @@ class _Segment:
 
     def block(self, i, j, s):
         """(J, s P) of the sampled block [x_i, x_j] (i < j), integrals summed cell by cell."""
-        H, T = float(self.cell_h[i:j].sum()), float(self.cell_t[i:j].sum())
+        G, T = float(self.cell_g[i:j].sum()), float(self.cell_t[i:j].sum())
         J = self.alpha[i] + self.alpha[j] + T
-        P = s * (self.law.downslope_weight * H + self.p[i] - self.p[j])
+        P = s * (self.load_scale * G + self.p[i] - self.p[j])
         return J, P
 
     def ratio(self, i, j, s):
@@ -239,15 +331,46 @@ class _Segment:
         return J / P if P > 0 else math.inf
 
     def integrals(self, a, b):
-        """(int_a^b h, int_a^b tf(h)) for any c <= a < b <= d, summed from positive pieces."""
+        """(load / load_scale, friction) of the block [a, b] for any c <= a < b <= d, summed from
+        positive pieces (a, b not at a break)."""
         xs = self.xs
         k = int(np.clip(np.searchsorted(xs, a, side="right") - 1, 0, len(xs) - 2))
         m = int(np.clip(np.searchsorted(xs, b, side="left") - 1, 0, len(xs) - 2))
         if k == m:
-            H, T = self._cell_integrals(np.array([a]), np.array([b]))
-            return float(H[0]), float(T[0])
-        Ha, Ta = self._cell_integrals(np.array([a, xs[m]]), np.array([xs[k + 1], b]))
-        return float(Ha.sum() + self.cell_h[k + 1 : m].sum()), float(Ta.sum() + self.cell_t[k + 1 : m].sum())
+            G, T = self._cell_integrals(np.array([a]), np.array([b]))
+            return float(G[0]), float(T[0])
+        Ga, Ta = self._cell_integrals(np.array([a, xs[m]]), np.array([xs[k + 1], b]))
+        return float(Ga.sum() + self.cell_g[k + 1 : m].sum()), float(Ta.sum() + self.cell_t[k + 1 : m].sum())
+
+    def cut_at(self, x, h, piece=None):
+        """(2 kbar w, pbar w) of a cut at x (m) with thickness h there (m), on ``piece`` (default:
+        the piece x lies strictly inside)."""
+        a, p = self.facets.cut(h, int(self.facets.index(x)) if piece is None else int(piece))
+        return float(a), float(p)
+
+
+def _piece_samples(law, h, lo, hi, n):
+    """Samples of one facet's part [lo, hi] of a stretch: n uniform ones, the dry rims (located by
+    bisection, h = 0 there), the strength cap's kinks and the graded samples next to both ends
+    (where h > 0) and to every rim.
+    Returns (xs, h(xs), [(rim, direction of its wet side)])."""
+    xs = np.linspace(lo, hi, n)
+    hx = _h(h, xs)
+    if np.any(hx < 0) or not np.all(np.isfinite(hx)):
+        raise ValueError("thickness must be finite and >= 0 on the sheet")
+    delta = (hi - lo) / (n - 1)
+    rims = _rims(h, xs, hx)
+    kinks = _kinks(law, h, xs, hx)
+    graded = [_graded(e, dr, delta, lo, hi) for e, dr in rims]
+    if hx[0] > 0:
+        graded.append(_graded(lo, 1, delta, lo, hi))
+    if hx[-1] > 0:
+        graded.append(_graded(hi, -1, delta, lo, hi))
+    dry = [e for e, _ in rims]
+    xs = np.unique(np.concatenate([xs, dry, kinks, *graded]))
+    hx = np.array(_h(h, xs))
+    hx[np.isin(xs, dry)] = 0.0  # the rims are dry points by construction (bisection ends)
+    return xs, hx, rims
 
 
 def _rims(h, xs, hx) -> list[tuple[float, int]]:
@@ -312,7 +435,7 @@ def _segment_factor(seg: _Segment, polish: bool) -> SheetFactor:
 
 def _dinkelbach(seg: _Segment) -> list:
     """min over sampled pairs i < j of J / (s P), both signs, by Dinkelbach iterations."""
-    W = seg.law.downslope_weight * np.concatenate([[0.0], np.cumsum(seg.cell_h)])
+    W = seg.load_scale * np.concatenate([[0.0], np.cumsum(seg.cell_g)])
     T = np.concatenate([[0.0], np.cumsum(seg.cell_t)])
     alpha, p = seg.alpha, seg.p
     cands = []
@@ -339,17 +462,17 @@ def _end_scans(seg: _Segment) -> list:
     """Blocks with one end at an end point e of the layer and the other at any sample on its wet
     side, with the integrals summed from e (exact for the shortest blocks too)."""
     cands = []
-    w = seg.law.downslope_weight
+    w = seg.load_scale
     for e in seg.ends:
         i = e.index
         if e.direction < 0:  # blocks [x_k, x_i], k < i
-            H = np.cumsum(seg.cell_h[:i][::-1])[::-1]
+            H = np.cumsum(seg.cell_g[:i][::-1])[::-1]
             T = np.cumsum(seg.cell_t[:i][::-1])[::-1]
             k = np.arange(i)
             J = seg.alpha[k] + seg.alpha[i] + T
             P = w * H + seg.p[k] - seg.p[i]
         else:  # blocks [x_i, x_k], k > i
-            H = np.cumsum(seg.cell_h[i:])
+            H = np.cumsum(seg.cell_g[i:])
             T = np.cumsum(seg.cell_t[i:])
             k = np.arange(i + 1, len(seg.xs))
             J = seg.alpha[i] + seg.alpha[k] + T
@@ -369,14 +492,15 @@ def _end_limits(seg: _Segment) -> list:
     cands = []
     for e in seg.ends:
         side = "downslope" if e.direction < 0 else "upslope"
+        law = seg.facets.items[e.piece].law  # the facet the layer lies on there
         if seg.hx[e.index] > 0:
             if not e.free:
                 continue  # a wall end: J -> 4 kbar > 0 while P -> 0
             h0 = seg.hx[e.index]
-            lam = 2 * float(seg.law.shallow_yield_limit(h0)) / float(seg.law.depth_integrated_pressure(h0))
+            lam = 2 * float(law.shallow_yield_limit(h0)) / float(law.depth_integrated_pressure(h0))
             cands.append((lam, e.index, e.index, -e.direction, "edge-collapse"))
         else:
-            lam, sign = rim_factor(seg.law, e.slope, side)
+            lam, sign = rim_factor(law, e.slope, side)
             if math.isfinite(lam):
                 cands.append((lam, e.index, e.index, sign, "rim-collapse"))
     return cands
@@ -405,7 +529,7 @@ def _h(h, x):
 def _polish(seg: _Segment, i, j, s, lam):
     """Refine the interior ends of the best block in the continuum (Nelder-Mead inside the
     neighbouring sample cells; an end at a segment bound stays there)."""
-    xs, n, law = seg.xs, len(seg.xs), seg.law
+    xs, n = seg.xs, len(seg.xs)
     free_a, free_b = i != 0, j != n - 1
     if not (free_a or free_b):
         return lam, xs[i], xs[j]
@@ -422,10 +546,12 @@ def _polish(seg: _Segment, i, j, s, lam):
         ha, hb = _h(seg.h, np.array([a, b]))
         cut_a = 1.0 if free_a else seg.cut[0]
         cut_b = 1.0 if free_b else seg.cut[-1]
-        H, T = seg.integrals(a, b)
-        J = 2 * float(law.shallow_yield_limit(ha)) * cut_a + 2 * float(law.shallow_yield_limit(hb)) * cut_b + T
-        P = s * (law.downslope_weight * H + float(law.depth_integrated_pressure(ha)) * cut_a)
-        P -= s * float(law.depth_integrated_pressure(hb)) * cut_b
+        alpha_a, p_a = seg.cut_at(a, ha, None if free_a else seg.piece[i])
+        alpha_b, p_b = seg.cut_at(b, hb, None if free_b else seg.piece[j])
+        G, T = seg.integrals(a, b)
+        J = alpha_a * cut_a + alpha_b * cut_b + T
+        P = s * (seg.load_scale * G + p_a * cut_a)
+        P -= s * p_b * cut_b
         return J / P if P > 0 else math.inf
 
     z0 = [v for v, f in ((xs[i], free_a), (xs[j], free_b)) if f]
