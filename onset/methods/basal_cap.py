@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from onset.bounds.sheet import interval_factor
+from onset.bounds.sheet_bed import problem_sheet_factor
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import build_mesh
 from onset.model import Problem, ShallowLaw, thickness_from_spec
@@ -68,11 +68,10 @@ def _cached_sheet_factors(problem: Problem) -> tuple[float, float]:
 
 
 def _sheet_factors(problem: Problem, thickness) -> tuple[float, float]:
-    dom = problem.domain
     law = ShallowLaw.from_problem(problem)
     h = sheet_thickness(problem, thickness)
     walls = tuple(w.start[0] for w in problem.walls)
-    out = [interval_factor(law.with_strength_cap(cap), h, dom.length, dom.origin[0], walls).factor for cap in (0, 1)]
+    out = [problem_sheet_factor(problem, law.with_strength_cap(cap), h, walls).factor for cap in (0, 1)]
     return out[0], out[1]
 
 

@@ -1,11 +1,14 @@
-"""Method "sheet": the exact 1D factor of an interval-domain layer (onset.bounds.sheet)."""
+"""Method "sheet": the exact 1D factor of an interval-domain layer (onset.bounds.sheet), on the
+plane or on a ``[bed]`` of piecewise-constant slope (onset.bounds.sheet_bed)."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 
-from onset.bounds.sheet import interval_factor
+import numpy as np
+
+from onset.bounds.sheet_bed import problem_bed_profile, problem_sheet_factor
 from onset.fem.thickness import sheet_thickness
 from onset.model import ProblemError, ShallowLaw
 
@@ -30,14 +33,13 @@ def sheet_safety_factor(
     if discretisation is not None and thickness is None:
         thickness = discretisation.thickness
     h = sheet_thickness(problem, thickness)
-    res = interval_factor(
-        ShallowLaw.from_problem(problem),
-        h,
-        dom.length,
-        dom.origin[0],
-        walls=tuple(w.start[0] for w in problem.walls),
-        n_samples=options.n_samples,
-    )
+    walls = tuple(w.start[0] for w in problem.walls)
+    res = problem_sheet_factor(problem, ShallowLaw.from_problem(problem), h, walls, options.n_samples)
+    details = {"interval": [res.a, res.b], "sign": res.sign, "mechanism": res.mechanism, "n_samples": res.n_samples}
+    profile = problem_bed_profile(problem)
+    if profile is not None:
+        angles = np.degrees(profile.facet_angles(problem.slope.angle_radians))
+        details["bed"] = {"kinks_m": list(profile.kinks), "facet_angles_deg": [float(a) for a in angles]}
     f = res.factor
     return SafetyFactor(
         safety_factor=f,
@@ -49,7 +51,7 @@ def sheet_safety_factor(
         upper=None if res.no_load else f,
         lower=None if res.no_load else f,
         no_load=res.no_load,
-        details={"interval": [res.a, res.b], "sign": res.sign, "mechanism": res.mechanism, "n_samples": res.n_samples},
+        details=details,
     )
 
 
