@@ -284,6 +284,67 @@ def test_projected_velocity_limit_matches_its_fe_and_lies_above_the_exact_factor
 
 
 # ---------------------------------------------------------------------------
+# the project's p1 method on the bed against the formula
+# ---------------------------------------------------------------------------
+THICKNESS_TEXT = {
+    "bingham-steepening": "maximum(1 - 0.04 * (x - 5)**2, 0)",
+    "bingham-flattening-wall": "maximum(1.2 - 0.048 * (x - 5)**2, 0)",
+    "dp-flattening": "maximum(1 - 0.04 * (x - 5)**2, 0)",
+    "dp-steepening-wall": "0.6 + 0.05 * x",
+}
+
+
+def profile_text(prof):
+    """b(x) = c_0 x + sum_k (c_k - c_k-1) max(x - x_k, 0): the profile as a bed expression."""
+    terms = [f"{prof.slopes[0]!r} * x"]
+    for k in range(1, len(prof.slopes)):
+        terms.append(f"+ {prof.slopes[k] - prof.slopes[k - 1]!r} * maximum(x - {prof.breaks[k]!r}, 0)")
+    return " ".join(terms)
+
+
+def p1_on_bed(name, cells):
+    lw, prof, _, walls = CASES[name]
+    p = make_problem(
+        angle=math.degrees(lw.angle_radians),
+        yield_stress=lw.yield_stress,
+        mu=lw.friction_coefficient,
+        basal=lw.basal_friction,
+        length=10.0,
+        mesh_size=10.0 / cells,  # nodes at every kink and wall
+        thickness=Thickness("expression", expression=THICKNESS_TEXT[name]),
+        walls=[Wall((w, 0.0), (w, 0.0)) for w in walls],
+    )
+    p = dataclasses.replace(p, bed=Bed(expression=profile_text(prof)))
+    return safety_factor(p, method="p1").upper
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_p1_on_the_bed_converges_to_the_formula_from_above(name):
+    """The p1 method on a bed (velocity continuous along the bed), meshes whose nodes hold the
+    kinks: above the exact factor, the error falling at rate >= 0.9 (observed 1.0 for blocks cut
+    at a kink or a wall, 1.9-2.2 for a block inside a facet; 40..320 cells in
+    benchmarks/bed_sheet_formula.py's table)."""
+    lw, prof, h, walls = CASES[name]
+    exact = bed_interval_factor(lw, h, prof, walls=walls).factor
+    err = np.array([p1_on_bed(name, n) for n in (40, 80, 160)]) / exact - 1.0
+    assert np.all(err > -1e-9), err
+    assert np.all(observed_rates(err) > 0.9), err
+    assert err[-1] < 5e-3, err
+
+
+def test_p1_on_the_bed_slides_over_a_kink_at_the_exact_factor():
+    """Whole-layer sliding over a 40 -> 20 deg kink: p1 (velocity continuous along the bed) holds
+    the mechanism exactly and gives the exact factor, not the projected-velocity limit 1.7 % above."""
+    p = make_problem(angle=0.0, yield_stress=0.0, mu=1.0, basal=0.4, length=10.0, mesh_size=0.5)
+    prof = slope_profile([40.0, 20.0], [0, 5, 10])
+    p = dataclasses.replace(p, bed=Bed(expression=profile_text(prof)))
+    lw = law(k0=0.0, mu=1.0, muf=0.4)
+    exact = bed_interval_factor(lw, lambda x: np.ones_like(x), prof).factor
+    assert safety_factor(p, method="p1").upper == pytest.approx(exact, rel=1e-7)
+    assert safety_factor(p, method="sheet").safety_factor == pytest.approx(exact, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------
 # the method on a problem with [bed]
 # ---------------------------------------------------------------------------
 def bed_problem(expression, angle=0.0, walls=(), **kw):
