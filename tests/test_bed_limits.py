@@ -129,3 +129,27 @@ class _Result:
     upper: float | None = None
     flows: bool = False
     at_rest: bool = False
+
+
+def test_the_basal_cap_warning_reads_each_facets_normal_gravity():
+    """Reference plane at 30 deg, the bed turning part of the layer onto a 10 deg facet: there g_n
+    = g cos(10 deg) and h* = kappa0 / ((mu_f - mu) rho g_n) = 0.1035 m < h = 0.11 m < the plane's
+    0.1177 m: the warning is given (the plane's h* would miss it) and names the facet's h*; the sheet
+    factors beside it are the bed's."""
+    from onset import safety_factor
+
+    k0, mu, muf = 500.0, 0.2, 0.7
+    p = make_problem(angle=30.0, yield_stress=k0, mu=mu, basal=muf, length=10.0, thickness=uniform(0.11))
+    p = dataclasses.replace(p, bed=Bed(expression="tan(20 * pi / 180) * maximum(x - 6, 0)"))
+    hstar = [k0 / ((muf - mu) * RHO * G * math.cos(math.radians(a))) for a in (30.0, 10.0)]
+    assert hstar[1] < 0.11 < hstar[0]
+    res = safety_factor(p, method="sheet")
+    info = res.details["basal_cap"]
+    assert info["cap_thickness_m"] == pytest.approx(hstar[1], rel=1e-9)
+    assert "each facet's normal gravity" in res.warnings[-1]
+    law = ShallowLaw.from_problem(p)
+    prof = problem_bed_profile(p)
+    h = lambda x: np.full_like(x, 0.11)  # noqa: E731
+    capped = bed_interval_factor(law.with_strength_cap(True), h, prof).factor
+    assert info["capped_sheet_factor"] == pytest.approx(capped, rel=1e-12)
+    assert info["paper_sheet_factor"] == pytest.approx(res.safety_factor, rel=1e-12)

@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from onset.bounds.sheet_bed import problem_sheet_factor
+from onset.bounds.sheet_bed import bed_pieces, problem_bed_profile, problem_sheet_factor
+from onset.fem.bed import problem_facets
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import build_mesh
 from onset.model import Problem, ShallowLaw, thickness_from_spec
@@ -75,12 +76,44 @@ def _sheet_factors(problem: Problem, thickness) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def cap_warning(law: ShallowLaw, hstar: float, hmax: float, factors: tuple[float, float] | None) -> str:
-    """The sentence of a result where tf exceeds the basal shear strength (h > hstar)."""
-    where = (
-        f"the basal friction mu_f rho g cos(theta) h exceeds the material's shear strength at the base "
-        f"kappa0 + mu rho g cos(theta) h where h > {hstar:.3g} m (the layer reaches {hmax:.3g} m)"
-    )
+def bed_cap_facet(problem: Problem, law: ShallowLaw, result: SafetyFactor | None = None, thickness=None):
+    """On a bed: (h*_T, h_max,T) of the facet where the layer exceeds its own cap thickness
+    h*_T = kappa0 / ((mu_f - mu) rho g_n,T) by the largest factor h_max,T / h*_T (each facet's
+    normal gravity g_n,T; on the result's mesh, the sheet's bed profile, or the problem's mesh)."""
+    disc = None if result is None else result.discretisation
+    if disc is not None and disc.layer.bed is not None:
+        g_n, h_max = disc.layer.bed.normal_gravity, cell_thickness_range(disc.mesh, disc.thickness)[1]
+    elif problem.domain.shape == "interval":
+        h = sheet_thickness(problem, thickness)
+        pieces = bed_pieces(law, problem_bed_profile(problem))
+        g_n = np.array([p.law.normal_gravity for p in pieces])
+        h_max = np.array([float(np.max(h(np.linspace(p.start, p.end, 2001)))) for p in pieces])
+    else:
+        mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
+        th = thickness or thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+        g_n, h_max = problem_facets(problem, mesh).normal_gravity, cell_thickness_range(mesh, th)[1]
+    hstar = law.strength_cap_thickness() * law.normal_gravity / g_n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = int(np.argmax(np.where(h_max > 0, h_max / hstar, 0.0)))
+    return float(hstar[k]), float(h_max[k])
+
+
+def cap_warning(
+    law: ShallowLaw, hstar: float, hmax: float, factors: tuple[float, float] | None, bed: bool = False
+) -> str:
+    """The sentence of a result where tf exceeds the basal shear strength (h > hstar); on a bed
+    ``hstar`` and ``hmax`` are those of the facet where the layer exceeds its own h* most."""
+    if bed:
+        where = (
+            "the basal friction mu_f rho g_n h exceeds the material's shear strength at the base "
+            "kappa0 + mu rho g_n h (g_n each facet's normal gravity) where h > kappa0 / ((mu_f - mu) rho g_n) "
+            f"({hstar:.3g} m on the facet where the layer exceeds it most, {hmax:.3g} m thick there)"
+        )
+    else:
+        where = (
+            f"the basal friction mu_f rho g cos(theta) h exceeds the material's shear strength at the base "
+            f"kappa0 + mu rho g cos(theta) h where h > {hstar:.3g} m (the layer reaches {hmax:.3g} m)"
+        )
     if law.basal_strength_cap:
         head = f"{where}: the basal resistance is capped there ([base] strength_cap = true)"
         if factors is None:
@@ -104,7 +137,10 @@ def basal_cap_note(problem: Problem, result: SafetyFactor, thickness=None) -> Sa
     hstar = law.strength_cap_thickness()
     if not math.isfinite(hstar) or result.method.startswith("section"):
         return result
-    hmax = layer_max_thickness(problem, result, thickness)
+    if problem.bed is not None:
+        hstar, hmax = bed_cap_facet(problem, law, result, thickness)
+    else:
+        hmax = layer_max_thickness(problem, result, thickness)
     if not hmax > hstar:
         return result
     factors = sheet_factors(problem, thickness) if problem.domain.shape == "interval" else None
@@ -113,6 +149,6 @@ def basal_cap_note(problem: Problem, result: SafetyFactor, thickness=None) -> Sa
         info.update(paper_sheet_factor=factors[0], capped_sheet_factor=factors[1])
     return dataclasses.replace(
         result,
-        warnings=result.warnings + (cap_warning(law, hstar, hmax, factors),),
+        warnings=result.warnings + (cap_warning(law, hstar, hmax, factors, bed=problem.bed is not None),),
         details={**result.details, "basal_cap": info},
     )
