@@ -26,6 +26,12 @@ minimisation of A(a) + B(b) over a < b by a running minimum), blocks with one en
 point are scanned with integrals anchored there (no cancellation), the zero-length limits are
 added, and the best block is polished in the continuum. Every block integral is a sum of
 positive Gauss-Legendre cell integrals, so short blocks are as accurate as long ones.
+
+On a bed of piecewise-constant slope (``pieces``: one ``SheetPiece`` per facet, built by
+``onset.bounds.sheet_bed``) the same search runs on the facets' own coefficients, the integrals
+weighted by each facet's arc-length stretch J_k, every kink sampled twice (once per facet: a cut
+there may take either facet's kbar and pbar) with a cell of zero length between
+(docs/sheet_factor.md, section 8).
 """
 
 from __future__ import annotations
