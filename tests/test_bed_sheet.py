@@ -204,6 +204,20 @@ def test_fe_factor_converges_to_the_formula_from_above(name):
     assert np.all(rates > 0.9), (exact, fe, rates)
 
 
+def test_walls_standing_on_kinks():
+    """Walls at both ends and on both kinks: each facet's stretch is held on its own; the critical
+    block is the steep facet's [4, 7], both ends cut at walls; the LP converges to it from above."""
+    lw = law(k0=100.0, mu=0.3, muf=0.5)
+    prof = slope_profile([15.0, 40.0, 10.0], [0, 4, 7, 10])
+    walls = (0.0, 4.0, 7.0, 10.0)
+    res = bed_interval_factor(lw, WEDGE, prof, walls=walls)
+    assert (res.a, res.b) == (4.0, 7.0)
+    alone = bed_interval_factor(lw, WEDGE, slope_profile([40.0], [4, 7]), walls=(4.0, 7.0))
+    assert res.factor == pytest.approx(alone.factor, rel=1e-12)
+    err = np.array([fe_factor(lw, WEDGE, prof, n, walls) for n in (40, 80, 160)]) / res.factor - 1.0
+    assert np.all(err > -1e-9) and np.all(observed_rates(err) > 0.9), err
+
+
 def test_blocks_that_end_at_a_kink_are_found():
     """A Drucker-Prager dome on a slope that flattens: the critical block ends exactly at the kink,
     cut with the steep facet's kbar and pbar; brute force over blocks on a grid (both facets' values
