@@ -153,3 +153,14 @@ def test_the_basal_cap_warning_reads_each_facets_normal_gravity():
     capped = bed_interval_factor(law.with_strength_cap(True), h, prof).factor
     assert info["capped_sheet_factor"] == pytest.approx(capped, rel=1e-12)
     assert info["paper_sheet_factor"] == pytest.approx(res.safety_factor, rel=1e-12)
+
+
+def test_a_curved_1d_bed_is_read_on_its_mesh():
+    """No profile for a curved bed: the limits come from the problem's mesh (its facets), and the
+    sliding along the bed still has its closed form: for a uniform cohesionless layer
+    mu_f (x1 - x0) / (b(x0) - b(x1)) over the interpolated bed (sum cos ds, sum sin ds)."""
+    p = make_problem(angle=0.0, yield_stress=0.0, mu=0.5, basal=0.4, length=10.0, thickness=uniform(0.5))
+    p = dataclasses.replace(p, bed=Bed(expression="-0.7 * x + 0.03 * x**2"))
+    L = closed_form_limits(p)
+    assert L.sliding_kind == "along-bed"
+    assert L.sliding == pytest.approx(0.4 * 10.0 / (0.7 * 10.0 - 0.03 * 100.0), rel=1e-10)

@@ -26,7 +26,7 @@ from onset.bounds.sheet_bed import bed_pieces, problem_bed_profile, problem_shee
 from onset.fem.bed import problem_facets
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import build_mesh
-from onset.model import Problem, ShallowLaw, thickness_from_spec
+from onset.model import Problem, ProblemError, ShallowLaw, thickness_from_spec
 
 from .result import SafetyFactor
 
@@ -81,11 +81,12 @@ def bed_cap_facet(problem: Problem, law: ShallowLaw, result: SafetyFactor | None
     h*_T = kappa0 / ((mu_f - mu) rho g_n,T) by the largest factor h_max,T / h*_T (each facet's
     normal gravity g_n,T; on the result's mesh, the sheet's bed profile, or the problem's mesh)."""
     disc = None if result is None else result.discretisation
+    profile = _profile_or_none(problem) if disc is None and problem.domain.shape == "interval" else None
     if disc is not None and disc.layer.bed is not None:
         g_n, h_max = disc.layer.bed.normal_gravity, cell_thickness_range(disc.mesh, disc.thickness)[1]
-    elif problem.domain.shape == "interval":
+    elif profile is not None:
         h = sheet_thickness(problem, thickness)
-        pieces = bed_pieces(law, problem_bed_profile(problem))
+        pieces = bed_pieces(law, profile)
         g_n = np.array([p.law.normal_gravity for p in pieces])
         h_max = np.array([float(np.max(h(np.linspace(p.start, p.end, 2001)))) for p in pieces])
     else:
@@ -96,6 +97,14 @@ def bed_cap_facet(problem: Problem, law: ShallowLaw, result: SafetyFactor | None
     with np.errstate(divide="ignore", invalid="ignore"):
         k = int(np.argmax(np.where(h_max > 0, h_max / hstar, 0.0)))
     return float(hstar[k]), float(h_max[k])
+
+
+def _profile_or_none(problem: Problem):
+    """The bed profile of an interval problem, or None when its bed is not piecewise linear."""
+    try:
+        return problem_bed_profile(problem)
+    except ProblemError:
+        return None
 
 
 def cap_warning(
@@ -143,7 +152,9 @@ def basal_cap_note(problem: Problem, result: SafetyFactor, thickness=None) -> Sa
         hmax = layer_max_thickness(problem, result, thickness)
     if not hmax > hstar:
         return result
-    factors = sheet_factors(problem, thickness) if problem.domain.shape == "interval" else None
+    factors = None
+    if problem.domain.shape == "interval" and (problem.bed is None or _profile_or_none(problem) is not None):
+        factors = sheet_factors(problem, thickness)  # the exact sheet formula (a bed of piecewise-constant slope)
     info = {"strength_cap": law.basal_strength_cap, "cap_thickness_m": hstar, "max_thickness_m": hmax}
     if factors is not None:
         info.update(paper_sheet_factor=factors[0], capped_sheet_factor=factors[1])

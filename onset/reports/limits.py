@@ -42,9 +42,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from onset.bounds.sheet_bed import bed_pieces, problem_bed_profile
+from onset.fem import discretise
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import wall_facets
-from onset.model import ShallowLaw
+from onset.model import ProblemError, ShallowLaw
 
 from .limits_bed import FacetTable, facet_table
 
@@ -138,8 +139,14 @@ def closed_form_limits(problem, disc=None, held_by_walls: bool | None = None) ->
 
 
 def bed_limits(problem, disc=None, held_by_walls: bool | None = None) -> ClosedFormLimits:
-    """The limits of a layer on a ``[bed]``, facet by facet (module docstring)."""
+    """The limits of a layer on a ``[bed]``, facet by facet (module docstring); a 1D layer without a
+    discretisation is read on its bed profile, or on its mesh when the bed is not piecewise linear."""
     law = ShallowLaw.from_problem(problem)
+    if disc is None and problem.domain.dim == 1:
+        try:
+            problem_bed_profile(problem)
+        except ProblemError:
+            disc = discretise(problem)
     tab = facet_table(problem, law, disc)
     if disc is not None:
         edge, at, h_edge, ties, n_free = _mesh_edge_collapse(disc, problem.walls)
