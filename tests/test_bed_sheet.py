@@ -57,6 +57,8 @@ CASES = {
     "dp-flattening": (law(k0=0.0, mu=0.4, muf=0.55), slope_profile([38.0, 12.0], [0, 6, 10]), RIMMED, ()),
     # cohesive Drucker-Prager, steepening, a wall upslope: the block [5, 10] starts at the kink
     "dp-steepening-wall": (law(k0=50.0, mu=0.3, muf=0.5), slope_profile([10.0, 40.0], [0, 5, 10]), WEDGE, (2.5,)),
+    # Drucker-Prager in a hollow: the first facet rises along x (-25 deg), its rim at x = 0 collapses
+    "dp-counter-slope-rim": (law(k0=0.0, mu=0.3, muf=0.5), slope_profile([-25.0, 10.0], [0, 3, 10]), RIMMED, ()),
 }
 
 
@@ -204,6 +206,18 @@ def test_fe_factor_converges_to_the_formula_from_above(name):
     assert np.all(rates > 0.9), (exact, fe, rates)
 
 
+def test_a_rim_on_a_counter_slope_collapses_at_the_facets_rim_factor():
+    """The rim at x = 0 of a cohesionless dome on a facet rising along x at 25 deg (the layer's
+    low end): docs/sheet_factor.md section 3.3 on the facet, (2 mu s + mu_f) / (s + tan 25 deg)
+    with s = |h'(0)| / J the rim's slope along the bed, the block moving towards -x."""
+    lw, prof, h, _ = CASES["dp-counter-slope-rim"]
+    res = bed_interval_factor(lw, h, prof)
+    J = math.hypot(1.0, math.tan(math.radians(25.0)))
+    s = 0.4 / J
+    assert res.mechanism == "rim-collapse" and res.sign == -1 and res.a == pytest.approx(0.0, abs=1e-12)
+    assert res.factor == pytest.approx((2 * 0.3 * s + 0.5) / (s + math.tan(math.radians(25.0))), rel=1e-6)
+
+
 def test_walls_standing_on_kinks():
     """Walls at both ends and on both kinks: each facet's stretch is held on its own; the critical
     block is the steep facet's [4, 7], both ends cut at walls; the LP converges to it from above."""
@@ -305,6 +319,7 @@ THICKNESS_TEXT = {
     "bingham-flattening-wall": "maximum(1.2 - 0.048 * (x - 5)**2, 0)",
     "dp-flattening": "maximum(1 - 0.04 * (x - 5)**2, 0)",
     "dp-steepening-wall": "0.6 + 0.05 * x",
+    "dp-counter-slope-rim": "maximum(1 - 0.04 * (x - 5)**2, 0)",
 }
 
 
