@@ -113,14 +113,29 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_limits():
 
 
 def test_a_curved_bed_gives_an_indicator_not_a_bound():
-    p = make_problem(shape="rectangle", angle=0.0, yield_stress=200.0, mu=0.3, basal=0.45, length=10.0, width=6.0)
-    p = dataclasses.replace(p, bed=Bed(expression="-0.5 * x + 0.02 * (y - 3)**2"), thickness=uniform(0.8))
-    L = closed_form_limits(p, discretise(p))
-    assert L.sliding_kind == "indicator" and not L.sliding_is_upper and math.isinf(L.upper) is False
+    """A bed curved across the fall line: no rigid motion along it, the sliding ratio is labelled an
+    indicator; it, the stress-free bound and the steepest facet equal a computation from the
+    triangles lifted to 3D (normals and areas by cross products)."""
+    k0, mu, muf, h = 200.0, 0.3, 0.45, 0.8
+    p = make_problem(shape="rectangle", angle=0.0, yield_stress=k0, mu=mu, basal=muf, length=10.0, width=6.0)
+    p = dataclasses.replace(p, bed=Bed(expression="-0.5 * x + 0.02 * (y - 3)**2"), thickness=uniform(h))
+    disc = discretise(p)
+    L = closed_form_limits(p, disc)
+    assert L.sliding_kind == "indicator" and not L.sliding_is_upper
     assert L.upper == L.edge_collapse
     lines = limit_lines(L, _Result())
     assert "an indicator" in lines[0] and "not a bound" in lines[0]
     assert any(line.startswith("steepest wet facet") for line in lines)
+    x, y = disc.mesh.p
+    X = np.stack([x, y, -0.5 * x + 0.02 * (y - 3) ** 2])[:, disc.mesh.t]  # (3, 3 vertices, cells)
+    n = np.cross((X[:, 1] - X[:, 0]).T, (X[:, 2] - X[:, 0]).T)
+    area = 0.5 * np.linalg.norm(n, axis=1)
+    cos = np.abs(n[:, 2]) / (2 * area)  # the facet's inclination to the horizontal
+    sin = np.sqrt(1 - cos**2)
+    assert L.sliding == pytest.approx(muf * np.sum(cos * area) / np.sum(sin * area), rel=1e-10)
+    sf = np.minimum(muf * cos / sin, math.sqrt(3) * (2 * k0 / (RHO * G * cos * h) + mu))
+    assert L.stress_free_lower == pytest.approx(sf.min(), rel=1e-10)
+    assert L.steepest_angle == pytest.approx(np.degrees(np.arccos(cos.min())), rel=1e-10)
 
 
 @dataclasses.dataclass
