@@ -30,6 +30,7 @@ that is not piecewise linear is refused.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -175,7 +176,7 @@ def problem_bed_profile(problem) -> BedProfile | None:
         return bed_heights(bed, x, None, resolve=problem.resolve, site=problem.site)
 
     try:
-        profile = detect_profile(heights, x0, x1)
+        profile = _expression_profile(bed, x0, x1) if bed.expression is not None else detect_profile(heights, x0, x1)
     except ValueError as exc:
         raise ProblemError(
             f"{key}: the exact sheet factor needs a bed of piecewise-constant slope; this one is {exc} (use method p1)"
@@ -189,6 +190,13 @@ def problem_bed_profile(problem) -> BedProfile | None:
             f"{bed.max_slope:g} deg (a cliff; raise max_slope or smooth the bed)"
         )
     return profile
+
+
+@functools.lru_cache(maxsize=32)
+def _expression_profile(bed, x0: float, x1: float) -> BedProfile:
+    """The profile of an expression bed (remembered: a result's method, its basal-cap note and the
+    report's limits all read it)."""
+    return detect_profile(lambda x: bed.heights(x), x0, x1)
 
 
 def problem_sheet_factor(problem, law: ShallowLaw, h, walls=(), n_samples: int = 4001) -> SheetFactor:
