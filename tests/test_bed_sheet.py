@@ -331,7 +331,8 @@ def profile_text(prof):
     return " ".join(terms)
 
 
-def p1_on_bed(name, cells):
+def bed_case_problem(name, cells):
+    """CASES[name] as a problem with [bed] and a mesh of ``cells`` cells (nodes at every kink and wall)."""
     lw, prof, _, walls = CASES[name]
     p = make_problem(
         angle=math.degrees(lw.angle_radians),
@@ -343,8 +344,11 @@ def p1_on_bed(name, cells):
         thickness=Thickness("expression", expression=THICKNESS_TEXT[name]),
         walls=[Wall((w, 0.0), (w, 0.0)) for w in walls],
     )
-    p = dataclasses.replace(p, bed=Bed(expression=profile_text(prof)))
-    return safety_factor(p, method="p1").upper
+    return dataclasses.replace(p, bed=Bed(expression=profile_text(prof)))
+
+
+def p1_on_bed(name, cells):
+    return safety_factor(bed_case_problem(name, cells), method="p1").upper
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -359,6 +363,18 @@ def test_p1_on_the_bed_converges_to_the_formula_from_above(name):
     assert np.all(err > -1e-9), err
     assert np.all(observed_rates(err) > 0.9), err
     assert err[-1] < 5e-3, err
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_the_certified_bracket_on_the_bed_encloses_the_formula(name):
+    """The bracket method on the bed (the certified static lower bound on the facets and p1, one
+    mesh of 40 cells): lower <= formula <= upper, the lower bound within 1e-3 of the formula (the
+    formula is exact to about 1e-11; a lower bound above it would show an error in one of them)."""
+    lw, prof, h, walls = CASES[name]
+    exact = bed_interval_factor(lw, h, prof, walls=walls).factor
+    res = safety_factor(bed_case_problem(name, 40), method="bracket")
+    assert res.lower <= exact * (1 + 1e-8) and exact <= res.upper * (1 + 1e-9), (res.lower, exact, res.upper)
+    assert exact - res.lower < 1e-3 * exact
 
 
 def test_p1_on_the_bed_slides_over_a_kink_at_the_exact_factor():
