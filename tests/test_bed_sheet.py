@@ -15,7 +15,7 @@ from scipy.integrate import quad
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix, hstack, identity
 
-from onset import ShallowLaw, Thickness, Wall, interval_factor, safety_factor
+from onset import ShallowLaw, Slope, Thickness, Wall, interval_factor, safety_factor
 from onset.bounds.sheet_bed import BedProfile, bed_interval_factor, bed_pieces, detect_profile
 from onset.model import ProblemError
 from onset.model.bed import Bed
@@ -425,3 +425,10 @@ def test_detected_kinks_are_exact_between_samples():
     prof = detect_profile(b, 0.0, 10.0)
     assert prof.kinks == (pytest.approx(3.3, abs=1e-12), pytest.approx(7.77, abs=1e-12))
     assert prof.slopes == pytest.approx((-0.3, -0.1, -0.5), abs=1e-12)
+
+
+def test_an_overhanging_facet_is_refused():
+    """A reference plane at 60 deg and a facet tilted a further 40 deg back past the vertical."""
+    p = dataclasses.replace(bed_problem("-tan(40 * pi / 180) * maximum(x - 5, 0)"), slope=Slope(60.0, 9.81))
+    with pytest.raises(ProblemError, match=r"^bed: the bed overhangs at x = 5 m \(facet at 100\.0 deg\)"):
+        safety_factor(p, method="sheet")

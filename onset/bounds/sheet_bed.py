@@ -207,6 +207,7 @@ def problem_sheet_factor(problem, law: ShallowLaw, h, walls=(), n_samples: int =
     if profile is None:
         return interval_factor(law, h, dom.length, dom.origin[0], walls=tuple(walls), n_samples=n_samples)
     try:
-        return bed_interval_factor(law, h, profile, walls=tuple(walls), n_samples=n_samples)
+        bed_pieces(law, profile)  # an overhanging facet
     except ValueError as exc:
         raise ProblemError(f"bed: {exc}") from None
+    return bed_interval_factor(law, h, profile, walls=tuple(walls), n_samples=n_samples)
