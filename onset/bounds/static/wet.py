@@ -77,6 +77,7 @@ def lattice_neighbours(nv: int, n: int) -> tuple[np.ndarray, np.ndarray]:
 # a thickness function must be continuous for S = pbar(h) Q: two neighbouring lattice samples may
 # differ by at most JUMP_SLACK x their distance x the larger of their sampled gradients
 JUMP_SLACK = 2.0
+STENCIL_ON_JUMP = 1e3
 
 
 def jumps(pts: np.ndarray, h: np.ndarray, dh: np.ndarray, nv: int, n: int) -> np.ndarray:
@@ -86,8 +87,15 @@ def jumps(pts: np.ndarray, h: np.ndarray, dh: np.ndarray, nv: int, n: int) -> np
     S = pbar(h) Q would jump with h, a traction that nothing balances: such cells get S = 0."""
     a, b = lattice_neighbours(nv, n)
     dist = np.linalg.norm(pts[:, a] - pts[:, b], axis=2)
-    slope = np.maximum(np.linalg.norm(dh[:, a], axis=2), np.linalg.norm(dh[:, b], axis=2))
     tol = 1e-9 * max(float(np.abs(h).max(initial=0.0)), 1e-300)
+    g = np.linalg.norm(dh, axis=2)  # (m, ns)
+    # a finite-difference stencil that itself straddles the jump has a gradient of the jump over the
+    # step: one that would change h across the cell by more than STENCIL_ON_JUMP times its largest
+    # value is not trusted (only more cells are flagged): a sample next to the jump hides it otherwise
+    diameter = np.linalg.norm(pts.max(axis=1) - pts.min(axis=1), axis=1)  # (m,)
+    scale = np.maximum(np.abs(h).max(axis=1), 1e-300)
+    g = np.where(g * diameter[:, None] > STENCIL_ON_JUMP * scale[:, None], 0.0, g)
+    slope = np.maximum(g[:, a], g[:, b])
     return np.any(np.abs(h[:, a] - h[:, b]) > JUMP_SLACK * dist * slope + tol, axis=1)
 
 
@@ -144,7 +152,10 @@ def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
     e = np.linalg.norm(dh - np.einsum("sv,mvd->msd", bary, q_grad), axis=2)
     up = np.where(wet_pt, h - hv @ bary.T, -np.inf).max(axis=1)
     grad_error = np.where(wet_pt, e, 0.0).max(axis=1)
-    grad_error[jumps(pts, h, dh, nv, LATTICE_ORDER[nv])] = np.inf  # unresolved: S = 0 there
+    jump = jumps(pts, h, dh, nv, LATTICE_ORDER[nv])
+    if thickness.discontinuous:  # values per cell of a data mesh: h may jump wherever it varies
+        jump |= h.max(axis=1) > h.min(axis=1)
+    grad_error[jump] = np.inf  # unresolved: S = 0 there
     return WetModel(
         wet=wet_pt.any(axis=1),
         hv=hv,
