@@ -241,6 +241,7 @@ COVERAGE_CASES = [
         "dynamics.velocity.solver",
     ),
     ("site unknown key", SHEET + "\n[site]\ncolour = 1\n", {}, REPORT, "site"),
+    ("bed unknown key", SHEET + "\n[bed]\ncolour = 1\n", {}, REPORT, "bed.colour"),
     ("sweep file missing", None, {}, ["sweep", "{dir}/nope.toml", "--out", "{out}"], "nope.toml"),
 ]
 

@@ -138,10 +138,12 @@ def write_vtu(
     point_data: dict | None = None,
     cell_data: dict | None = None,
     vector_names: tuple[str, ...] = ("u", "velocity"),
+    heights=None,
 ) -> Path:
     """Write the mesh as VTU with map points (E, N, z) (slope points (x1, x2, 0) without a
-    frame); the point or cell fields named in ``vector_names`` ((n, dim) slope-plane vectors)
-    are written in map components (vE, vN, vz). Atomic; returns the path."""
+    frame; ``heights``: a bed's nodal heights b (m), the points then on the bed, z = z0 + b on a
+    horizontal site frame); the point or cell fields named in ``vector_names`` ((n, dim)
+    slope-plane vectors) are written in map components (vE, vN, vz). Atomic; returns the path."""
     import meshio
 
     def convert(data):
@@ -153,7 +155,7 @@ def write_vtu(
 
     dim = mesh.p.shape[0]
     m = meshio.Mesh(
-        map_points(mesh.p.T, frame),
+        map_points(mesh.p.T, frame, heights),
         [("line" if dim == 1 else "triangle", mesh.t.T.astype(np.int64))],
         point_data=convert(point_data),
         cell_data={k: [v] for k, v in convert(cell_data).items()},

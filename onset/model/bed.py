@@ -13,6 +13,7 @@ slope (``onset.fem.bed``); b = 0 is the plane model exactly.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +40,7 @@ class Bed:
             raise ProblemError("bed: give exactly one of 'expression' or 'file'")
         check_range("bed.max_slope", self.max_slope, 0.0, 90.0, lo_open=True, hi_open=True)
         if self.expression is not None:
-            compile_expression(self.expression)  # a bad expression is refused on construction
+            _compiled(self.expression)  # a bad expression is refused on construction
 
     def heights(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
         """b at points (m), from the expression (``file`` beds: ``onset.model.bed_dem``)."""
@@ -47,7 +48,8 @@ class Bed:
             raise ProblemError("bed.file: the DEM is read through the problem (bed_heights)")
         x = np.asarray(x, dtype=float)
         y = np.zeros_like(x) if y is None else np.asarray(y, dtype=float)
-        b = np.broadcast_to(np.asarray(compile_expression(self.expression)(x, y), dtype=float), x.shape)
+        with _named_bed():
+            b = np.broadcast_to(np.asarray(_compiled(self.expression)(x, y), dtype=float), x.shape)
         bad = ~np.isfinite(b)
         if bad.any():
             k = int(np.flatnonzero(bad.ravel())[0])
@@ -57,9 +59,47 @@ class Bed:
         return np.array(b, dtype=float)
 
 
+@contextmanager
+def _named_bed():
+    """The expression reader's errors, named after the bed's key (it names thickness.expression)."""
+    try:
+        yield
+    except ProblemError as exc:
+        raise ProblemError(str(exc).replace("thickness.expression", "bed.expression", 1)) from None
+
+
+def _compiled(expression: str):
+    with _named_bed():
+        return compile_expression(expression)
+
+
 def bed_heights(bed: Bed, x: np.ndarray, y: np.ndarray | None = None, resolve=None, site=None) -> np.ndarray:
     """The bed's height b (m) at mesh points (x, y) (m): from the expression, or from the DEM of
     ``file`` on the site's map (``resolve`` turns the file name into a path; ``site`` the frame)."""
     if bed.expression is not None:
         return bed.heights(x, y)
-    raise ProblemError("bed.file: DEM beds are not read yet")
+    from .bed_dem import dem_heights
+
+    return dem_heights(bed.file, x, y, resolve, site)
+
+
+def check_bed_frame(bed: Bed | None, angle_degrees: float, site, measured: str = "normal") -> None:
+    """The reference-plane rule of a problem with a bed (docs/bed.md): a DEM (``file``) needs a
+    site and the horizontal as reference plane (slope.angle = 0; the mesh is the site's horizontal
+    frame); an expression on a site too (its map outputs place the mesh plane on the map); a
+    plane fitted by slope.dem is not a bed; a survey depth measured vertically is refused (h is
+    normal to the bed)."""
+    if bed is None:
+        return
+    if site is not None and site.plane_fit is not None:
+        raise ProblemError("slope.dem: fits a plane to a DEM; with a [bed] give the DEM as bed.file instead")
+    if bed.file is not None and site is None:
+        raise ProblemError("bed.file: needs a [site] (a DEM is in map coordinates)")
+    if site is not None and angle_degrees != 0.0:
+        key = "bed.file" if bed.file is not None else "bed.expression"
+        raise ProblemError(
+            f"slope.angle: must be 0 with {key} on a [site] (the mesh is the site's horizontal frame and the bed "
+            f"gives the slope), got {angle_degrees:g} deg"
+        )
+    if measured == "vertical":
+        raise ProblemError("thickness.measured: 'vertical' is not supported on a [bed] (give h normal to the bed)")

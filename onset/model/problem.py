@@ -30,7 +30,7 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from .bed import Bed
+from .bed import Bed, check_bed_frame
 from .errors import ProblemError
 from .expression import compile_expression
 from .geometry import check_polygon
@@ -363,6 +363,7 @@ class Problem:
             raise ProblemError("thickness.coordinates: a local survey is placed on the map by a [site]")
         if th.measured == "vertical" and site is None:
             raise ProblemError("thickness.measured: 'vertical' needs a [site] (depths measured vertically on a map)")
+        check_bed_frame(self.bed, self.slope.angle_degrees, site, th.measured)
 
     def with_(self, **changes) -> Problem:
         """This problem with some fields changed: ``problem.with_(material__yield_stress=400.0,

@@ -116,9 +116,16 @@ class SiteFrame:
         x = np.asarray(points, dtype=float)
         return self.origin_elevation - x[..., 0] * math.sin(self.theta)
 
-    def to_map_3d(self, points) -> np.ndarray:
-        """Slope points (..., 2) -> (E, N, z) (..., 3) on the bed plane (for VTU points)."""
-        return np.concatenate([self.to_map(points), self.elevation(points)[..., None]], axis=-1)
+    def to_map_3d(self, points, heights=None) -> np.ndarray:
+        """Slope points (..., 2) -> (E, N, z) (..., 3) on the bed plane (for VTU points); with
+        ``heights`` b (...,) (m, a bed's height normal to the reference plane) the point b above
+        it: (E, N) + b sin(theta) d and z + b cos(theta) (z = z0 + b on a horizontal frame)."""
+        en, z = self.to_map(points), self.elevation(points)
+        if heights is not None:
+            b = np.asarray(heights, dtype=float)
+            en = en + (b * math.sin(self.theta))[..., None] * self.downslope
+            z = z + b * math.cos(self.theta)
+        return np.concatenate([en, z[..., None]], axis=-1)
 
     def map_vector(self, vectors) -> np.ndarray:
         """Slope-plane vectors (v1, v2) (..., 2) -> their 3D components (vE, vN, vz) (..., 3)."""
@@ -128,17 +135,20 @@ class SiteFrame:
         return np.concatenate([horiz, -v1 * math.sin(self.theta)], axis=-1)
 
 
-def map_points(points, frame: SiteFrame | None) -> np.ndarray:
+def map_points(points, frame: SiteFrame | None, heights=None) -> np.ndarray:
     """Points (n, dim) of a mesh as (n, 3) for a VTU file: (E, N, z) on the bed plane with a
-    site frame, (x1, x2, 0) in the slope frame without one."""
+    site frame, (x1, x2, 0) in the slope frame without one; with ``heights`` (n,) (a bed's nodal
+    heights b, m) the points on the bed (``SiteFrame.to_map_3d``; x3 = b without a frame)."""
     p = np.asarray(points, dtype=float)
     if frame is None:
         out = np.zeros((p.shape[0], 3))
         out[:, : p.shape[1]] = p
+        if heights is not None:
+            out[:, p.shape[1]] = heights
         return out
     if p.shape[1] != 2:
         raise ProblemError("site: map coordinates need a 2D mesh")
-    return frame.to_map_3d(p)
+    return frame.to_map_3d(p, heights)
 
 
 def map_vectors(vectors, frame: SiteFrame | None) -> np.ndarray:

@@ -52,6 +52,7 @@ class GridData:
     values: np.ndarray
     cell: tuple[float, float]
     crs: str | None = None
+    units: str = ""  # the band's unit type as the file states it ("m", "ft", ...; "" when it says none)
 
     @property
     def footprint(self) -> tuple[float, float, float, float]:
@@ -73,20 +74,23 @@ class PointData:
     h: np.ndarray
 
 
-def read_grid(path, key: str = "thickness.file", band: int = 1) -> GridData:
-    """Read band ``band`` of a raster (ESRI ASCII grid, GeoTIFF, any GDAL format) with rasterio."""
+def read_grid(path, key: str = "thickness.file", band: int = 1, ascii_float64: bool = False) -> GridData:
+    """Read band ``band`` of a raster (ESRI ASCII grid, GeoTIFF, any GDAL format) with rasterio.
+    ``ascii_float64``: an ESRI ASCII grid's decimals read as float64 (GDAL's default is float32,
+    7 digits: 0.1 mm on elevations of 1000 m; a DEM of a plane then stays a plane)."""
     path = Path(path)
     st = regular_file(path, key)  # not a device, pipe or folder (onset.model.inputs)
-    return _read_grid_cached(str(path), st.st_mtime_ns, st.st_size, key, band)
+    return _read_grid_cached(str(path), st.st_mtime_ns, st.st_size, key, band, ascii_float64)
 
 
 @functools.lru_cache(maxsize=16)
-def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int) -> GridData:
+def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int, ascii_float64: bool) -> GridData:
     import rasterio
     from rasterio.errors import RasterioError
 
+    options = {"AAIGRID_DATATYPE": "Float64"} if ascii_float64 else {}
     try:
-        with rasterio.open(path) as ds:
+        with rasterio.Env(**options), rasterio.open(path) as ds:
             if not 1 <= band <= ds.count:
                 raise ProblemError(f"{key}: {path} has {ds.count} band(s), band {band} asked")
             check_raster_size(ds.width, ds.height, path, key)  # from the header, before the pixels
@@ -95,6 +99,7 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int) -
             tr = ds.transform
             data = ds.read(band, masked=True)
             crs = ds.crs.to_string() if ds.crs else None
+            units = (ds.units[band - 1] or "") if ds.units else ""
     except RasterioError as exc:
         raise ProblemError(f"{key}: cannot read {path} as a raster ({exc})") from None
     if tr.b != 0 or tr.d != 0 or tr.a <= 0 or tr.e >= 0:
@@ -107,7 +112,7 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int) -
     dx, dy = tr.a, -tr.e
     x = tr.c + dx * (np.arange(nx) + 0.5)
     y = tr.f - dy * (np.arange(ny) + 0.5)
-    grid = GridData(file=path, x=x, y=y[::-1].copy(), values=values, cell=(dx, dy), crs=crs)
+    grid = GridData(file=path, x=x, y=y[::-1].copy(), values=values, cell=(dx, dy), crs=crs, units=units)
     for a in (grid.x, grid.y, grid.values):
         a.setflags(write=False)
     return grid
@@ -146,30 +151,33 @@ def check_ascii_grid(path, n_values: int, key: str) -> None:
         raise ProblemError(f"{key}: {path}: {n} grid values, its header declares {n_values}")
 
 
-def bilinear(grid: GridData, xq, yq) -> tuple[np.ndarray, np.ndarray]:
+def bilinear(grid: GridData, xq, yq, extrapolate: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(values, missing) at points (xq, yq) (any equal shapes): the bilinear interpolant of the
     cell-centre values, nodata taken as 0; ``missing`` marks points outside the raster or whose
-    stencil puts a positive weight on a nodata cell."""
+    stencil puts a positive weight on a nodata cell. In the outer half cell the value is constant
+    along the edge's normal, or with ``extrapolate`` the bilinear form of the last cell continued
+    there (exact for a + b x + c y + d x y up to the raster's edge: a DEM's slope kept)."""
     xq, yq = np.broadcast_arrays(np.asarray(xq, dtype=float), np.asarray(yq, dtype=float))
     x0, x1, y0, y1 = grid.footprint
     outside = ~((xq >= x0) & (xq <= x1) & (yq >= y0) & (yq <= y1))
-    ix, tx = _cell_index(grid.x, xq)
-    iy, ty = _cell_index(grid.y, yq)
+    ix, tx = _cell_index(grid.x, xq, not extrapolate)
+    iy, ty = _cell_index(grid.y, yq, not extrapolate)
     v = grid.values
     nodata = np.isnan(v)
     filled = np.where(nodata, 0.0, v)
     w = ((1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty)
     corners = ((iy, ix), (iy, ix + 1), (iy + 1, ix), (iy + 1, ix + 1))
     val = sum(wk * filled[c] for wk, c in zip(w, corners))
-    on_nodata = sum((wk > 0) & nodata[c] for wk, c in zip(w, corners)) > 0
+    on_nodata = sum((wk != 0) & nodata[c] for wk, c in zip(w, corners)) > 0
     return np.where(outside, 0.0, val), outside | on_nodata
 
 
-def _cell_index(centres: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index i of the interval [c_i, c_i+1] holding q (clamped) and the local coordinate in [0, 1]."""
+def _cell_index(centres: np.ndarray, q: np.ndarray, clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Index i of the interval [c_i, c_i+1] holding q (clamped) and the local coordinate, in
+    [0, 1] (``clip``) or continued beyond the first and last centres."""
     i = np.clip(np.searchsorted(centres, q, side="right") - 1, 0, len(centres) - 2)
     t = (q - centres[i]) / (centres[i + 1] - centres[i])
-    return i, np.clip(t, 0.0, 1.0)
+    return i, (np.clip(t, 0.0, 1.0) if clip else t)
 
 
 def read_points(path, key: str = "thickness.file") -> PointData:

@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from . import site_toml
+from . import bed_toml, site_toml
 from .errors import ProblemError
 from .geometry import domain_polygon, domain_scale
 from .inputs import read_text
@@ -33,7 +33,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-_SECTIONS = {"slope", "material", "base", "domain", "thickness", "walls", "dynamics", "inflow", "site"}
+_SECTIONS = {"slope", "material", "base", "domain", "thickness", "walls", "dynamics", "inflow", "site", "bed"}
 _REQUIRED = ("slope", "material", "base", "domain", "thickness")
 
 
@@ -59,12 +59,15 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     """Build a Problem from a TOML-like mapping (angles in degrees)."""
     _no_unknown("", data, _SECTIONS)
     for sec in _REQUIRED:
-        if sec not in data:
+        if sec not in data and not (sec == "slope" and "bed" in data):  # a bed: [slope] optional (angle 0)
             raise ProblemError(f"[{sec}]: missing section")
-        if not isinstance(data[sec], Mapping):
+        if sec in data and not isinstance(data[sec], Mapping):
             raise ProblemError(f"[{sec}]: must be a table")
 
-    s = data["slope"]
+    s = bed_toml.slope_table(data)
+    bed = bed_toml.parse_bed(data["bed"]) if "bed" in data else None
+    if bed is not None:
+        bed_toml.check_bed_site(bed, data.get("site"))
     _no_unknown("slope", s, {"angle", "gravity", "dem", "dem_tolerance"})
     if ("angle" in s) == ("dem" in s):
         raise ProblemError("slope.angle: give the angle (degrees) or slope.dem (a DEM of the bed), one of them")
@@ -97,6 +100,9 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
                 thickness = replace(thickness, coordinates="slope")
         else:
             domain = site_toml.domain_to_slope(domain, site)
+        if bed is not None:  # the DEM's CRS before the survey's and the vector files'
+            site = bed_toml.bed_site_crs(bed, site, resolve)
+        if not local:
             site = site_toml.adopt_survey_crs(site, thickness, _resolver(source))
         angle = site.angle_degrees
     else:
@@ -119,9 +125,11 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
         inflow=inflow,
         source=source,
         site=site,
+        bed=bed,
     )
     _check_walls_inside(problem)
     _check_survey_covers(problem)
+    _check_bed_covers(problem)
     return problem
 
 
@@ -168,6 +176,16 @@ def _check_survey_covers(problem: Problem) -> None:
     h = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
     if problem.thickness.outside == "error" and problem.domain.shape != "mesh":
         h(domain_samples(problem.domain))
+
+
+def _check_bed_covers(problem: Problem) -> None:
+    """Read a DEM bed now and evaluate it on points of the domain spaced by mesh_size (bad files
+    and a DEM that does not cover the domain fail before anything runs)."""
+    if problem.bed is None or problem.bed.file is None or problem.domain.shape == "mesh":
+        return
+    from .bed_dem import check_dem_covers
+
+    check_dem_covers(problem.bed.file, problem.domain, problem.resolve, problem.site)
 
 
 def _parse_material(m) -> Material:

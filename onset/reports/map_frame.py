@@ -202,17 +202,22 @@ def decorate(ax, frame: PlotFrame, arrow: bool = True) -> None:
 
 
 def bed_grid(problem):
-    """The DEM of the bed (``slope.dem``: an ``onset.model.survey.GridData`` in map
-    coordinates) of a problem on a site, or None."""
+    """The DEM of the bed (``bed.file``, or the DEM ``slope.dem`` fitted a plane to: an
+    ``onset.model.survey.GridData`` in map coordinates) of a problem on a site, or None."""
     from onset.model.errors import ProblemError
     from onset.model.survey import read_grid
 
     site = getattr(problem, "site", None)
+    bed = getattr(problem, "bed", None)
     fit = site.plane_fit if site is not None else None
-    if fit is None or not fit.file:
+    if site is not None and bed is not None and bed.file:
+        name, key = bed.file, "bed.file"
+    elif fit is not None and fit.file:
+        name, key = fit.file, "slope.dem"
+    else:
         return None
     try:
-        return read_grid(problem.resolve(fit.file), "slope.dem")
+        return read_grid(problem.resolve(name), key, ascii_float64=key == "bed.file")
     except (ProblemError, OSError):  # the DEM moved or was removed since: a map without the bed
         return None
 
