@@ -195,6 +195,10 @@ def test_release_areas_with_a_thickness_each(tmp_path):
     verts = np.array([[[3, 3], [4, 3], [3, 4]], [[9, 3], [11, 3], [9, 5]], [[19, 1], [20, 1], [19, 2]]], dtype=float)
     lo, hi = h.cell_range(verts)
     assert np.allclose(lo, [1.0, 0.0, 0.0]) and np.allclose(hi, [1.0, 1.0, 0.0])
+    # and on edges (the static bound's facets): inside, across into the second area, outside
+    ends = np.array([[[3, 3], [4, 4]], [[11, 13], [14, 15]], [[19, 1], [20, 2]]], dtype=float)
+    lo, hi = h.cell_range(ends)
+    assert np.allclose(lo, [1.0, 0.0, 0.0]) and np.allclose(hi, [1.0, 2.5, 0.0])
     # the volume the mesh carries: 32 m2 x 1 m + 24 m2 x 2.5 m
     from onset.fem import discretise
 

@@ -84,8 +84,12 @@ def release_thickness(spec: Thickness, resolve=None):
             out = np.where(shapely.contains_xy(p, q[..., 0], q[..., 1]), tk, out)
         return out
 
+    def shapes(verts):  # cells (m, 3, dim) as polygons, edges (m, 2, dim) as segments (the static bound's facets)
+        q = to_vec(_planar(verts))
+        return shapely.linestrings(q) if q.shape[-2] == 2 else shapely.polygons(q)
+
     def cells(verts):
-        cell = shapely.polygons(to_vec(_planar(verts)))
+        cell = shapes(verts)
         covered = shapely.covers(union, cell)
         touched = np.stack([shapely.intersects(p, cell) for p in polys])  # (k, m)
         if raster is not None:
@@ -100,7 +104,7 @@ def release_thickness(spec: Thickness, resolve=None):
         lo, hi = cells(verts)
         e_lo, e_hi = lo - hv.max(axis=1), hi - hv.min(axis=1)
         if raster is not None:
-            covered = shapely.covers(union, shapely.polygons(to_vec(_planar(verts))))
+            covered = shapely.covers(union, shapes(verts))
             if np.any(covered):
                 r_lo, r_hi = raster.remainder_range(verts[covered], hv[covered])
                 e_lo[covered], e_hi[covered] = np.maximum(e_lo[covered], r_lo), np.minimum(e_hi[covered], r_hi)
