@@ -293,3 +293,43 @@ def test_map_outputs_place_the_nodes_on_the_bed(tmp_path, dem):
     np.testing.assert_allclose(pts[:, 2], plane(pts[:, 0], pts[:, 1]), atol=1e-8)
     grid = bed_grid(p)  # the figures' hillshade and contours: the DEM of the bed
     assert grid is not None and grid.values.shape == (NY, NX)
+
+
+def test_the_shipped_terrain_example():
+    """examples/terrain_fan.toml on its DEM: the DEM is what the script computes (float32), the
+    release slope is ~35 deg, the fan under 6 deg, the barrier on the fan, the release's volume
+    that of its formula (the slab's volume on the bed: the area factor J = 1/cos of the slope)."""
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    sys.path.insert(0, str(root / "examples" / "data"))
+    import make_terrain_dem as script
+
+    p = load_problem(root / "examples" / "terrain_fan.toml")
+    assert p.slope.angle_degrees == 0.0 and p.site.crs == script.CRS and p.bed.file == "data/terrain_dem.tif"
+    grid = read_dem_grid(p)
+    X, Y = grid.centres()
+    sn = p.site.to_slope(np.stack([X, Y], axis=-1))
+    want = script.elevation(sn[..., 0], sn[..., 1], X, Y).astype("float32")
+    np.testing.assert_array_equal(grid.values, want.astype(float))
+    mesh, facets, disc = _mesh_and_facets(p)
+    centre = mesh.p[:, mesh.t].mean(axis=1)
+    slope = facets.slope_degrees()
+    release = (centre[0] > 20) & (centre[0] < 50) & (np.abs(centre[1]) < 10)
+    fan = centre[0] > 195
+    assert abs(np.median(slope[release]) - 35.0) < 2.5 and slope[fan].max() < 6.0
+    assert slope.max() < p.bed.max_slope and mesh.t.shape[1] < 3000
+    wall = np.array([p.walls[0].start, p.walls[0].end])
+    assert np.allclose(wall[:, 0], 200.0, atol=0.01)
+    (cs, cn), a, b, height, rim = script.RELEASE
+    flat = height * math.pi * a * b * (1 - rim / 2)  # int h dA over the map: 1.5 pi a b (0.6 + 0.4 / 2)
+    cos35 = math.cos(math.radians(35.0))
+    volume = float(disc.layer.h_mean @ (disc.layer.area * facets.area_factor))
+    assert volume == pytest.approx(flat / cos35, rel=0.04)  # J ~ 1/cos 35 deg (measured +2 %: 6 m cells)
+
+
+def read_dem_grid(p):
+    from onset.model.bed_dem import read_dem
+
+    return read_dem(p.bed.file, p.resolve)
