@@ -333,3 +333,52 @@ def read_dem_grid(p):
     from onset.model.bed_dem import read_dem
 
     return read_dem(p.bed.file, p.resolve)
+
+
+def test_the_rule_holds_for_problems_built_in_python(dem):
+    """dataclasses.replace goes through the same checks as a problem file."""
+    from dataclasses import replace
+
+    from onset.model.problem import Slope
+
+    p = parse_problem(problem_data(), source=str(dem.parent))
+    with pytest.raises(ProblemError, match="^slope.angle: must be 0 with bed.file"):
+        replace(p, slope=Slope(25.0))
+    with pytest.raises(ProblemError, match="^bed.file: needs a \\[site\\]"):
+        replace(p, site=None)
+    flat = replace(p, bed=None, slope=Slope(25.0))  # without the bed: the plane problem, as before
+    assert flat.site.angle_degrees == 25.0
+    with pytest.raises(ProblemError, match="^slope.angle: must be 0 with bed.expression"):
+        replace(flat, bed=Bed(expression="0"))
+
+
+def test_an_expression_bed_on_a_site_is_placed_at_elevation_plus_b(tmp_path):
+    import meshio
+
+    from onset.fem.georef import write_vtu
+
+    data = problem_data()
+    data["bed"] = {"expression": "0.2 * x + 0.05 * y"}
+    data["site"]["elevation"] = 800.0
+    p = parse_problem(data, source=str(tmp_path))
+    mesh, facets, _ = _mesh_and_facets(p)
+    x, y = mesh.p
+    np.testing.assert_allclose(facets.heights, 0.2 * x + 0.05 * y, atol=1e-12)
+    pts = meshio.read(write_vtu(tmp_path / "m.vtu", mesh, p.site, heights=facets.heights)).points
+    np.testing.assert_allclose(pts[:, 2], 800.0 + 0.2 * x + 0.05 * y, atol=1e-9)
+    np.testing.assert_allclose(pts[:, :2], p.site.to_map(mesh.p.T), atol=1e-9)
+
+
+def test_heights_above_an_inclined_site_frame_go_along_its_normal():
+    """to_map_3d with heights: the point b above the slope point along the plane's upward normal
+    n = (sin(theta) d, cos(theta)), so (P - P0) . n = b and P - P0 is parallel to n."""
+    from onset.model.site import SiteFrame, map_points
+
+    frame = SiteFrame(150.0, (1000.0, 2000.0), 300.0, None, 28.0)
+    xs = np.array([[0.0, 0.0], [12.0, -3.0], [40.0, 7.5]])
+    b = np.array([0.0, 2.0, -1.5])
+    P0, P = map_points(xs, frame), map_points(xs, frame, b)
+    t = math.radians(28.0)
+    n = np.concatenate([math.sin(t) * frame.downslope, [math.cos(t)]])
+    np.testing.assert_allclose((P - P0) @ n, b, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(P - P0, axis=1), np.abs(b), atol=1e-12)

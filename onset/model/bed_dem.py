@@ -17,6 +17,7 @@ vertical axis), a raster without any data.
 
 from __future__ import annotations
 
+import functools
 import re
 
 import numpy as np
@@ -118,6 +119,7 @@ def _wkt_part(wkt: str, tags: tuple[str, ...]) -> str | None:
     return None
 
 
+@functools.lru_cache(maxsize=64)
 def _wkt2(crs: str) -> str:
     from rasterio.crs import CRS
 
