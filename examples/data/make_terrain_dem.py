@@ -6,9 +6,9 @@
   2 m pixels, 320 m x 180 m: a 35-degree release slope that flattens through a channel into a
   nearly horizontal run-out fan, with a small roughness (waves of 15 to 40 m, about 0.15 m).
 - ``terrain_release.tif``: the release thickness (m, normal to the bed), GeoTIFF in EPSG:32632,
-  2 m pixels over the release area: a slab 1.5 m thick on an ellipse of the release slope (semi-axes
-  20 m down the slope, 16 m across), tapering linearly to 0 over its outer rim,
-  h = 1.5 min(1, (1 - r^2) / 0.4) for r < 1 (r the ellipse's normalised radius), 0 outside.
+  2 m pixels over the release area: a cap up to 1.5 m thick on an ellipse of the release slope
+  (semi-axes 20 m down the slope, 16 m across), h = 1.5 min(1, (1 - r^2) / RIM) for r < 1 (r the
+  ellipse's normalised radius; RIM = 1: a paraboloid), 0 outside.
 - ``terrain.gpkg``: in EPSG:32632, the layers "domain" (the outline of the problem: release slope,
   channel and fan) and "barrier" (a line across the fan: the wall of the problem).
 
@@ -43,7 +43,7 @@ OUTLINE = (  # the domain (s, n), m
     (0.0, -30.0), (70.0, -28.0), (150.0, -25.0), (190.0, -40.0), (240.0, -52.0), (290.0, -55.0),
     (290.0, 55.0), (240.0, 52.0), (190.0, 40.0), (150.0, 25.0), (70.0, 28.0), (0.0, 30.0),
 )  # fmt: skip
-RELEASE = ((35.0, 0.0), 20.0, 16.0, 1.5, 0.4)  # centre (s, n), semi-axes (m), thickness (m), rim (of r^2)
+RELEASE = ((35.0, 0.0), 20.0, 16.0, 1.5, 1.0)  # centre (s, n), semi-axes (m), thickness (m), rim (of r^2)
 BARRIER = ((200.0, -26.0), (200.0, 26.0))  # a line across the fan (s, n)
 
 
