@@ -321,7 +321,7 @@ def test_the_shipped_terrain_example():
     assert abs(np.median(slope[release]) - 35.0) < 2.5 and slope[fan].max() < 6.0
     assert slope.max() < p.bed.max_slope and mesh.t.shape[1] < 3000
     wall = np.array([p.walls[0].start, p.walls[0].end])
-    assert np.allclose(wall[:, 0], 200.0, atol=0.01)
+    assert np.allclose(wall[:, 0], 180.0, atol=0.01)
     (cs, cn), a, b, height, rim = script.RELEASE
     flat = height * math.pi * a * b * (1 - rim / 2)  # int h dA over the map: 1.5 pi a b (0.6 + 0.4 / 2)
     cos35 = math.cos(math.radians(35.0))

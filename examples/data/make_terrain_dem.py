@@ -44,7 +44,7 @@ OUTLINE = (  # the domain (s, n), m
     (290.0, 55.0), (240.0, 52.0), (190.0, 40.0), (150.0, 25.0), (70.0, 28.0), (0.0, 30.0),
 )  # fmt: skip
 RELEASE = ((35.0, 0.0), 20.0, 16.0, 1.5, 1.0)  # centre (s, n), semi-axes (m), thickness (m), rim (of r^2)
-BARRIER = ((200.0, -26.0), (200.0, 26.0))  # a line across the fan (s, n)
+BARRIER = ((180.0, -24.0), (180.0, 24.0))  # a line across the fan (s, n), where the channel opens onto it
 
 
 def drop(s):
