@@ -227,8 +227,9 @@ def test_a_cliff_is_refused_with_its_place(tmp_path):
     msg = str(info.value)
     assert msg.startswith("bed.max_slope") and "deg steep at" in msg, msg
     x = [float(v) for v in msg.split("steep at (")[1].split(")")[0].split(", ")]
-    E_cliff = p.site.to_map(np.array(x))[0]
-    assert abs(E_cliff - (WEST + 90.0)) < 10.0  # the facet named sits on the step (mesh size 8 m)
+    e, n = (float(v) for v in msg.split("(E, N) = (")[1].split(")")[0].split(", "))
+    np.testing.assert_allclose(p.site.to_map(np.array(x)), [e, n], atol=0.01)  # one place, two frames
+    assert abs(e - (WEST + 90.0)) < 10.0  # the facet named sits on the step (mesh size 8 m)
 
 
 def test_vertical_depths_are_refused_on_a_bed(dem):

@@ -96,6 +96,9 @@ def problem_facets(problem, mesh: Mesh) -> FacetGeometry | None:
         k = int(np.argmax(slope))
         centre = mesh.p[:, mesh.t[:, k]].mean(axis=1)
         where = ", ".join(f"{c:.6g}" for c in centre)
+        if problem.site is not None and len(centre) == 2:  # on a site: the place on the map too
+            e, n = problem.site.to_map(centre)
+            where += f") m, (E, N) = ({e:.2f}, {n:.2f}"
         raise ProblemError(
             f"bed.max_slope: the bed is {slope[k]:.1f} deg steep at ({where}) m, steeper than "
             f"max_slope = {bed.max_slope:g} deg (a cliff; raise max_slope or smooth the bed)"
