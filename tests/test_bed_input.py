@@ -383,3 +383,19 @@ def test_heights_above_an_inclined_site_frame_go_along_its_normal():
     n = np.concatenate([math.sin(t) * frame.downslope, [math.cos(t)]])
     np.testing.assert_allclose((P - P0) @ n, b, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(P - P0, axis=1), np.abs(b), atol=1e-12)
+
+
+def test_a_zero_bed_is_the_plane_problem():
+    """[bed] expression = "0" over a 20-degree plane gives the plane's layer integrals (the bed's
+    path with J = 1, g_n = g cos theta) to round-off; without [bed] the problem has no bed."""
+    from onset.fem.discretise import discretise
+
+    sheet = {k: v for k, v in problem_data().items() if k not in ("site", "bed")}
+    sheet["slope"] = {"angle": 20.0}
+    sheet["thickness"] = {"kind": "expression", "expression": "1 + 0.01 * x - 0.02 * y"}
+    plane = discretise(parse_problem(sheet))
+    bed = discretise(parse_problem({**sheet, "bed": {"expression": "0"}}))
+    assert plane.problem.bed is None and plane.layer.bed is None and bed.layer.bed is not None
+    for name in ("K", "P", "G", "F", "Ke", "Pe", "h_mean", "area"):
+        a, b = getattr(plane.layer, name), getattr(bed.layer, name)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * float(np.abs(a).max()), err_msg=name)

@@ -96,8 +96,12 @@ def check_dem_covers(name: str, domain, resolve, site) -> None:
         return
     centres = np.stack([grid.x[holes[:, 1]], grid.y[holes[:, 0]]], axis=1)
     reach = 0.5 * float(np.hypot(*grid.cell))  # a pixel's half diagonal (m; the frame is horizontal)
+    poly = domain_polygon(domain)
+    box = site.to_map(np.asarray(poly.exterior.coords))  # first the domain's box on the map
+    near = np.all((centres >= box.min(axis=0) - reach) & (centres <= box.max(axis=0) + reach), axis=1)
+    centres = centres[near]
     s = site.to_slope(centres)
-    under = shapely.dwithin(domain_polygon(domain), shapely.points(s[:, 0], s[:, 1]), reach)
+    under = shapely.dwithin(poly, shapely.points(s[:, 0], s[:, 1]), reach)
     if np.any(under):
         e, n = centres[np.flatnonzero(under)[0]]
         raise ProblemError(
