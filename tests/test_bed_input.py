@@ -399,3 +399,19 @@ def test_a_zero_bed_is_the_plane_problem():
     for name in ("K", "P", "G", "F", "Ke", "Pe", "h_mean", "area"):
         a, b = getattr(plane.layer, name), getattr(bed.layer, name)
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * float(np.abs(a).max()), err_msg=name)
+
+
+def test_without_an_azimuth_x1_follows_the_dem_fall_line(tmp_path, dem):
+    data = problem_data()
+    del data["site"]["azimuth"]
+    data["domain"]["length"] = 60.0  # down the fall line (118.7 deg) the DEM is 80 m long from the origin
+    p = parse_problem(data, source=str(dem.parent))
+    fall = math.degrees(math.atan2(-GRAD[0], -GRAD[1])) % 360.0
+    assert p.site.azimuth_degrees == pytest.approx(fall, abs=1e-6)
+    facets = _mesh_and_facets(p)[1]
+    np.testing.assert_allclose(facets.grad_b[:, 0], -math.hypot(*GRAD), atol=1e-9)  # straight down x1
+    np.testing.assert_allclose(facets.grad_b[:, 1], 0.0, atol=1e-9)
+    E, N = centres()
+    write_tif(tmp_path / "flat.tif", np.full_like(E, 500.0))
+    msg = _error({**data, "bed": {"file": "flat.tif"}}, tmp_path)
+    assert msg.startswith("site.azimuth") and "flat" in msg, msg

@@ -11,17 +11,19 @@ The reference plane: with ``file`` it is the horizontal, the mesh is the site's 
 refused beside a ``[bed]``. With ``expression`` any ``slope.angle`` is allowed without a site
 (the bed rises b above the inclined plane), on a site only 0. The DEM's CRS must be the site's
 (the site takes it when ``site.crs`` is not given); ``site.elevation`` is refused with a DEM (the
-elevations are the DEM's). Every error names its key.
+elevations are the DEM's); without ``site.azimuth`` the mesh's x1 follows the fall line of the
+plane fitted to the DEM over the domain. Every error names its key.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import replace
 
 from .bed import DEFAULT_MAX_SLOPE, Bed
 from .errors import ProblemError
-from .toml_values import no_unknown, num, string
+from .toml_values import no_unknown, num, point, string
 
 BED_KEYS = {"expression", "file", "max_slope"}
 
@@ -63,6 +65,26 @@ def check_bed_site(bed: Bed, raw_site) -> None:
         raise ProblemError("bed.file: needs a [site] (a DEM is in map coordinates: site.azimuth, site.origin)")
     if isinstance(raw_site, Mapping) and "elevation" in raw_site:
         raise ProblemError("site.elevation: with bed.file the elevations are the DEM's (remove site.elevation)")
+
+
+def site_with_azimuth(bed: Bed, raw_site, domain, resolve):
+    """``[site]`` with a DEM bed and no ``site.azimuth``: the azimuth of the fall line of the plane
+    fitted to the DEM over the (map-coordinate) ``domain``, laid out in the horizontal frame (the
+    x1 of the mesh then runs down the mean slope; any azimuth would be as right, this one is the
+    natural one). A DEM flat over the domain has no fall line: give site.azimuth then."""
+    if bed.file is None or not isinstance(raw_site, Mapping) or "azimuth" in raw_site:
+        return raw_site
+    from .bed_dem import read_dem
+    from .site_toml import FLAT, _first_point, dem_plane
+
+    origin = point("site.origin", raw_site["origin"]) if "origin" in raw_site else _first_point(domain)
+    try:
+        fit = dem_plane(read_dem(bed.file, resolve), domain, None, origin, bed.file, math.inf, horizontal=True)
+    except ProblemError as exc:
+        raise ProblemError(f"site.azimuth: missing, and not found from bed.file ({exc})") from None
+    if fit.angle_degrees < FLAT:
+        raise ProblemError(f"site.azimuth: missing, and the DEM {bed.file} is flat over the domain (no fall line)")
+    return {**raw_site, "azimuth": fit.azimuth_degrees}
 
 
 def bed_site_crs(bed: Bed, site, resolve):

@@ -137,10 +137,13 @@ def _frame_from_dem(slope, domain, azimuth, origin, crs, resolve) -> SiteFrame:
     return SiteFrame(az, origin, fit.elevation, crs or grid.crs, fit.angle_degrees, fit)
 
 
-def dem_plane(grid, domain: Domain, azimuth, origin, name: str, tolerance: float, iterations: int = 20) -> PlaneFit:
+def dem_plane(
+    grid, domain: Domain, azimuth, origin, name: str, tolerance: float, iterations: int = 20, horizontal=False
+) -> PlaneFit:
     """The least-squares plane through the DEM cells whose centres lie in the domain (map
-    coordinates). A rectangle or disc is laid out in the slope plane, so its map footprint
-    depends on the fitted angle and azimuth: fit, lay out, refit until the cells used repeat."""
+    coordinates). A rectangle or disc is laid out in the slope plane (``horizontal``: in the
+    horizontal plane, the frame of a ``[bed]``), so its map footprint depends on the fitted angle
+    and azimuth: fit, lay out, refit until the cells used repeat."""
     X, Y = grid.centres()
     ok = np.isfinite(grid.values)
     if not np.any(ok):
@@ -148,7 +151,8 @@ def dem_plane(grid, domain: Domain, azimuth, origin, name: str, tolerance: float
     used = ok
     fit = fit_plane(X[used], Y[used], grid.values[used], name, tolerance, at=origin)
     for _ in range(iterations):
-        frame = SiteFrame(fit.azimuth_degrees if azimuth is None else azimuth, origin, angle_degrees=fit.angle_degrees)
+        angle = 0.0 if horizontal else fit.angle_degrees
+        frame = SiteFrame(fit.azimuth_degrees if azimuth is None else azimuth, origin, angle_degrees=angle)
         inside = _inside(domain_to_slope(domain, frame), frame, X, Y) & ok
         if np.array_equal(inside, used):
             break

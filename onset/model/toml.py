@@ -92,9 +92,12 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
     site = None
     if "site" in data:  # map coordinates: the frame, then the geometry in the slope frame
         local = site_toml.local_site(data["site"], s)
+        raw_site = data["site"]
         if not local:
             domain = site_toml.domain_on_map(data["site"], data["domain"], domain)
-        site = site_toml.read_site(data["site"], s, domain, _resolver(source))
+            if bed is not None:  # a DEM bed without site.azimuth: its mean fall line
+                raw_site = bed_toml.site_with_azimuth(bed, raw_site, domain, resolve)
+        site = site_toml.read_site(raw_site, s, domain, _resolver(source))
         if local:  # the file's points are slope points already; its survey files too
             if thickness.kind in FILE_KINDS and thickness.transform is None:
                 thickness = replace(thickness, coordinates="slope")
