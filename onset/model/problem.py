@@ -19,6 +19,8 @@ Sections of a problem file::
     [[inflow]]   inflow edges (used by ``dynamics``)
     [site]       azimuth (deg, downslope, clockwise from north), origin, crs, elevation:
                  coordinates in map units (easting, northing), see ``onset.model.site``
+    [bed]        expression | file (a DEM on the site), max_slope (deg): the bed instead of the
+                 plane, see ``onset.model.bed`` and ``onset.model.bed_toml``
 
 ``Problem.with_(material__yield_stress=400.0)`` (or ``onset.vary(problem, {"material.yield_stress":
 400.0})``) is the problem with one or more fields changed (``onset.model.vary``).
