@@ -1,4 +1,4 @@
-"""onset: safety factor and onset mechanism of a viscoplastic layer on a plane slope.
+"""onset: safety factor and onset mechanism of a viscoplastic layer on a slope or a bed (terrain).
 
 Layers, lowest first (a layer imports only the ones below it; tests/test_architecture.py checks
 the contract declared in pyproject.toml): ``onset.model`` (problem, material, thickness) ->
@@ -33,6 +33,7 @@ from .model import (
     parse_problem,
     shallow_strain_norm,
 )
+from .model.bed import Bed
 from .model.site import SiteFrame
 from .model.vary import vary
 from .sweeps import sweep  # imports neither Dask nor pandas until a sweep runs
@@ -67,6 +68,7 @@ __all__ = [
     "uniform_sheet_factor",
     "SheetFactor",
     "SiteFrame",
+    "Bed",
     "vary",
     "sweep",
 ]
