@@ -205,6 +205,8 @@ class StepSystem:
     factor: _Factor | None = None  # its factorisation (None without unknowns)
     factor_seconds: float = 0.0
     coupling: sp.csr_matrix | None = None  # H_FD (n_free, n_fixed)
+    inertia: np.ndarray | None = None  # (n_dofs,) M u* / dt on a bed (the plane: from mass and u*)
+    bed: _BedSystem | None = None  # the bed's friction rows and nodal blocks (None: the plane)
 
     @property
     def free_dofs(self) -> np.ndarray | None:
@@ -227,6 +229,71 @@ class StepSystem:
     def full_matrix(self) -> sp.csc_matrix:
         """H_FF with both triangles."""
         return (self.matrix + sp.triu(self.matrix, 1).T).tocsc()
+
+
+@dataclass(frozen=True)
+class _BedSystem:
+    """ALG2 on a bed: the friction variable is z_k = Q_T v_i per cell-vertex pair k = (T, i) of
+    the wet cells (``pairs``), through the map B (w = B v on the active dofs); the inertia and the
+    friction penalty put the nodal blocks M_i / dt + r_f sum_k b_k Q_T^T Q_T on the diagonal."""
+
+    pairs: np.ndarray  # (p,) the pairs with a friction row
+    B: sp.csr_matrix  # (dim p, n_dofs) component-major
+    BT: sp.csr_matrix
+    mass_blocks: np.ndarray  # (n_active, dim, dim) M_i (kg)
+    friction_blocks: np.ndarray  # (n_active, dim, dim) sum_k b_k Q^T Q (m3)
+    positions: np.ndarray  # (K,) places of the free nodes' block entries in the values
+    entries: tuple  # (node, a, b) index arrays (K,) of those entries
+    pair_weights: np.ndarray  # (p,) mass weights of the pairs (summing to one)
+
+
+def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previous) -> _BedSystem:
+    """The bed's part of the system (``_BedSystem``); B and the positions kept from ``previous``
+    when its sets are the step's."""
+    ops, bed = step.ops, step.bed
+    act = np.flatnonzero(step.active)
+    pairs = bed.friction_pairs(step.active, ops)
+    if previous is not None and previous.bed is not None and np.array_equal(previous.bed.pairs, pairs):
+        B, BT, positions, entries = previous.bed.B, previous.bed.BT, previous.bed.positions, previous.bed.entries
+    else:
+        rows = np.concatenate([pairs + k * ops.n_pairs for k in range(ops.dim)])
+        B = ops.vertex_frame[rows][:, dofs].tocsr()
+        BT = B.T.tocsr()
+        positions, entries = _block_positions(pattern, len(act), ops.dim)
+    b = bed.pair_volume[pairs]
+    fb = ops.frame_blocks(np.bincount(pairs, weights=b, minlength=ops.n_pairs))[act]
+    pm = bed.pair_mass[pairs]
+    return _BedSystem(
+        pairs=pairs,
+        B=B,
+        BT=BT,
+        mass_blocks=bed.mass_blocks[act],
+        friction_blocks=fb,
+        positions=positions,
+        entries=entries,
+        pair_weights=pm / max(float(pm.sum()), 1e-300),
+    )
+
+
+def _block_positions(pattern: _Pattern, na: int, dim: int):
+    """Places in the values of H_FF's upper triangle of the entries (node j, component a <= b)
+    of every free active node, and those (j, a, b)."""
+    j, a, b = (x.ravel() for x in np.meshgrid(np.arange(na), np.arange(dim), np.arange(dim), indexing="ij"))
+    keep = a <= b
+    j, a, b = j[keep], a[keep], b[keep]
+    new = np.arange(dim * na)
+    if pattern.free_dofs is not None:
+        new = -np.ones(dim * na, dtype=np.int64)
+        new[pattern.free_dofs] = np.arange(len(pattern.free_dofs))
+    row, col = new[a * na + j], new[b * na + j]
+    free = (row >= 0) & (col >= 0)
+    j, a, b, row, col = j[free], a[free], b[free], row[free], col[free]
+    nf = pattern.n_free
+    keys = np.repeat(np.arange(nf, dtype=np.int64), np.diff(pattern.indptr)) * nf + pattern.indices
+    pos = np.searchsorted(keys, col.astype(np.int64) * nf + row)
+    if np.any(keys[np.minimum(pos, len(keys) - 1)] != col.astype(np.int64) * nf + row):
+        raise AssertionError("ALG2 on a bed: a free node outside the wet cells' pattern")
+    return pos, (j, a, b)
 
 
 def _same_sets(previous: StepSystem | None, step: VelocityStep) -> bool:
@@ -258,6 +325,8 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
     viscous = step.viscous[wcells]
     gram = egram[wcells]
     coupled = pattern.fixed_dofs is not None
+    kept = previous if _same_sets(previous, step) else None
+    bed = None if step.bed is None else _bed_system(step, dofs, pattern, kept)
     system = StepSystem(
         h=step.h,
         dt=step.dt,
@@ -268,10 +337,10 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         S=S,
         ST=ST,
         mass=step.mass[step.active],
-        b=step.volume[step.active],
+        b=step.volume[step.active] if bed is None else step.bed.pair_volume[bed.pairs],
         a=a,
         plastic=step.plastic[wcells],
-        friction=step.friction[step.active],
+        friction=step.friction[step.active] if bed is None else step.bed.pair_friction[bed.pairs],
         load=step.load[dofs],
         viscous=viscous,
         pattern=pattern,
@@ -284,6 +353,8 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         adaptive=adaptive,
         cell_size=ops.cell_size,
         density=step.density,
+        inertia=None if bed is None else step.inertia_force()[dofs],
+        bed=bed,
     )
     return with_penalty(system, r, r_f, t0, previous)
 
@@ -298,14 +369,17 @@ def with_penalty(
     refactorisation: the ordering and the symbolic analysis are kept)."""
     t0 = time.perf_counter() if t0 is None else t0
     pat = system.pattern
-    dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
-    diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
     data = system.gram[0] + r * system.gram[1]
     coupling = None
-    if pat.free_dofs is None:
-        data[pat.diagonal] += diag
+    if system.bed is not None:
+        bs = system.bed
+        blocks = bs.mass_blocks / system.dt + r_f * bs.friction_blocks
+        np.add.at(data, bs.positions, blocks[bs.entries])
     else:
-        data[pat.diagonal] += diag[pat.free_dofs]
+        dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
+        diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
+        data[pat.diagonal] += diag if pat.free_dofs is None else diag[pat.free_dofs]
+    if pat.free_dofs is not None:
         coupling = sp.csr_matrix(
             (system.gram[2] + r * system.gram[3], pat.coupling_indices, pat.coupling_indptr), shape=pat.coupling_shape
         )
@@ -431,11 +505,14 @@ class Alg2Solver:
         return cls(settings.tolerance, settings.max_iterations, None if penalty is None else float(penalty), accelerate)
 
     def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
+        z = np.asarray(velocity, dtype=float).T.copy()
+        if ops.vertex_frame is not None:  # on a bed: z = Q_T v per cell-vertex pair
+            z = (ops.vertex_frame @ z.ravel()).reshape(ops.dim, ops.n_pairs)
         return Alg2Warm(
             sigma=np.zeros((ops.n_strain, ops.n_cells)),
-            tau=np.zeros((ops.dim, ops.n_nodes)),
+            tau=np.zeros_like(z),
             q=np.zeros((ops.n_strain, ops.n_cells)),
-            z=np.asarray(velocity, dtype=float).T.copy(),
+            z=z,
             penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
         )
 
@@ -529,11 +606,12 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
+    zi, nz = (act, n) if system.bed is None else (system.bed.pairs, ops.n_pairs)
     warm = Alg2Warm(
         sigma=_scatter(x.sig, ns, wc, m),
-        tau=_scatter(x.tau, dim, act, n),
+        tau=_scatter(x.tau, dim, zi, nz),
         q=_scatter(x.q, ns, wc, m),
-        z=_scatter(x.z, dim, act, n),
+        z=_scatter(x.z, dim, zi, nz),
         penalty_factors=np.array(penalty_factors(system), dtype=float),
         system=system,
     )
@@ -541,9 +619,12 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     if np.any(step.viscous):
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
         membrane = membrane + (step.viscous / ops.area)[None, :] * e
-    return VelocityResult(
-        velocity=vel, membrane=membrane, basal=warm.tau * step.volume[None, :], status=status, warm=warm
-    )
+    if system.bed is None:
+        basal = warm.tau * step.volume[None, :]
+    else:  # the pairs' shear b_k tau_k (facet frame) on the nodes: B^T (b tau)
+        basal = np.zeros((dim, n))
+        basal[:, act] = (system.bed.BT @ (system.b * x.tau).ravel()).reshape(dim, len(act))
+    return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm)
 
 
 def penalty_factors(system: StepSystem) -> tuple:
@@ -558,10 +639,12 @@ def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2War
     v = np.zeros(dim * na)
     if system.fixed_dofs is not None:
         v[system.fixed_dofs] = us.reshape(-1)[system.fixed_dofs]
+    zi = act if system.bed is None else system.bed.pairs  # the friction rows: nodes, or cell-vertex pairs
     if warm is None:
-        return _Iterate(v=v, sig=np.zeros((ns, mw)), tau=np.zeros((dim, na)), q=np.zeros((ns, mw)), z=us.copy())
+        z = us.copy() if system.bed is None else (system.bed.B @ us.ravel()).reshape(dim, -1)
+        return _Iterate(v=v, sig=np.zeros((ns, mw)), tau=np.zeros_like(z), q=np.zeros((ns, mw)), z=z)
     return _Iterate(
-        v=v, sig=warm.sigma[:, wc].copy(), tau=warm.tau[:, act].copy(), q=warm.q[:, wc].copy(), z=warm.z[:, act].copy()
+        v=v, sig=warm.sigma[:, wc].copy(), tau=warm.tau[:, zi].copy(), q=warm.q[:, wc].copy(), z=warm.z[:, zi].copy()
     )
 
 
@@ -571,7 +654,9 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     dim, na = us.shape
     mw = len(system.a)
     ns = system.S.shape[0] // max(mw, 1) if mw else 1
-    rhs0 = (system.mass / system.dt * us).ravel() + system.load
+    bed = system.bed
+    inertia = (system.mass / system.dt * us).ravel() if bed is None else system.inertia
+    rhs0 = inertia + system.load
     wa = system.a / max(float(system.a.sum()), 1e-300)
     wb = system.mass / max(float(system.mass.sum()), 1e-300)  # mass weights of the velocity norms
     ST = system.ST
@@ -580,16 +665,15 @@ def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_it
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
     acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
-        rhs = (
-            rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (system.b * (system.r_f * x.z - x.tau)).ravel()
-        )
+        basal = (system.b * (system.r_f * x.z - x.tau)).ravel()
+        rhs = rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (basal if bed is None else bed.BT @ basal)
         if system.lu is not None:
             if system.free_dofs is None:
                 x.v = system.lu.solve(rhs)
             else:
                 x.v[system.free_dofs] = system.lu.solve(rhs[system.free_dofs] - lift)
         e = (system.S @ x.v).reshape(ns, mw)
-        V = x.v.reshape(dim, na)
+        V = x.v.reshape(dim, na) if bed is None else (bed.B @ x.v).reshape(dim, -1)
         q_new, z_new = _shrinks(system, thresholds, e, V, x, viscosity)
         de, dV = e - q_new, V - z_new
         res = _residuals(system, ST, de, dV, q_new, z_new, x, wa, wb)
@@ -663,17 +747,24 @@ def _shrinks(system, thresholds, e, V, x: _Iterate, viscosity):
 def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residuals:
     """The parts of the velocity error estimate (m/s), see ``_Residuals``, from the primal
     residuals de = e(v) - q and dV = v - z."""
-    dim, na = dV.shape
     dt = system.dt
     force = ST @ (system.a * (q_new - x.q)).ravel() * system.r  # (n_dofs,) N
     if system.fixed_dofs is not None:
         force[system.fixed_dofs] = 0.0  # the prescribed velocities are exact
-    dv = (dt * force).reshape(dim, na) / np.maximum(system.mass, 1e-300)
+    na = len(system.mass)
+    dv = (dt * force).reshape(-1, na) / np.maximum(system.mass, 1e-300)
+    if system.bed is None:
+        slip = _rms(dV, wb)
+        slip_dual = _rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(system.mass, 1e-300), wb)
+    else:  # the slip per pair (pair-mass weights), the friction's residual force at the nodes
+        slip = _rms(dV, system.bed.pair_weights)
+        fz = system.bed.BT @ (system.r_f * system.b * (z_new - x.z)).ravel()
+        slip_dual = _rms(dt * fz.reshape(-1, na) / np.maximum(system.mass, 1e-300), wb)
     return _Residuals(
         strain=system.cell_size * _rms(de, wa),
-        slip=_rms(dV, wb),
+        slip=slip,
         strain_dual=_rms(dv, wb),
-        slip_dual=_rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(system.mass, 1e-300), wb),
+        slip_dual=slip_dual,
     )
 
 

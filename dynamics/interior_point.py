@@ -71,6 +71,11 @@ class InteriorPointSolver:
         return cls(settings.tolerance, settings.max_iterations)
 
     def check_problem(self, problem) -> None:
+        if problem.bed is not None:  # its cones are the plane's (one friction cone per node)
+            raise ProblemError(
+                "dynamics.velocity.solver: 'interior-point' does not take a [bed] yet (its friction cones are "
+                "per node, a bed's are per facet and node); use 'alg2'"
+            )
         if problem.material.viscosity_law.kind != "constant":
             raise ProblemError(
                 "dynamics.velocity.solver: 'interior-point' needs a constant viscosity "
@@ -87,6 +92,8 @@ class InteriorPointSolver:
         return None
 
     def solve(self, step: VelocityStep, warm=None) -> VelocityResult:
+        if step.bed is not None:
+            raise ProblemError("dynamics.velocity.solver: 'interior-point' does not take a [bed] yet; use 'alg2'")
         t0 = time.perf_counter()
         ops = step.ops
         act = np.flatnonzero(step.active)

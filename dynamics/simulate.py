@@ -69,7 +69,7 @@ from .fv import (
 )
 from .reconstruction import Reconstruction, reconstruction
 from .solvers import velocity_solver
-from .transport import DualCells, dual_cells, transport, transported_velocity
+from .transport import DualCells, dual_cells, nodal_metric, transport, transported_velocity
 from .velocity import VelocityNotConverged, VelocityResult, VelocitySolver
 from .wall_force import ReactionOperators, reaction_operators, step_wall_terms
 
@@ -152,7 +152,7 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
         solver.check_problem(problem)
     disc = discretise(problem, mesh)
     mesh = disc.mesh
-    ops = mesh_operators(mesh, problem.walls)
+    ops = mesh_operators(mesh, problem.walls, bed=disc.layer.bed)
     for k, f in enumerate(problem.inflow):
         if ops.dim == 2 and f.segment[0] == f.segment[1]:
             raise ProblemError(f"inflow[{k}].segment: the two end points coincide")
@@ -224,8 +224,8 @@ def initial_state(setup: FlowSetup, h: np.ndarray | None = None) -> FlowState:
 
 
 def total_mass(setup: FlowSetup, h: np.ndarray) -> float:
-    """rho sum_T h_T |T| (kg; kg per metre of width in 1D)."""
-    return float(setup.law.density * np.sum(h * setup.ops.area))
+    """rho sum_T J_T h_T |T| (kg; kg per metre of width in 1D; J = 1 on the plane)."""
+    return float(setup.law.density * np.sum(h * _area_factor(setup) * setup.ops.area))
 
 
 def _front(setup: FlowSetup, h: np.ndarray) -> float:
@@ -244,16 +244,22 @@ def _touches_open_boundary(setup: FlowSetup, h: np.ndarray) -> bool:
 
 def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
     ops = setup.ops
-    mass_nodes = setup.law.density * (ops.lumping @ wet_thickness(st.h, setup.settings.dry_threshold))
+    hw = wet_thickness(st.h, setup.settings.dry_threshold)
+    mass_nodes = setup.law.density * (ops.lumping @ (hw * _area_factor(setup)))
     speed = np.linalg.norm(st.u, axis=1)
     M = float(mass_nodes.sum())
     mean = (mass_nodes @ st.u) / M if M > 0 else np.zeros(ops.dim)
+    # kinetic energy sum_i u_i . M_i u_i / 2: diag(M) on the plane, the facet metric on a bed (|V|^2)
+    if ops.bed is None:
+        kinetic = float(0.5 * mass_nodes @ (speed * speed))
+    else:
+        kinetic = 0.5 * setup.law.density * float(np.sum(st.u * _metric(setup)(hw, st.u)))
     return {
         "t": float(st.t),
         "dt": float(dt),
         "step": int(st.step),
         "mass": total_mass(setup, st.h),
-        "kinetic_energy": float(0.5 * mass_nodes @ (speed * speed)),
+        "kinetic_energy": kinetic,
         "max_speed": float(speed[mass_nodes > 0].max(initial=0.0)),
         "mean_velocity": [float(c) for c in mean],
         "front": float(_front(setup, st.h)),
@@ -292,7 +298,10 @@ class _Run:
         self.t_wall = time.perf_counter()
         self.wall0 = st.wall_seconds
         self.mass_initial = mass_initial
-        self.g_normal = setup.law.normal_gravity
+        bed = setup.ops.bed
+        # the wave speed's g_n: per cell on a bed (the inflow's critical depth takes the largest)
+        self.g_normal = setup.law.normal_gravity if bed is None else bed.normal_gravity
+        self.g_inflow = setup.law.normal_gravity if bed is None else float(np.max(bed.normal_gravity))
         self.state = st
 
 
@@ -372,7 +381,8 @@ def _proposed_step(setup: FlowSetup, st: FlowState, g_normal: float):
     s, geom, pb = setup.settings, setup.geom, setup.problem
     times = setup.output_times
     t_out = float(times[st.output_index]) if st.output_index < len(times) else s.t_end
-    fed = inflow_wave_speed(geom, pb.inflow, st.t, g_normal, setup.ops.n_cells) if pb.inflow else None
+    g_in = g_normal if np.ndim(g_normal) == 0 else float(np.max(g_normal))
+    fed = inflow_wave_speed(geom, pb.inflow, st.t, g_in, setup.ops.n_cells) if pb.inflow else None
     dt = cfl_time_step(geom, st.h, st.u, s.cfl, g_normal, s.dry_threshold, setup.ops.cell_nodes, fed)
     if not math.isfinite(dt):
         return dt, t_out, False
@@ -408,7 +418,7 @@ def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     pending = bool(pb.inflow) and inflow_pending(setup.geom, pb.inflow, st.t)
     for _ in range(MAX_HALVINGS):
         t_new = t_out if hit else st.t + dt
-        inflow = _inflow_on_step(setup, st, t_new, dt, run.g_normal)
+        inflow = _inflow_on_step(setup, st, t_new, dt, run.g_inflow)
         stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending)
         if stage is not None and setup.settings.order == 2:
             stage = _heun(setup, st, stage, dt, inflow, pending)
@@ -425,12 +435,16 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
     transport needs a shorter step."""
     s = setup.settings
     is_open = open_facets(setup.geom, inflow.feeding)
-    tr = transport(setup.geom, setup.dual, h, u, dt, is_open, inflow.rates, inflow.velocity, setup.reconstruction)
+    bed = setup.ops.bed
+    tr = transport(
+        setup.geom, setup.dual, h, u, dt, is_open, inflow.rates, inflow.velocity, setup.reconstruction, bed=bed
+    )
     if tr.cell_ratio > 1.0 or tr.node_ratio > 1.0 + 1e-12:
         return None
     visc = setup.problem.material.viscosity_law
+    curvature = None if tr.curvature_force is None else setup.law.density * tr.curvature_force
     step = velocity_step(
-        setup.ops, setup.mesh, setup.law, visc, tr.h, dt, s.dry_threshold, inflow.prescribed, inflow.velocity
+        setup.ops, setup.mesh, setup.law, visc, tr.h, dt, s.dry_threshold, inflow.prescribed, inflow.velocity, curvature
     )
     ustar = u if s.transport == "none" else transported_velocity(tr, step.active)
     step = step.with_target(ustar)
@@ -463,16 +477,21 @@ def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pen
         return None
     tr1, tr2 = first.transport, second.transport
     h = 0.5 * (st.h + tr2.h)
-    V0, V = setup.dual.lumping @ st.h, setup.dual.lumping @ h
-    momentum = 0.5 * (V0[:, None] * st.u + (setup.dual.lumping @ tr2.h)[:, None] * second.velocity)
+    metric = _metric(setup)
+    V = setup.dual.lumping @ (h * _area_factor(setup))
+    momentum = 0.5 * (metric(st.h, st.u) + metric(tr2.h, second.velocity))
     ok = second.active & (V > 0)
     u = np.zeros_like(st.u)
-    if not second.arrested:
+    if not second.arrested and tr2.metric is None:
         u[ok] = momentum[ok] / V[ok, None]
+    elif not second.arrested:  # on a bed: u = (metric of the mean h)^-1 (mean covariant momentum)
+        A = nodal_metric(setup.dual, setup.ops.bed.grad_b, h * _area_factor(setup), setup.geom.area)
+        u[ok] = np.linalg.solve(A[ok], momentum[ok][:, :, None])[:, :, 0]
     tr = replace(
         tr2,
         h=h,
         volume=V,
+        metric=None,
         fluxes=0.5 * (tr1.fluxes + tr2.fluxes),
         outflow=0.5 * (tr1.outflow + tr2.outflow),
         inflow=0.5 * (tr1.inflow + tr2.inflow),
@@ -525,6 +544,20 @@ def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new
         external_force=stage.external_force,
         reached_boundary=bool(touched),
     )
+
+
+def _area_factor(setup: FlowSetup):
+    """J per cell on a bed, 1 on the plane (the mass per projected area is J h)."""
+    return 1.0 if setup.ops.bed is None else setup.ops.bed.area_factor
+
+
+def _metric(setup: FlowSetup):
+    """(h, u) -> the momentum per unit density at the nodes: V u on the plane, the covariant
+    nodal metric of J h times u on a bed (``dynamics.transport.nodal_metric``)."""
+    if setup.ops.bed is None:
+        return lambda h, u: (setup.dual.lumping @ h)[:, None] * u
+    c, J, area = setup.ops.bed.grad_b, setup.ops.bed.area_factor, setup.geom.area
+    return lambda h, u: np.einsum("nij,nj->ni", nodal_metric(setup.dual, c, h * J, area), u)
 
 
 def _wall_momentum(setup: FlowSetup, tr) -> np.ndarray:

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from onset.fem.bed import FacetGeometry
 from onset.fem.p1 import lumping_matrix
 from onset.mesh import Mesh
 
@@ -99,6 +100,11 @@ class TransportStep:
     cell_ratio: float  # max_T dt (outgoing) / (h_T |T|): <= 1 keeps h >= 0
     node_ratio: float  # max_i dt (outgoing) / V_i^n over nodes not fed by an inflow: <= 1 makes
     # u* a convex combination
+    # on a bed (None on the plane): the nodal metric sum_k (J h |T| / nv)_k Q^T Q of h^{n+1} (n, dim,
+    # dim) (m3; ``momentum`` is then covariant: the metric times the velocity) and the normal force
+    # rho phi max(0, (c_L - c_K) . u_i) / J_L of the facet crossings, per cell-vertex pair (N)
+    metric: np.ndarray | None = None
+    curvature_force: np.ndarray | None = None
 
 
 def facet_fluxes(
@@ -139,10 +145,14 @@ def transport(
     inflow_rate: np.ndarray | None = None,
     inflow_velocity: np.ndarray | None = None,
     reconstruction=None,
+    bed: FacetGeometry | None = None,
 ) -> TransportStep:
     """One explicit step of mass and momentum (module docstring). ``reconstruction``: an object
     with ``facet_thickness``, ``nodal_gradient`` and ``face_velocity`` (order 2: a
-    ``dynamics.reconstruction.Reconstruction``), or None (first-order upwind)."""
+    ``dynamics.reconstruction.Reconstruction``), or None (first-order upwind). ``bed``: the
+    facets of a bed (``bed_transport``; None: the plane)."""
+    if bed is not None:
+        return bed_transport(geom, dual, h, u, dt, is_open, bed, inflow_rate, inflow_velocity, reconstruction)
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(h)
     F = facet_fluxes(geom, h, u, is_open, inflow_rate, h_faces)
     h_new, cell_ratio = _cell_update(geom, h, F, dt)
@@ -187,9 +197,10 @@ def _cell_update(geom: FVGeometry, h: np.ndarray, F: np.ndarray, dt: float):
     return np.where(tiny, 0.0, h_new), float(ratio.max(initial=0.0))
 
 
-def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction):
+def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction, grad_b=None):
     """Rates of momentum (n, dim) and volume (n,) out of every node through the dual faces
-    inside the cells, and the outgoing volume rate (n,) of every node."""
+    inside the cells, and the outgoing volume rate (n,) of every node. ``grad_b`` (m, dim): on a
+    bed the momentum carried inside T is covariant, A_T u_up = u_up + c_T (c_T . u_up)."""
     n, dim = dual.n_nodes, u.shape[1]
     f = dual.sign * F[dual.opposite]  # (nv, m) outward flux of T through the facet opposite i
     c = 1.0 / (dual.nv * (dual.nv - 1))
@@ -204,6 +215,8 @@ def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction
             u_up = np.where((G > 0)[:, None], u[t[i]], u[t[j]])
         else:
             u_up = reconstruction.face_velocity(u, grad, k, G > 0)
+        if grad_b is not None:
+            u_up = _covariant(grad_b, u_up)
         Gu = G[:, None] * u_up
         for d in range(dim):
             mom[:, d] += np.bincount(t[i], weights=Gu[:, d], minlength=n)
@@ -214,9 +227,10 @@ def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction
     return mom, vol, out
 
 
-def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in):
+def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in, grad_b=None):
     """Boundary facets: a facet's flux is split equally among its nodes; what leaves carries the
-    node's velocity, what enters (an inflow) the prescribed velocity u_in of the node."""
+    node's velocity, what enters (an inflow) the prescribed velocity u_in of the node (covariant
+    on the facet's cell, A_T u, with ``grad_b``)."""
     n, dim = dual.n_nodes, u.shape[1]
     bnd = np.flatnonzero((geom.c1 < 0) & (F != 0))
     mom = np.zeros((n, dim))
@@ -230,6 +244,8 @@ def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.n
     for a in range(geom.nodes.shape[1]):
         nodes = geom.nodes[bnd, a]
         carried = np.where((share > 0)[:, None], u[nodes], u_enter[nodes])
+        if grad_b is not None:
+            carried = _covariant(grad_b[geom.c0[bnd]], carried)
         for d in range(dim):
             mom[:, d] += np.bincount(nodes, weights=share * carried[:, d], minlength=n)
         vol += np.bincount(nodes, weights=share, minlength=n)
@@ -239,8 +255,110 @@ def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.n
 
 
 def transported_velocity(step: TransportStep, active: np.ndarray) -> np.ndarray:
-    """u* = (V u)* / V^{n+1} on the active nodes with V^{n+1} > 0, 0 elsewhere (m/s)."""
+    """u* = (V u)* / V^{n+1} on the active nodes with V^{n+1} > 0, 0 elsewhere (m/s); on a bed
+    u* = (metric^{n+1})^-1 p* (the covariant momentum p*)."""
     ok = active & (step.volume > 0)
     us = np.zeros_like(step.momentum)
-    us[ok] = step.momentum[ok] / step.volume[ok, None]
+    if step.metric is None:
+        us[ok] = step.momentum[ok] / step.volume[ok, None]
+    else:
+        us[ok] = np.linalg.solve(step.metric[ok], step.momentum[ok][:, :, None])[:, :, 0]
     return us
+
+
+def _covariant(grad_b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """A u = (M^T M) u = u + c (c . u) row by row (c = grad b of the facet): the covariant
+    components of the bed-tangent velocity M u (m/s)."""
+    return u + grad_b * np.einsum("kd,kd->k", grad_b, u)[:, None]
+
+
+def nodal_metric(dual: DualCells, grad_b: np.ndarray, H: np.ndarray, area: np.ndarray) -> np.ndarray:
+    """(n, dim, dim) sum over the cells T at node i of (H_T |T| / nv) (I + c_T c_T^T) (m3): the
+    lumped facet mass over rho of H = J h (``P1Operators.frame_blocks``, per unit density)."""
+    w = H * area / dual.nv
+    dim = grad_b.shape[1]
+    cell = w[:, None, None] * (np.eye(dim)[None] + np.einsum("mi,mj->mij", grad_b, grad_b))
+    out = np.zeros((dual.n_nodes, dim, dim))
+    for i in range(dual.nv):
+        np.add.at(out, dual.cell_nodes[i], cell)
+    return out
+
+
+def bed_transport(
+    geom: FVGeometry,
+    dual: DualCells,
+    h: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    is_open: np.ndarray,
+    bed: FacetGeometry,
+    inflow_rate=None,
+    inflow_velocity=None,
+    reconstruction=None,
+) -> TransportStep:
+    """The transport on a bed (docs/bed.md, "Flow on a bed: the scheme"): the plane scheme on the
+    mass per projected area H = J h (so conservative in it, positive, of order 1 or 2 as on the
+    plane) and on the covariant momentum p_i = sum_T (H_T |T| / nv) A_T u_i (A_T = I + c_T c_T^T),
+    carried inside each cell T as A_T u_up. A facet crossing from K to L (volume rate phi =
+    |F_e| / (nv - 1) at each of the facet's nodes i) moves the 3D momentum M_K u_i into L, whose
+    covariant components are M_L^T M_K u_i: node i gains phi (c_L - c_K)(c_K . u_i) (zero on a
+    plane), the component normal to L being taken by the bed, with the normal force
+    rho phi max(0, (c_L - c_K) . u_i) / J_L on the pair (L, i) (``curvature_force`` per unit
+    density here: the time loop multiplies by rho)."""
+    J, c = bed.area_factor, bed.grad_b
+    H = h * J
+    h_faces = None if reconstruction is None else reconstruction.facet_thickness(H)
+    F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces)
+    H_new, cell_ratio = _cell_update(geom, H, F, dt)
+    mom, vol_change, out = _dual_exchange(dual, F, u, reconstruction, c)
+    bmom, bvol, bout, fed = _boundary_exchange(geom, dual, F, u, inflow_velocity, c)
+    cmom, normal = _crossings(geom, dual, bed, F, u)
+    mom, vol_change, out = mom + bmom + cmom, vol_change + bvol, out + bout
+    out[fed] = 0.0
+    V0 = dual.lumping @ H
+    metric0 = nodal_metric(dual, c, H, geom.area)
+    momentum = np.einsum("nij,nj->ni", metric0, u) - dt * mom
+    with np.errstate(divide="ignore", invalid="ignore"):
+        node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
+    bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
+    return TransportStep(
+        h=H_new / J,
+        momentum=momentum,
+        volume=dual.lumping @ H_new,
+        dual_volume=V0 - dt * vol_change,
+        fluxes=F,
+        outflow=float(bnd_out.sum()),
+        inflow=dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0,
+        boundary_outflow=bnd_out,
+        cell_ratio=cell_ratio,
+        node_ratio=float(node_ratio.max(initial=0.0)),
+        metric=nodal_metric(dual, c, H_new, geom.area),
+        curvature_force=normal,
+    )
+
+
+def _crossings(geom: FVGeometry, dual: DualCells, bed: FacetGeometry, F: np.ndarray, u: np.ndarray):
+    """The covariant momentum rate out of every node (n, dim) of the facet crossings K -> L
+    (``bed_transport``) and the crossings' normal force per unit density per cell-vertex pair
+    (nv m,) (m4/s2, times rho: N)."""
+    n, dim = dual.n_nodes, u.shape[1]
+    nv, m = dual.cell_nodes.shape
+    e = np.flatnonzero((geom.c1 >= 0) & (F != 0))
+    mom = np.zeros((n, dim))
+    normal = np.zeros(nv * m)
+    if len(e) == 0:
+        return mom, normal
+    K = np.where(F[e] > 0, geom.c0[e], geom.c1[e])
+    L = np.where(F[e] > 0, geom.c1[e], geom.c0[e])
+    phi = np.abs(F[e]) / (nv - 1)
+    cK, cL = bed.grad_b[K], bed.grad_b[L]
+    for a in range(geom.nodes.shape[1]):
+        i = geom.nodes[e, a]
+        ui = u[i]
+        gain = phi[:, None] * (cL - cK) * np.einsum("kd,kd->k", cK, ui)[:, None]
+        for d in range(dim):
+            mom[:, d] -= np.bincount(i, weights=gain[:, d], minlength=n)
+        press = phi * np.maximum(np.einsum("kd,kd->k", cL - cK, ui), 0.0) / bed.area_factor[L]
+        local = np.argmax(dual.cell_nodes[:, L] == i[None, :], axis=0)
+        np.add.at(normal, local * m + L, press)
+    return mom, normal

@@ -159,6 +159,8 @@ def external_force(step: VelocityStep, result: VelocityResult) -> np.ndarray:
     """E = sum_i G_i e1 - sum_i b_i (dim,) (N): the weight along the slope minus the basal shear."""
     E = -result.basal.sum(axis=1)
     E[0] += float(step.gravity_load.sum())
+    if step.bed is not None and len(E) > 1:
+        E[1] += float(step.bed.gravity_load_x2.sum())
     return E
 
 
@@ -264,6 +266,8 @@ def wall_forces(setup, state, walls: tuple[Wall, ...] | None = None, tolerance: 
     traction = _facet_tractions(setup.mesh, walls, res.membrane, step.pressure, rops.area, step.wet)
     driving = np.zeros(rops.dim)
     driving[0] = float(step.gravity_load.sum())
+    if step.bed is not None and rops.dim > 1:
+        driving[1] = float(step.bed.gravity_load_x2.sum())
     wc, act = np.flatnonzero(step.wet), np.flatnonzero(step.active)
     stress = np.linalg.norm(res.membrane[:, wc], axis=0) * rops.area[wc]  # dual of s.e <= 2 K_T |e|
     yield_ratio = float(np.max(stress / np.maximum(step.plastic[wc], 1e-300), initial=0.0))

@@ -198,16 +198,23 @@ def rim_cells(mesh: Mesh, thickness) -> np.ndarray:
     return np.flatnonzero((lo <= 0.0) & (hi > 0.0))
 
 
-def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw):
-    """(K, P, G, F) of ``layer_integrals`` for a thickness constant on every cell (P0 values h_T,
-    m), in closed form: K_T = kbar(h_T) |T|, P_T = pbar(h_T) |T|, G[T, i] = rho g sin(theta)
-    h_T |T| / nv, F[T, i] = tf(h_T) |T| / nv (what the quadrature gives to round-off, without its
-    cost: the time loop of the dynamics calls this on every step)."""
+def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw, bed: FacetGeometry | None = None):
+    """(K, P, G, G2, F) of ``layer_integrals`` for a thickness constant on every cell (P0 values
+    h_T, m), in closed form: K_T = kbar(h_T) |T|, P_T = pbar(h_T) |T|, G[T, i] = rho g sin(theta)
+    h_T |T| / nv, G2 = 0, F[T, i] = tf(h_T) |T| / nv (what the quadrature gives to round-off,
+    without its cost: the time loop of the dynamics calls this on every step). On a bed every
+    term carries the facet's J_T and g_n,T, and G[T, i] = rho h_T J_T |T| a_T1 / nv, G2 with a_T2
+    (the closed form of ``_cell_integrals``)."""
     h = np.asarray(h_cells, dtype=float)
     area = cell_measures(mesh)
     nv = mesh.t.shape[0]
-    K = law.shallow_yield_limit(h) * area
-    P = law.depth_integrated_pressure(h) * area
-    G = np.repeat((law.driving_force(h) * area / nv)[:, None], nv, axis=1)
-    F = np.repeat((law.basal_friction_threshold(h) * area / nv)[:, None], nv, axis=1)
-    return K, P, G, F
+    if bed is None:
+        K = law.shallow_yield_limit(h) * area
+        P = law.depth_integrated_pressure(h) * area
+        G = np.repeat((law.driving_force(h) * area / nv)[:, None], nv, axis=1)
+        F = np.repeat((law.basal_friction_threshold(h) * area / nv)[:, None], nv, axis=1)
+        return K, P, G, np.zeros_like(G), F
+    cw = _CellWeights.of(mesh, bed)
+    w = (area / nv)[:, None] * np.ones((1, nv))  # vertex rule: exact for P0 data
+    K, P, G, G2, F, _ = _cell_integrals(law, w, np.repeat(h[:, None], nv, axis=1), np.eye(nv), cw)
+    return K, P, G, G2, F

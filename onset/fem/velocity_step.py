@@ -33,6 +33,8 @@ import scipy.sparse as sp
 from onset.mesh import Mesh, cell_measures, wall_nodes
 from onset.model import ShallowLaw, ViscosityLaw, Wall
 
+from .bed import FacetGeometry
+from .bed_operators import facet_strain_blocks, facet_vertex_velocity
 from .layer import cell_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
 
@@ -52,6 +54,33 @@ class P1Operators:
     wall: np.ndarray  # (n,) bool: nodes on a wall (v = 0)
     cell_size: float  # mean cell size l (m)
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
+    bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
+    vertex_frame: sp.csr_matrix | None = None  # (dim * nv m, dim n) w = Q_T v at every cell vertex (bed only)
+
+    @property
+    def n_pairs(self) -> int:
+        """Cell-vertex pairs (T, i), numbered k = i m + T (the order of ``mesh.t.ravel()``)."""
+        return self.cell_nodes.size
+
+    @cached_property
+    def pair_nodes(self) -> np.ndarray:
+        """(nv m,) the node of every cell-vertex pair."""
+        return self.cell_nodes.ravel()
+
+    @cached_property
+    def pair_cells(self) -> np.ndarray:
+        """(nv m,) the cell of every cell-vertex pair."""
+        return np.tile(np.arange(self.n_cells), self.cell_nodes.shape[0])
+
+    def frame_blocks(self, pair_weight: np.ndarray) -> np.ndarray:
+        """(n, dim, dim) sum over the pairs k = (T, i) at node i of w_k Q_T^T Q_T = w_k (I + c c^T)
+        (bed only): the nodal metric of a pair-weighted |Q v|^2 (the lumped facet mass matrix)."""
+        c = self.bed.grad_b[self.pair_cells]
+        w = np.asarray(pair_weight, dtype=float)
+        blocks = np.einsum("k,ki,kj->kij", w, c, c) + w[:, None, None] * np.eye(self.dim)[None]
+        out = np.zeros((self.n_nodes, self.dim, self.dim))
+        np.add.at(out, self.pair_nodes, blocks)
+        return out
 
     def strain_block(self, c: int) -> sp.csr_matrix:
         """Row c of E d on every cell, (m, dim n)."""
@@ -74,12 +103,21 @@ class P1Operators:
         return dofs, local, np.einsum("mci,mcj->mij", local, local)
 
 
-def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> P1Operators:
+def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry | None = None) -> P1Operators:
     """The P1 operators of ``onset.fem.p1`` (strain blocks of the constitutive norm map,
-    divergence, lumping) on the nodes of the mesh, and its wall nodes."""
+    divergence, lumping) on the nodes of the mesh, and its wall nodes; on a bed the facet strain
+    rate (``onset.fem.bed_operators.facet_strain_blocks``; tr D = div v, the divergence is the
+    plane one) and the facet-frame velocity at every cell vertex (``facet_vertex_velocity``)."""
     dim = mesh.p.shape[0]
     grads = gradient_matrices(mesh)
-    strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+    if bed is None:
+        strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+        frame = None
+    else:
+        strain = sp.vstack(facet_strain_blocks(mesh, bed)).tocsr()
+        nv, m = mesh.t.shape
+        cells, vertices = np.tile(np.arange(m), nv), np.repeat(np.arange(nv), m)
+        frame = sp.vstack(facet_vertex_velocity(mesh, bed, cells, vertices)).tocsr()
     area = cell_measures(mesh)
     return P1Operators(
         dim=dim,
@@ -93,6 +131,8 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> P1Operators:
         wall=wall_nodes(mesh, walls),
         cell_size=float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0)),
         cell_nodes=mesh.t,
+        bed=bed,
+        vertex_frame=frame,
     )
 
 
@@ -108,6 +148,23 @@ def active_nodes(ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | Non
     if prescribed is not None:
         on_wet = on_wet | np.asarray(prescribed, dtype=bool)
     return on_wet & ~ops.wall
+
+
+@dataclass(frozen=True)
+class BedStepTerms:
+    """What a bed changes in a step (module docstring, "On a bed"), per cell-vertex pair
+    k = (T, i) (``P1Operators.n_pairs``, k = i m + T) and per node."""
+
+    pair_mass: np.ndarray  # (nv m,) m_k = rho J_T h_T |T| / nv (kg)
+    pair_friction: np.ndarray  # (nv m,) F_k = tf(hw_T; g_n,T) J_T |T| / nv + mu_f N_k (N)
+    pair_volume: np.ndarray  # (nv m,) hw_T |T| / nv (m3): ALG2's friction penalty weights
+    mass_blocks: np.ndarray  # (n, dim, dim) sum_k m_k Q_T^T Q_T (kg): the inertia's nodal metric
+    gravity_load_x2: np.ndarray  # (n,) G2_i (N): the x2 component of the load
+
+    def friction_pairs(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
+        """Indices of the pairs with a friction row: a positive F_k at an active node (ALG2 also
+        gives rows to the pairs of wet cells without friction, for the same pattern)."""
+        return np.flatnonzero((self.pair_volume > 0) & active[ops.pair_nodes])
 
 
 @dataclass(frozen=True)
@@ -135,6 +192,15 @@ class VelocityStep:
     viscosity: ViscosityLaw
     u_star: np.ndarray = field(default=None)  # (n, dim) the inertia target (m/s), 0 off the active nodes
     prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
+    bed: BedStepTerms | None = None  # the bed's terms (None: the plane)
+
+    def inertia_force(self) -> np.ndarray:
+        """M u* / dt as (dim n,) component-major (N): diag(M) on the plane, the nodal metric
+        blocks on a bed."""
+        us = self.u_star
+        if self.bed is None:
+            return (self.mass[:, None] * us / self.dt).T.ravel()
+        return (np.einsum("nij,nj->ni", self.bed.mass_blocks, us) / self.dt).T.ravel()
 
     @property
     def velocity_scale(self) -> float:
@@ -159,20 +225,35 @@ def velocity_step(
     dry_threshold: float,
     prescribed: np.ndarray | None = None,
     prescribed_velocity: np.ndarray | None = None,
+    curvature_force: np.ndarray | None = None,
 ) -> VelocityStep:
     """The step on thickness h (m, per cell) over dt (s), from rest (u* = 0; ``with_target``).
     prescribed (n,) bool: nodes with a given velocity v_D = prescribed_velocity (n, dim) (inflow;
-    walls take precedence)."""
+    walls take precedence). curvature_force (nv m,) N, on a bed only: the normal force of the
+    transport's normal impulses per cell-vertex pair (``dynamics.transport``), whose Coulomb
+    friction mu_f N_k adds to the pair's threshold."""
     h = np.asarray(h, dtype=float)
     wet = h > dry_threshold
     hw = wet_thickness(h, dry_threshold)
-    K, P, G, F = cell_layer_integrals(mesh, hw, law)
-    G, F = nodal_sum(mesh, G), nodal_sum(mesh, F)
+    K, P, G, G2, F = cell_layer_integrals(mesh, hw, law, ops.bed)
     presc = np.zeros(ops.n_nodes, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
     active = active_nodes(ops, wet, presc)
     visc = np.zeros(ops.n_cells)
+    J = 1.0 if ops.bed is None else ops.bed.area_factor
     if viscosity.kind == "constant":
-        visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area, 0.0)
+        visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area * J, 0.0)
+    bed, mass = None, law.density * (ops.lumping @ np.maximum(h, 0.0))
+    if ops.bed is not None:
+        bed = _bed_terms(ops, law, h, hw, F, G2, curvature_force)
+        mass = np.bincount(ops.pair_nodes, weights=bed.pair_mass, minlength=ops.n_nodes)
+    G = nodal_sum(mesh, G)
+    if bed is None:
+        F = nodal_sum(mesh, F)
+    else:
+        F = np.bincount(ops.pair_nodes, weights=bed.pair_friction, minlength=ops.n_nodes)
+    load = load_vector(G, P, ops.divergence, ops.dim)
+    if bed is not None and ops.dim == 2:
+        load[ops.n_nodes :] += bed.gravity_load_x2
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -183,15 +264,37 @@ def velocity_step(
         wet=wet,
         active=active,
         prescribed=presc & active,
-        mass=law.density * (ops.lumping @ np.maximum(h, 0.0)),
+        mass=mass,
         volume=ops.lumping @ hw,
         gravity_load=G,
         pressure=P,
-        load=load_vector(G, P, ops.divergence, ops.dim),
+        load=load,
         plastic=2.0 * K,
         friction=F,
         viscous=visc,
         viscosity=viscosity,
         u_star=np.zeros((ops.n_nodes, ops.dim)),
         prescribed_velocity=None if prescribed_velocity is None else np.asarray(prescribed_velocity, dtype=float),
+        bed=bed,
+    )
+
+
+def _bed_terms(ops: P1Operators, law: ShallowLaw, h, hw, F, G2, curvature_force) -> BedStepTerms:
+    """The pair masses m_k = rho J_T h_T |T| / nv (all the mass, as on the plane), the pair
+    friction F_k (+ mu_f N_k, the transport's curvature force), the penalty weights and the
+    nodal inertia metric."""
+    nv = ops.cell_nodes.shape[0]
+    share = np.tile(ops.area / nv, nv)
+    J = ops.bed.area_factor[ops.pair_cells]
+    pair_mass = law.density * J * np.maximum(h, 0.0)[ops.pair_cells] * share
+    pair_friction = F.T.ravel()
+    if curvature_force is not None:
+        wet = hw[ops.pair_cells] > 0
+        pair_friction = pair_friction + np.where(wet, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
+    return BedStepTerms(
+        pair_mass=pair_mass,
+        pair_friction=pair_friction,
+        pair_volume=hw[ops.pair_cells] * share,
+        mass_blocks=ops.frame_blocks(pair_mass),
+        gravity_load_x2=np.bincount(ops.pair_nodes, weights=G2.T.ravel(), minlength=ops.n_nodes),
     )
