@@ -205,7 +205,6 @@ class StepSystem:
     factor: _Factor | None = None  # its factorisation (None without unknowns)
     factor_seconds: float = 0.0
     coupling: sp.csr_matrix | None = None  # H_FD (n_free, n_fixed)
-    inertia: np.ndarray | None = None  # (n_dofs,) M u* / dt on a bed (the plane: from mass and u*)
     bed: _BedSystem | None = None  # the bed's friction rows and nodal blocks (None: the plane)
 
     @property
@@ -234,10 +233,13 @@ class StepSystem:
 @dataclass(frozen=True)
 class _BedSystem:
     """ALG2 on a bed: the friction variable is z_k = Q_T v_i per cell-vertex pair k = (T, i) of
-    the wet cells (``pairs``), through the map B (w = B v on the active dofs); the inertia and the
-    friction penalty put the nodal blocks M_i / dt + r_f sum_k b_k Q_T^T Q_T on the diagonal."""
+    the wet cells, and z = (2 w_n, w_t) per kink row with Ke > 0 (the rows of
+    ``P1Operators.bed_rows``, ``pairs``: their indices), through the map B (z = B v on the active
+    dofs; both kinds are maps of one node's velocity), with the thresholds F_k and Ke in the same
+    shrink; the inertia and the penalty put the nodal blocks M_i / dt + r_f sum_k b_k B_k^T B_k
+    on the diagonal."""
 
-    pairs: np.ndarray  # (p,) the pairs with a friction row
+    pairs: np.ndarray  # (p,) the rows (pairs, then kinks) of the step
     B: sp.csr_matrix  # (dim p, n_dofs) component-major
     BT: sp.csr_matrix
     mass_blocks: np.ndarray  # (n_active, dim, dim) M_i (kg)
@@ -252,17 +254,24 @@ def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previou
     when its sets are the step's."""
     ops, bed = step.ops, step.bed
     act = np.flatnonzero(step.active)
-    pairs = bed.friction_pairs(step.active, ops)
+    pairs = bed.rows(step.active, ops)
     if previous is not None and previous.bed is not None and np.array_equal(previous.bed.pairs, pairs):
         B, BT, positions, entries = previous.bed.B, previous.bed.BT, previous.bed.positions, previous.bed.entries
     else:
-        rows = np.concatenate([pairs + k * ops.n_pairs for k in range(ops.dim)])
-        B = ops.vertex_frame[rows][:, dofs].tocsr()
+        rows = np.concatenate([pairs + k * ops.n_rows for k in range(ops.dim)])
+        B = ops.bed_rows[rows][:, dofs].tocsr()
         BT = B.T.tocsr()
         positions, entries = _block_positions(pattern, len(act), ops.dim)
-    b = bed.pair_volume[pairs]
-    fb = ops.frame_blocks(np.bincount(pairs, weights=b, minlength=ops.n_pairs))[act]
-    pm = bed.pair_mass[pairs]
+    b = bed.volume[pairs]
+    bw = np.bincount(pairs, weights=b, minlength=ops.n_rows)
+    fb = ops.frame_blocks(bw[: ops.n_pairs])
+    if ops.kinks is not None:
+        wk, g = bw[ops.n_pairs :], ops.kinks.gram
+        for a in range(ops.dim):
+            for c in range(ops.dim):
+                fb[:, a, c] += np.bincount(ops.kinks.node, weights=wk * g[:, a, c], minlength=ops.n_nodes)
+    fb = fb[act]
+    pm = bed.weight[pairs]
     return _BedSystem(
         pairs=pairs,
         B=B,
@@ -337,10 +346,10 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         S=S,
         ST=ST,
         mass=step.mass[step.active],
-        b=step.volume[step.active] if bed is None else step.bed.pair_volume[bed.pairs],
+        b=step.volume[step.active] if bed is None else step.bed.volume[bed.pairs],
         a=a,
         plastic=step.plastic[wcells],
-        friction=step.friction[step.active] if bed is None else step.bed.pair_friction[bed.pairs],
+        friction=step.friction[step.active] if bed is None else step.bed.threshold[bed.pairs],
         load=step.load[dofs],
         viscous=viscous,
         pattern=pattern,
@@ -353,7 +362,6 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         adaptive=adaptive,
         cell_size=ops.cell_size,
         density=step.density,
-        inertia=None if bed is None else step.inertia_force()[dofs],
         bed=bed,
     )
     return with_penalty(system, r, r_f, t0, previous)
@@ -374,7 +382,7 @@ def with_penalty(
     if system.bed is not None:
         bs = system.bed
         blocks = bs.mass_blocks / system.dt + r_f * bs.friction_blocks
-        np.add.at(data, bs.positions, blocks[bs.entries])
+        data[bs.positions] += blocks[bs.entries]  # distinct places: one per (node, a <= b)
     else:
         dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
         diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
@@ -506,8 +514,8 @@ class Alg2Solver:
 
     def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
         z = np.asarray(velocity, dtype=float).T.copy()
-        if ops.vertex_frame is not None:  # on a bed: z = Q_T v per cell-vertex pair
-            z = (ops.vertex_frame @ z.ravel()).reshape(ops.dim, ops.n_pairs)
+        if ops.bed_rows is not None:  # on a bed: z = Q_T v per cell-vertex pair, then the kinks
+            z = ops.row_values(np.asarray(velocity, dtype=float))
         return Alg2Warm(
             sigma=np.zeros((ops.n_strain, ops.n_cells)),
             tau=np.zeros_like(z),
@@ -560,8 +568,9 @@ class Alg2Solver:
         x = _warm_start(system, step.ops, us, act, wc, warm)
         U = step.velocity_scale
         tol_abs = self.tolerance * U / ERROR_SAFETY
+        inertia = None if step.bed is None else step.inertia_force()[system.dofs]  # the metric M u* / dt
         system, it, res, refac = _iterate(
-            system, us, v_fixed, x, step.viscosity, tol_abs, self.max_iterations, self.accelerate
+            system, us, v_fixed, x, step.viscosity, tol_abs, self.max_iterations, self.accelerate, inertia
         )
         status = self._status(step, system, x, it, res, refac, reused, time.perf_counter() - t0)
         if not status.converged:
@@ -606,7 +615,7 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
-    zi, nz = (act, n) if system.bed is None else (system.bed.pairs, ops.n_pairs)
+    zi, nz = (act, n) if system.bed is None else (system.bed.pairs, ops.n_rows)
     warm = Alg2Warm(
         sigma=_scatter(x.sig, ns, wc, m),
         tau=_scatter(x.tau, dim, zi, nz),
@@ -619,12 +628,14 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     if np.any(step.viscous):
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
         membrane = membrane + (step.viscous / ops.area)[None, :] * e
+    edge = None
     if system.bed is None:
         basal = warm.tau * step.volume[None, :]
-    else:  # the pairs' shear b_k tau_k (facet frame) on the nodes: B^T (b tau)
-        basal = np.zeros((dim, n))
-        basal[:, act] = (system.bed.BT @ (system.b * x.tau).ravel()).reshape(dim, len(act))
-    return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm)
+    else:  # the rows' forces b_k tau_k on the nodes, B^T (b tau): the pairs' basal shear, the kinks'
+        force = _scatter(system.b * x.tau, dim, zi, nz)
+        basal = step.bed.friction_force(ops, force)
+        edge = step.bed.friction_force(ops, force, kinks=True)
+    return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm, edge=edge)
 
 
 def penalty_factors(system: StepSystem) -> tuple:
@@ -648,14 +659,17 @@ def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2War
     )
 
 
-def _iterate(system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_iterations: int, accelerate: bool):
+def _iterate(
+    system, us, v_fixed, x: _Iterate, viscosity, tol_abs: float, max_iterations: int, accelerate: bool, inertia=None
+):
     """The ALG2 loop with residual balancing of the penalties; returns (system, iterations,
-    last residuals, refactorisations). x is updated in place."""
+    last residuals, refactorisations). x is updated in place. ``inertia``: M u* / dt on the
+    active dofs (a bed's nodal metric; None: diag(M) u* / dt)."""
     dim, na = us.shape
     mw = len(system.a)
     ns = system.S.shape[0] // max(mw, 1) if mw else 1
     bed = system.bed
-    inertia = (system.mass / system.dt * us).ravel() if bed is None else system.inertia
+    inertia = (system.mass / system.dt * us).ravel() if inertia is None else inertia
     rhs0 = inertia + system.load
     wa = system.a / max(float(system.a.sum()), 1e-300)
     wb = system.mass / max(float(system.mass.sum()), 1e-300)  # mass weights of the velocity norms

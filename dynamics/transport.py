@@ -48,6 +48,7 @@ import scipy.sparse as sp
 
 from onset.fem.bed import FacetGeometry
 from onset.fem.p1 import lumping_matrix
+from onset.fem.velocity_step import node_blocks
 from onset.mesh import Mesh
 
 from .fv import FVGeometry, normal_velocity
@@ -275,13 +276,9 @@ def _covariant(grad_b: np.ndarray, u: np.ndarray) -> np.ndarray:
 def nodal_metric(dual: DualCells, grad_b: np.ndarray, H: np.ndarray, area: np.ndarray) -> np.ndarray:
     """(n, dim, dim) sum over the cells T at node i of (H_T |T| / nv) (I + c_T c_T^T) (m3): the
     lumped facet mass over rho of H = J h (``P1Operators.frame_blocks``, per unit density)."""
-    w = H * area / dual.nv
-    dim = grad_b.shape[1]
-    cell = w[:, None, None] * (np.eye(dim)[None] + np.einsum("mi,mj->mij", grad_b, grad_b))
-    out = np.zeros((dual.n_nodes, dim, dim))
-    for i in range(dual.nv):
-        np.add.at(out, dual.cell_nodes[i], cell)
-    return out
+    w = np.tile(H * area / dual.nv, dual.nv)
+    c = np.tile(grad_b, (dual.nv, 1))
+    return node_blocks(dual.cell_nodes.ravel(), w, c, dual.n_nodes)
 
 
 def bed_transport(
@@ -322,7 +319,7 @@ def bed_transport(
         node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
     bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
     return TransportStep(
-        h=H_new / J,
+        h=h + (H_new - H) / J,  # exactly h where nothing flows (H_new / J would round it)
         momentum=momentum,
         volume=dual.lumping @ H_new,
         dual_volume=V0 - dt * vol_change,
@@ -360,5 +357,5 @@ def _crossings(geom: FVGeometry, dual: DualCells, bed: FacetGeometry, F: np.ndar
             mom[:, d] -= np.bincount(i, weights=gain[:, d], minlength=n)
         press = phi * np.maximum(np.einsum("kd,kd->k", cL - cK, ui), 0.0) / bed.area_factor[L]
         local = np.argmax(dual.cell_nodes[:, L] == i[None, :], axis=0)
-        np.add.at(normal, local * m + L, press)
+        normal += np.bincount(local * m + L, weights=press, minlength=nv * m)
     return mom, normal

@@ -7,11 +7,16 @@ A solver is data (``[dynamics.velocity] solver = "..."``, ``dynamics.solvers``):
     membrane  n_T (n_strain, m) (N/m): the depth-integrated stress of every cell in the norm
               coordinates of the strain (the dual of e_T: the internal force of the cells is
               S^T (|T| n)); N' = E^T n, (N'_11, N'_22, 2 N'_12), in 2D; N'_11 = n in 1D
-    basal     b_i (dim, n) (N): the basal shear force lumped at the nodes (|b_i| <= F_i)
+    basal     b_i (dim, n) (N): the basal shear force lumped at the nodes (|b_i| <= F_i; on a bed
+              the sum over the node's facets of Q_T^T times each facet vertex's shear)
+    edge      k_i (dim, n) (N), on a bed only (None otherwise): the force of the kink rows (the
+              dissipation of the jump of the bed-tangent velocity where two facets meet)
 
 with which the step's discrete momentum balance reads, on every free node i,
 
-    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i,
+    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i - k_i
+
+(M_i the nodal metric sum_k m_k Q_T^T Q_T on a bed, the lumped mass on the plane),
 
 and a status (iterations, the error estimate relative to U = g dt, the tolerance). What the
 solver needs from step to step (multipliers, penalties, factorisations) is its ``warm`` state:
@@ -67,6 +72,7 @@ class VelocityResult:
     basal: np.ndarray  # (dim, n) N
     status: VelocityStatus
     warm: object = None
+    edge: np.ndarray | None = None  # (dim, n) N, on a bed: the kinks' force on the nodes (None: none)
 
     def internal_force(self, step: VelocityStep) -> np.ndarray:
         """S^T (|T| n) (dim n,) (N): the cells' stress on the nodes."""

@@ -218,3 +218,17 @@ def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw, bed: 
     w = (area / nv)[:, None] * np.ones((1, nv))  # vertex rule: exact for P0 data
     K, P, G, G2, F, _ = _cell_integrals(law, w, np.repeat(h[:, None], nv, axis=1), np.eye(nv), cw)
     return K, P, G, G2, F
+
+
+def edge_layer_integrals(mesh: Mesh, fac: Facets, h_cells: np.ndarray, law: ShallowLaw, bed: FacetGeometry):
+    """(Ke, Pe) of ``layer_integrals`` on a bed for a thickness constant on every cell (P0 values
+    h_T, m), in closed form: on an edge h is the mean of its cells' (``thickness_at_facets`` of
+    cell values), constant along it, so Ke[e, a] = kbar(h_e; g_n,e) |e|_bed / ne and Pe[e, a] =
+    pbar(h_e; g_n,e) |e|_bed / ne at its ne end points (|e|_bed the length on the bed, g_n,e the
+    mean of its cells'; the vertex rule of ``_facet_integrals``, exact for constant data)."""
+    h = np.asarray(h_cells, dtype=float)
+    c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
+    he = np.where(c1 >= 0, 0.5 * (h[c0] + h[np.maximum(c1, 0)]), h[c0])
+    ne = fac.nodes.shape[1]
+    fw = np.repeat((fac.measure / ne)[:, None], ne, axis=1)
+    return _facet_integrals(law, fw, np.repeat(he[:, None], ne, axis=1), np.eye(ne), _EdgeWeights.of(mesh, fac, bed))

@@ -31,12 +31,43 @@ import numpy as np
 import scipy.sparse as sp
 
 from onset.mesh import Mesh, cell_measures, wall_nodes
+from onset.mesh.geometry import Facets, mesh_facets
 from onset.model import ShallowLaw, ViscosityLaw, Wall
 
 from .bed import FacetGeometry
-from .bed_operators import facet_strain_blocks, facet_vertex_velocity
-from .layer import cell_layer_integrals
+from .bed_operators import facet_strain_blocks, facet_vertex_velocity, kink_jumps
+from .layer import cell_layer_integrals, edge_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
+
+KINK_TOLERANCE = 1e-12  # a kink row whose map's entries sum below this (coplanar facets to round-off) is left out
+
+
+@dataclass(frozen=True)
+class KinkRows:
+    """The kinks of a continuous projected velocity on a bed (``onset.fem.bed_operators.kink_jumps``):
+    one row per end point a of an interior edge e whose two facets are not coplanar, with the
+    jump w = (w_n, w_t) of the bed-tangent velocity there (a map of the velocity of that end node
+    only). The step pays Ke[e, a] |(2 w_n, w_t)| (1D: Ke |2 w_n|) and the pressure's power
+    Pe[e, a] w_n enters its load, as in the kinematic bound."""
+
+    edge: np.ndarray  # (k,) facet index (``mesh_facets`` order)
+    end: np.ndarray  # (k,) end point a of the edge
+    node: np.ndarray  # (k,) its node
+    normal_jump: sp.csr_matrix  # (k, dim n) w_n
+    gram: np.ndarray  # (k, dim, dim) sum over the row's components of (row) (row)^T at its node
+    facets: Facets  # the mesh's facets
+
+
+def node_blocks(nodes: np.ndarray, w: np.ndarray, c: np.ndarray, n: int) -> np.ndarray:
+    """(n, dim, dim) sum over the rows k at each node of w_k (I + c_k c_k^T) (c (k, dim))."""
+    dim = c.shape[1]
+    out = np.empty((n, dim, dim))
+    total = np.bincount(nodes, weights=w, minlength=n)
+    for i in range(dim):
+        for j in range(i, dim):
+            out[:, i, j] = np.bincount(nodes, weights=w * c[:, i] * c[:, j], minlength=n) + (total if i == j else 0.0)
+            out[:, j, i] = out[:, i, j]
+    return out
 
 
 @dataclass(frozen=True)
@@ -55,7 +86,10 @@ class P1Operators:
     cell_size: float  # mean cell size l (m)
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
     bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
-    vertex_frame: sp.csr_matrix | None = None  # (dim * nv m, dim n) w = Q_T v at every cell vertex (bed only)
+    # bed only: the rows of the friction and kink terms, component c of row r at c * n_rows + r,
+    # the n_pairs cell-vertex pairs (w = Q_T v_i) then the kinks' (2 w_n, w_t) (``KinkRows``)
+    bed_rows: sp.csr_matrix | None = None  # (dim * n_rows, dim n)
+    kinks: KinkRows | None = None
 
     @property
     def n_pairs(self) -> int:
@@ -72,15 +106,26 @@ class P1Operators:
         """(nv m,) the cell of every cell-vertex pair."""
         return np.tile(np.arange(self.n_cells), self.cell_nodes.shape[0])
 
+    @cached_property
+    def bed_rows_t(self) -> sp.csr_matrix:
+        """The transpose of ``bed_rows`` (bed only)."""
+        return self.bed_rows.T.tocsr()
+
+    @property
+    def n_rows(self) -> int:
+        """Rows of ``bed_rows``: the pairs, then the kinks."""
+        return self.n_pairs + (0 if self.kinks is None else len(self.kinks.node))
+
+    def row_values(self, velocity: np.ndarray) -> np.ndarray:
+        """(dim, n_rows) ``bed_rows`` of a nodal velocity (n, dim) (bed only)."""
+        return (self.bed_rows @ np.asarray(velocity, dtype=float).T.ravel()).reshape(self.dim, self.n_rows)
+
     def frame_blocks(self, pair_weight: np.ndarray) -> np.ndarray:
         """(n, dim, dim) sum over the pairs k = (T, i) at node i of w_k Q_T^T Q_T = w_k (I + c c^T)
         (bed only): the nodal metric of a pair-weighted |Q v|^2 (the lumped facet mass matrix)."""
         c = self.bed.grad_b[self.pair_cells]
         w = np.asarray(pair_weight, dtype=float)
-        blocks = np.einsum("k,ki,kj->kij", w, c, c) + w[:, None, None] * np.eye(self.dim)[None]
-        out = np.zeros((self.n_nodes, self.dim, self.dim))
-        np.add.at(out, self.pair_nodes, blocks)
-        return out
+        return node_blocks(self.pair_nodes, w, c, self.n_nodes)
 
     def strain_block(self, c: int) -> sp.csr_matrix:
         """Row c of E d on every cell, (m, dim n)."""
@@ -110,14 +155,12 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
     plane one) and the facet-frame velocity at every cell vertex (``facet_vertex_velocity``)."""
     dim = mesh.p.shape[0]
     grads = gradient_matrices(mesh)
+    rows, kinks = None, None
     if bed is None:
         strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
-        frame = None
     else:
         strain = sp.vstack(facet_strain_blocks(mesh, bed)).tocsr()
-        nv, m = mesh.t.shape
-        cells, vertices = np.tile(np.arange(m), nv), np.repeat(np.arange(nv), m)
-        frame = sp.vstack(facet_vertex_velocity(mesh, bed, cells, vertices)).tocsr()
+        rows, kinks = _bed_rows(mesh, bed)
     area = cell_measures(mesh)
     return P1Operators(
         dim=dim,
@@ -132,8 +175,46 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
         cell_size=float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0)),
         cell_nodes=mesh.t,
         bed=bed,
-        vertex_frame=frame,
+        bed_rows=rows,
+        kinks=kinks,
     )
+
+
+def _bed_rows(mesh: Mesh, bed: FacetGeometry):
+    """``P1Operators.bed_rows`` and ``KinkRows`` of a bed: the facet-frame velocity at every cell
+    vertex (``facet_vertex_velocity``), then the kink rows (2 w_n, w_t) of the interior edges
+    where the map is not zero."""
+    nv, m = mesh.t.shape
+    dim = mesh.p.shape[0]
+    cells, vertices = np.tile(np.arange(m), nv), np.repeat(np.arange(nv), m)
+    frame = facet_vertex_velocity(mesh, bed, cells, vertices)
+    fac = mesh_facets(mesh)
+    inner = np.flatnonzero(fac.interior)
+    jumps = [M.tocsr() for M in kink_jumps(mesh, bed, fac, inner)]
+    comps = [2.0 * jumps[0]] + jumps[1:]
+    size = sum(abs(M).sum(axis=1).A1 for M in comps)
+    keep = np.flatnonzero(size > KINK_TOLERANCE)
+    if len(keep) == 0:  # no kink (a plane given as a bed): the pairs only
+        return sp.vstack(frame).tocsr(), None
+    ne = fac.nodes.shape[1]
+    edge, end = inner[keep // ne], keep % ne
+    node = fac.nodes[edge, end]
+    comps = [M[keep] for M in comps]
+    n = mesh.p.shape[1]
+    local = np.stack(
+        [np.stack([np.asarray(M[np.arange(len(keep)), node + a * n]).ravel() for a in range(dim)], -1) for M in comps],
+        axis=1,
+    )  # (k, comps, dim): each row's entries at its node
+    kinks = KinkRows(
+        edge=edge,
+        end=end,
+        node=node,
+        normal_jump=jumps[0][keep],
+        gram=np.einsum("kca,kcb->kab", local, local),
+        facets=fac,
+    )
+    rows = sp.vstack([sp.vstack([frame[c], comps[c]]) for c in range(dim)]).tocsr()
+    return rows, kinks
 
 
 def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
@@ -156,15 +237,26 @@ class BedStepTerms:
     k = (T, i) (``P1Operators.n_pairs``, k = i m + T) and per node."""
 
     pair_mass: np.ndarray  # (nv m,) m_k = rho J_T h_T |T| / nv (kg)
-    pair_friction: np.ndarray  # (nv m,) F_k = tf(hw_T; g_n,T) J_T |T| / nv + mu_f N_k (N)
-    pair_volume: np.ndarray  # (nv m,) hw_T |T| / nv (m3): ALG2's friction penalty weights
     mass_blocks: np.ndarray  # (n, dim, dim) sum_k m_k Q_T^T Q_T (kg): the inertia's nodal metric
     gravity_load_x2: np.ndarray  # (n,) G2_i (N): the x2 component of the load
+    # per row of ``P1Operators.bed_rows`` (the pairs, then the kinks):
+    threshold: np.ndarray  # (n_rows,) F_k = tf(hw_T; g_n,T) J_T |T| / nv + mu_f N_k, then Ke[e, a] (N)
+    volume: np.ndarray  # (n_rows,) hw_T |T| / nv, then h_e |e| l / (ne |B_k|^2) (m3): ALG2's penalty weights
+    weight: np.ndarray  # (n_rows,) m_k, then rho times the volume (kg): weights of velocity norms
 
-    def friction_pairs(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
-        """Indices of the pairs with a friction row: a positive F_k at an active node (ALG2 also
-        gives rows to the pairs of wet cells without friction, for the same pattern)."""
-        return np.flatnonzero((self.pair_volume > 0) & active[ops.pair_nodes])
+    def rows(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
+        """The rows of the step: the pairs of wet cells (F_k may be 0: the pattern of the wet set)
+        and the kinks with Ke > 0, at active nodes."""
+        node = ops.pair_nodes if ops.kinks is None else np.concatenate([ops.pair_nodes, ops.kinks.node])
+        return np.flatnonzero((self.volume > 0) & active[node])
+
+    def friction_force(self, ops: P1Operators, row_force: np.ndarray, kinks: bool = False) -> np.ndarray:
+        """(dim, n) B^T f of row forces f (dim, n_rows) restricted to the pairs (the basal shear) or to
+        the kinks (their force on the nodes) (N)."""
+        f = np.array(row_force, dtype=float)
+        sel = np.arange(ops.n_rows) < ops.n_pairs
+        f[:, sel if kinks else ~sel] = 0.0
+        return (ops.bed_rows_t @ f.ravel()).reshape(ops.dim, ops.n_nodes)
 
 
 @dataclass(frozen=True)
@@ -243,17 +335,18 @@ def velocity_step(
     if viscosity.kind == "constant":
         visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area * J, 0.0)
     bed, mass = None, law.density * (ops.lumping @ np.maximum(h, 0.0))
-    if ops.bed is not None:
-        bed = _bed_terms(ops, law, h, hw, F, G2, curvature_force)
-        mass = np.bincount(ops.pair_nodes, weights=bed.pair_mass, minlength=ops.n_nodes)
     G = nodal_sum(mesh, G)
-    if bed is None:
+    load = load_vector(G, P, ops.divergence, ops.dim)
+    if ops.bed is None:
         F = nodal_sum(mesh, F)
     else:
-        F = np.bincount(ops.pair_nodes, weights=bed.pair_friction, minlength=ops.n_nodes)
-    load = load_vector(G, P, ops.divergence, ops.dim)
-    if bed is not None and ops.dim == 2:
-        load[ops.n_nodes :] += bed.gravity_load_x2
+        bed, pe = _bed_terms(ops, mesh, law, h, hw, F, G2, curvature_force)
+        mass = np.bincount(ops.pair_nodes, weights=bed.pair_mass, minlength=ops.n_nodes)
+        F = np.bincount(ops.pair_nodes, weights=bed.threshold[: ops.n_pairs], minlength=ops.n_nodes)
+        if ops.dim == 2:
+            load[ops.n_nodes :] += bed.gravity_load_x2
+        if ops.kinks is not None:
+            load += ops.kinks.normal_jump.T @ pe
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -279,22 +372,34 @@ def velocity_step(
     )
 
 
-def _bed_terms(ops: P1Operators, law: ShallowLaw, h, hw, F, G2, curvature_force) -> BedStepTerms:
-    """The pair masses m_k = rho J_T h_T |T| / nv (all the mass, as on the plane), the pair
-    friction F_k (+ mu_f N_k, the transport's curvature force), the penalty weights and the
-    nodal inertia metric."""
+def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, h, hw, F, G2, curvature_force):
+    """(``BedStepTerms``, Pe at the kink rows): the pair masses m_k = rho J_T h_T |T| / nv (all the
+    mass, as on the plane), the pair friction F_k (+ mu_f N_k, the transport's curvature force),
+    the kinks' Ke (``edge_layer_integrals`` of hw), the penalty weights and the nodal metric."""
     nv = ops.cell_nodes.shape[0]
     share = np.tile(ops.area / nv, nv)
     J = ops.bed.area_factor[ops.pair_cells]
     pair_mass = law.density * J * np.maximum(h, 0.0)[ops.pair_cells] * share
-    pair_friction = F.T.ravel()
+    friction = F.T.ravel()
     if curvature_force is not None:
         wet = hw[ops.pair_cells] > 0
-        pair_friction = pair_friction + np.where(wet, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
-    return BedStepTerms(
+        friction = friction + np.where(wet, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
+    volume, weight, pe = hw[ops.pair_cells] * share, pair_mass, np.zeros(0)
+    k = ops.kinks
+    if k is not None:
+        Ke, Pe = edge_layer_integrals(mesh, k.facets, hw, law, ops.bed)
+        ke, pe = Ke[k.edge, k.end], Pe[k.edge, k.end]
+        c0, c1 = k.facets.cells[k.edge, 0], k.facets.cells[k.edge, 1]
+        kv = 0.5 * (hw[c0] + hw[c1]) * k.facets.measure[k.edge] * ops.cell_size / k.facets.nodes.shape[1]
+        kv = kv / np.trace(k.gram, axis1=1, axis2=2)  # b |B v|^2 ~ (volume) |v|^2, as the pairs'
+        friction, volume = np.concatenate([friction, ke]), np.concatenate([volume, np.where(ke > 0, kv, 0.0)])
+        weight = np.concatenate([weight, law.density * volume[ops.n_pairs :]])
+    terms = BedStepTerms(
         pair_mass=pair_mass,
-        pair_friction=pair_friction,
-        pair_volume=hw[ops.pair_cells] * share,
         mass_blocks=ops.frame_blocks(pair_mass),
         gravity_load_x2=np.bincount(ops.pair_nodes, weights=G2.T.ravel(), minlength=ops.n_nodes),
+        threshold=friction,
+        volume=volume,
+        weight=weight,
     )
+    return terms, pe

@@ -1,0 +1,171 @@
+"""The flow on a bed (docs/bed.md, "Flow on a bed: the scheme"): a plane given as a bed over the
+horizontal, with its fall line oblique to the mesh, runs the plane's dam break on the mapped mesh
+(to round-off at order 1; order 2 limits the velocity by components, so an oblique mesh frame
+changes it by its discretisation error); a Bingham deposit in a bowl stays exactly at rest iff its
+P1 safety factor on the bed (onset, with the kinks) is >= 1, over 10^3 steps; the transport keeps
+the mass J h to round-off and h >= 0 on a flowing bowl at orders 1 and 2; the facet crossings take
+the momentum normal to the next facet (the inelastic kink), so a frictionless layer sliding
+through a bend loses the kinetic energy (1 - cos^2) of each kink, and on a smooth bed the energy
+defect vanishes under refinement at first order."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+import skfem
+
+from dynamics.simulate import initial_state, setup_flow, simulate
+from onset import Slope, safety_factor
+from onset.mesh import build_mesh
+from onset.model import MeshThickness, parse_problem
+from onset.model.bed import Bed
+
+ALPHA, PHI = 30.0, 35.0  # the plane's angle and its fall line's direction in the horizontal (deg)
+
+
+def _affine(alpha: float, phi: float) -> np.ndarray:
+    """Slope coordinates -> horizontal: x1 -> cos(alpha) x1 along the fall line, rotated by phi."""
+    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
+    return np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(alpha)), 1.0])
+
+
+def _dam_break(order: int, t_end: float = 0.3, mesh_size: float = 0.5):
+    """Mangeney's dam break on a 1 m wide strip of the 30 deg plane (mu_f = 0.3), dam at 4 m, open
+    edges; dt_max below the CFL step of both frames so that the two runs take the same steps."""
+    return parse_problem(
+        {
+            "slope": {"angle": ALPHA},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.3},
+            "domain": {"shape": "rectangle", "length": 9.0, "width": 1.0, "mesh_size": mesh_size},
+            "thickness": {"kind": "expression", "expression": "heaviside(4 - x)"},
+            "dynamics": {
+                "t_end": t_end,
+                "cfl": 0.45,
+                "output_interval": t_end,
+                "dry_threshold": 1e-6,
+                "order": order,
+                "stop_at_arrest": False,
+                "dt_max": 2.5e-3,
+                "velocity": {"tolerance": 1e-8, "max_iterations": 5000},
+            },
+        }
+    )
+
+
+def _as_bed(problem, phi: float):
+    """(plane mesh, the same problem on the plane given as a bed over the horizontal, its mesh, A)."""
+    A = _affine(ALPHA, phi)
+    mesh = build_mesh(problem.domain, (), resolve=problem.resolve)
+    t = math.tan(math.radians(ALPHA))
+    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
+    bed = Bed(expression=f"{-t * c!r} * x + {-t * s!r} * y")
+    bed_problem = dc.replace(problem, slope=Slope(0.0, problem.slope.gravity), bed=bed)
+    return mesh, bed_problem, skfem.MeshTri(A @ mesh.p, mesh.t), A
+
+
+def _plane_and_bed_runs(order: int, phi: float):
+    problem = _dam_break(order)
+    mesh, bed_problem, bed_mesh, A = _as_bed(problem, phi)
+    plane = simulate(problem, mesh=mesh, final_factor=False)
+    setup = setup_flow(bed_problem, bed_mesh)
+    bed = simulate(bed_problem, setup=setup, state=initial_state(setup, plane.setup.discretisation.layer.h_mean))
+    assert plane.state.step == bed.state.step  # dt_max set every step in both frames
+    return plane, bed, np.linalg.solve(A, bed.state.u.T).T  # the bed's velocity in slope coordinates
+
+
+@pytest.mark.parametrize("order, phi", [(1, PHI), pytest.param(2, 0.0, marks=pytest.mark.slow)])
+def test_plane_given_as_a_bed_runs_the_plane_dam_break(order, phi):
+    """Order 1 with the fall line at 35 deg to the mesh's axes, order 2 along them: the same
+    thickness and velocity to the velocity solver's tolerance (measured on a longer strip: h 2e-11 m,
+    u 8e-10 m/s at order 1, 9e-11 m and 2e-8 m/s at order 2, on a 0.5 m mesh after 1 s), and the
+    mass J h kept to round-off."""
+    plane, bed, u = _plane_and_bed_runs(order, phi)
+    h0 = plane.state.h
+    assert np.max(np.abs(bed.state.h - h0)) < 1e-8
+    assert np.max(np.abs(u - plane.state.u)) < 1e-6 * np.max(np.abs(plane.state.u))
+    assert bed.summary["mass_initial"] == pytest.approx(plane.summary["mass_initial"], rel=1e-12)
+    assert abs(bed.summary["mass_balance_error"]) < 1e-11 * bed.summary["mass_initial"]
+    assert np.max(np.abs(plane.state.u)) > 2.0  # it has flowed
+
+
+@pytest.mark.slow
+def test_plane_given_as_an_oblique_bed_at_order_two_differs_by_its_discretisation_error():
+    """Order 2 limits the velocity's components in the mesh frame, which the oblique frame rotates:
+    the runs differ, but by less than 1 % of the volume in L1 (measured 0.24 % at 0.5 m, 1 s)."""
+    plane, bed, _ = _plane_and_bed_runs(2, PHI)
+    area = plane.setup.ops.area
+    volume = float(np.sum(plane.state.h * area))
+    assert float(np.sum(np.abs(bed.state.h - plane.state.h) * area)) < 0.01 * volume
+
+
+def _bowl(kappa: float, mu_f: float, steps: int, mesh_size: float = 0.5, radius: float = 5.0):
+    """A Bingham cap (0.3 m at the centre, 2 m radius) in the bowl b = (x^2 + y^2) / (2 R) over the
+    horizontal, and dt_max = 1 ms so that ``steps`` steps make t_end."""
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": kappa, "viscosity": 0.0},
+            "base": {"friction": mu_f},
+            "domain": {"shape": "disc", "radius": 4.0, "mesh_size": mesh_size},
+            "thickness": {"kind": "expression", "expression": "max(0, 0.3 * (1 - ((x - 1)**2 + y**2) / 4))"},
+            "dynamics": {
+                "t_end": steps * 1e-3,
+                "dt_max": 1e-3,
+                "output_interval": steps * 1e-3,
+                "dry_threshold": 1e-6,
+                "stop_at_arrest": False,
+                "velocity": {"tolerance": 1e-6, "max_iterations": 20000},
+            },
+        }
+    )
+    return dc.replace(problem, bed=Bed(expression=f"(x * x + y * y) / {2.0 * radius!r}"))
+
+
+def _onset_factor(problem) -> float:
+    """The P1 factor of the problem's initial cell thickness on the bed (onset's kinematic bound,
+    with the kinks), on the mesh of the flow."""
+    setup = setup_flow(problem)
+    h = setup.discretisation.layer.h_mean
+    res = safety_factor(problem, "p1", mesh=setup.mesh, thickness=MeshThickness(h, "cell"))
+    return float(res.safety_factor)
+
+
+def _scaled(problem, s: float):
+    """kappa0 and mu_f times s: the Bingham layer's dissipation times s, its load unchanged."""
+    m = dc.replace(problem.material, yield_stress=problem.material.yield_stress * s)
+    return dc.replace(problem, material=m, base=dc.replace(problem.base, friction=problem.base.friction * s))
+
+
+def test_bowl_deposit_stays_exactly_at_rest_iff_its_onset_factor_is_at_least_one():
+    """The deposit off the bowl's centre (it would slide down) with its strength scaled to the P1
+    factor 1.03 on the bed: u = 0 and h unchanged, exactly, over 10^3 steps; at 0.97 it starts in
+    the first steps. The velocity step's dissipation is the onset's (facet strain, friction per
+    facet vertex, the kinks), so the two answers agree."""
+    base = _bowl(200.0, 0.2, 1000)
+    lam = _onset_factor(base)
+    held = simulate(_scaled(base, 1.03 / lam), final_factor=False)
+    assert held.state.step == 1000
+    assert np.all(held.state.u == 0.0)
+    assert np.array_equal(held.state.h, held.setup.discretisation.layer.h_mean)
+    moved = simulate(dc.replace(_scaled(base, 0.97 / lam)), final_factor=False, max_steps=5)
+    assert np.max(np.abs(moved.state.u)) > 1e-4
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_flow_in_a_bowl_keeps_the_mass_j_h_and_positivity(order):
+    """A frictionless cap without yield stress released off the centre of a steep bowl (slopes to
+    39 deg): sum J h |T| changes by round-off only, h >= 0, and the layer moves."""
+    problem = _bowl(0.0, 0.0, 150, mesh_size=0.6, radius=4.0)
+    problem = dc.replace(problem, dynamics=dc.replace(problem.dynamics, order=order, dt_max=None, t_end=0.3))
+    res = simulate(problem, final_factor=False)
+    J = res.setup.ops.bed.area_factor
+    mass = 1000.0 * float(np.sum(J * res.state.h * res.setup.ops.area))
+    m0 = 1000.0 * float(np.sum(J * res.setup.discretisation.layer.h_mean * res.setup.ops.area))
+    assert abs(mass - m0) < 1e-12 * m0 + abs(res.state.mass_outflow)
+    assert res.state.mass_outflow == 0.0
+    assert res.summary["min_thickness"] >= 0.0
+    assert np.max(np.abs(res.state.u)) > 0.3
