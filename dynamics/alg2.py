@@ -60,7 +60,7 @@ import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from onset.fem.velocity_step import P1Operators, VelocityStep
+from onset.fem.velocity_step import P1Operators, VelocityStep, node_blocks
 from onset.model import ProblemError, VelocitySettings
 
 from .velocity import VelocityNotConverged, VelocityResult, VelocityStatus
@@ -246,7 +246,8 @@ class _BedSystem:
     friction_blocks: np.ndarray  # (n_active, dim, dim) sum_k b_k Q^T Q (m3)
     positions: np.ndarray  # (K,) places of the free nodes' block entries in the values
     entries: tuple  # (node, a, b) index arrays (K,) of those entries
-    pair_weights: np.ndarray  # (p,) mass weights of the pairs (summing to one)
+    pair_weights: np.ndarray  # (p,) mass weights of the rows (summing to one)
+    row_mass: np.ndarray  # (p,) the rows' masses (kg)
 
 
 def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previous) -> _BedSystem:
@@ -264,9 +265,10 @@ def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previou
         positions, entries = _block_positions(pattern, len(act), ops.dim)
     b = bed.volume[pairs]
     bw = np.bincount(pairs, weights=b, minlength=ops.n_rows)
-    fb = ops.frame_blocks(bw[: ops.n_pairs])
+    fr, nr = ops.friction_rows, ops.n_friction_rows
+    fb = node_blocks(fr.node, bw[:nr], fr.grad, ops.n_nodes)
     if ops.kinks is not None:
-        wk, g = bw[ops.n_pairs :], ops.kinks.gram
+        wk, g = bw[nr:], ops.kinks.gram
         for a in range(ops.dim):
             for c in range(ops.dim):
                 fb[:, a, c] += np.bincount(ops.kinks.node, weights=wk * g[:, a, c], minlength=ops.n_nodes)
@@ -281,6 +283,7 @@ def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previou
         positions=positions,
         entries=entries,
         pair_weights=pm / max(float(pm.sum()), 1e-300),
+        row_mass=pm,
     )
 
 
@@ -770,10 +773,10 @@ def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residu
     if system.bed is None:
         slip = _rms(dV, wb)
         slip_dual = _rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(system.mass, 1e-300), wb)
-    else:  # the slip per pair (pair-mass weights), the friction's residual force at the nodes
-        slip = _rms(dV, system.bed.pair_weights)
-        fz = system.bed.BT @ (system.r_f * system.b * (z_new - x.z)).ravel()
-        slip_dual = _rms(dt * fz.reshape(-1, na) / np.maximum(system.mass, 1e-300), wb)
+    else:  # per row (mass weights): the slip, and the velocity change of the row's residual force on its mass
+        bs = system.bed
+        slip = _rms(dV, bs.pair_weights)
+        slip_dual = _rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(bs.row_mass, 1e-300), bs.pair_weights)
     return _Residuals(
         strain=system.cell_size * _rms(de, wa),
         slip=slip,

@@ -42,6 +42,20 @@ from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matri
 KINK_TOLERANCE = 1e-12  # a kink row whose map's entries sum below this (coplanar facets to round-off) is left out
 
 
+FRAME_TOLERANCE = 1e-12  # facets whose grad b agree to this share a frame (one friction row at their node)
+
+
+@dataclass(frozen=True)
+class FrictionRows:
+    """The friction rows of a bed: sum_(T,i) F[T,i] |Q_T v_i| (the facet vertex pairs) with the
+    pairs of a node whose facets all share a frame merged into one row (the node's sum of F times
+    |Q v_i|: the same dissipation, a plane's number of rows on a plane given as a bed)."""
+
+    row_of_pair: np.ndarray  # (n_pairs,) the row of every cell-vertex pair
+    node: np.ndarray  # (r,) the row's node
+    grad: np.ndarray  # (r, dim) the row's facet gradient c (its frame Q)
+
+
 @dataclass(frozen=True)
 class KinkRows:
     """The kinks of a continuous projected velocity on a bed (``onset.fem.bed_operators.kink_jumps``):
@@ -87,8 +101,9 @@ class P1Operators:
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
     bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
     # bed only: the rows of the friction and kink terms, component c of row r at c * n_rows + r,
-    # the n_pairs cell-vertex pairs (w = Q_T v_i) then the kinks' (2 w_n, w_t) (``KinkRows``)
+    # the friction rows (w = Q_T v_i, ``FrictionRows``) then the kinks' (2 w_n, w_t) (``KinkRows``)
     bed_rows: sp.csr_matrix | None = None  # (dim * n_rows, dim n)
+    friction_rows: FrictionRows | None = None
     kinks: KinkRows | None = None
 
     @property
@@ -114,7 +129,11 @@ class P1Operators:
     @property
     def n_rows(self) -> int:
         """Rows of ``bed_rows``: the pairs, then the kinks."""
-        return self.n_pairs + (0 if self.kinks is None else len(self.kinks.node))
+        return len(self.friction_rows.node) + (0 if self.kinks is None else len(self.kinks.node))
+
+    @property
+    def n_friction_rows(self) -> int:
+        return len(self.friction_rows.node)
 
     def row_values(self, velocity: np.ndarray) -> np.ndarray:
         """(dim, n_rows) ``bed_rows`` of a nodal velocity (n, dim) (bed only)."""
@@ -155,12 +174,12 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
     plane one) and the facet-frame velocity at every cell vertex (``facet_vertex_velocity``)."""
     dim = mesh.p.shape[0]
     grads = gradient_matrices(mesh)
-    rows, kinks = None, None
+    rows, friction, kinks = None, None, None
     if bed is None:
         strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
     else:
         strain = sp.vstack(facet_strain_blocks(mesh, bed)).tocsr()
-        rows, kinks = _bed_rows(mesh, bed)
+        rows, friction, kinks = _bed_rows(mesh, bed)
     area = cell_measures(mesh)
     return P1Operators(
         dim=dim,
@@ -176,6 +195,7 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
         cell_nodes=mesh.t,
         bed=bed,
         bed_rows=rows,
+        friction_rows=friction,
         kinks=kinks,
     )
 
@@ -187,15 +207,18 @@ def _bed_rows(mesh: Mesh, bed: FacetGeometry):
     nv, m = mesh.t.shape
     dim = mesh.p.shape[0]
     cells, vertices = np.tile(np.arange(m), nv), np.repeat(np.arange(nv), m)
-    frame = facet_vertex_velocity(mesh, bed, cells, vertices)
+    friction = _friction_rows(mesh, bed)
+    rep = np.full(len(friction.node), -1)
+    rep[friction.row_of_pair[::-1]] = np.arange(len(cells))[::-1]  # a representative pair per row
+    frame = facet_vertex_velocity(mesh, bed, cells[rep], vertices[rep])
     fac = mesh_facets(mesh)
     inner = np.flatnonzero(fac.interior)
     jumps = [M.tocsr() for M in kink_jumps(mesh, bed, fac, inner)]
     comps = [2.0 * jumps[0]] + jumps[1:]
     size = sum(abs(M).sum(axis=1).A1 for M in comps)
     keep = np.flatnonzero(size > KINK_TOLERANCE)
-    if len(keep) == 0:  # no kink (a plane given as a bed): the pairs only
-        return sp.vstack(frame).tocsr(), None
+    if len(keep) == 0:  # no kink (a plane given as a bed): the friction rows only
+        return sp.vstack(frame).tocsr(), friction, None
     ne = fac.nodes.shape[1]
     edge, end = inner[keep // ne], keep % ne
     node = fac.nodes[edge, end]
@@ -214,7 +237,30 @@ def _bed_rows(mesh: Mesh, bed: FacetGeometry):
         facets=fac,
     )
     rows = sp.vstack([sp.vstack([frame[c], comps[c]]) for c in range(dim)]).tocsr()
-    return rows, kinks
+    return rows, friction, kinks
+
+
+def _friction_rows(mesh: Mesh, bed: FacetGeometry) -> FrictionRows:
+    """``FrictionRows``: one row per node whose facets' gradients agree to FRAME_TOLERANCE, one
+    per pair at the other nodes."""
+    nv, m = mesh.t.shape
+    n = mesh.p.shape[1]
+    node = mesh.t.ravel()
+    c = bed.grad_b[np.tile(np.arange(m), nv)]
+    ref = np.zeros((n, c.shape[1]))
+    ref[node] = c
+    odd = np.bincount(node, weights=np.any(np.abs(c - ref[node]) > FRAME_TOLERANCE, axis=1), minlength=n) > 0
+    on = np.bincount(node, minlength=n) > 0
+    merged = np.flatnonzero(on & ~odd)
+    index = -np.ones(n, dtype=int)
+    index[merged] = np.arange(len(merged))
+    own = np.flatnonzero(odd[node])
+    row = index[node]
+    row[own] = len(merged) + np.arange(len(own))
+    grad = np.zeros((len(merged) + len(own), c.shape[1]))
+    grad[row] = c
+    rnode = np.concatenate([merged, node[own]])
+    return FrictionRows(row_of_pair=row, node=rnode, grad=grad)
 
 
 def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
@@ -239,7 +285,7 @@ class BedStepTerms:
     pair_mass: np.ndarray  # (nv m,) m_k = rho J_T h_T |T| / nv (kg)
     mass_blocks: np.ndarray  # (n, dim, dim) sum_k m_k Q_T^T Q_T (kg): the inertia's nodal metric
     gravity_load_x2: np.ndarray  # (n,) G2_i (N): the x2 component of the load
-    # per row of ``P1Operators.bed_rows`` (the pairs, then the kinks):
+    # per row of ``P1Operators.bed_rows`` (the friction rows, sums over their pairs, then the kinks):
     threshold: np.ndarray  # (n_rows,) F_k = tf(hw_T; g_n,T) J_T |T| / nv + mu_f N_k, then Ke[e, a] (N)
     volume: np.ndarray  # (n_rows,) hw_T |T| / nv, then h_e |e| l / (ne |B_k|^2) (m3): ALG2's penalty weights
     weight: np.ndarray  # (n_rows,) m_k, then rho times the volume (kg): weights of velocity norms
@@ -247,14 +293,15 @@ class BedStepTerms:
     def rows(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
         """The rows of the step: the pairs of wet cells (F_k may be 0: the pattern of the wet set)
         and the kinks with Ke > 0, at active nodes."""
-        node = ops.pair_nodes if ops.kinks is None else np.concatenate([ops.pair_nodes, ops.kinks.node])
+        node = ops.friction_rows.node
+        node = node if ops.kinks is None else np.concatenate([node, ops.kinks.node])
         return np.flatnonzero((self.volume > 0) & active[node])
 
     def friction_force(self, ops: P1Operators, row_force: np.ndarray, kinks: bool = False) -> np.ndarray:
         """(dim, n) B^T f of row forces f (dim, n_rows) restricted to the pairs (the basal shear) or to
         the kinks (their force on the nodes) (N)."""
         f = np.array(row_force, dtype=float)
-        sel = np.arange(ops.n_rows) < ops.n_pairs
+        sel = np.arange(ops.n_rows) < ops.n_friction_rows
         f[:, sel if kinks else ~sel] = 0.0
         return (ops.bed_rows_t @ f.ravel()).reshape(ops.dim, ops.n_nodes)
 
@@ -342,7 +389,7 @@ def velocity_step(
     else:
         bed, pe = _bed_terms(ops, mesh, law, h, hw, F, G2, curvature_force)
         mass = np.bincount(ops.pair_nodes, weights=bed.pair_mass, minlength=ops.n_nodes)
-        F = np.bincount(ops.pair_nodes, weights=bed.threshold[: ops.n_pairs], minlength=ops.n_nodes)
+        F = np.bincount(ops.friction_rows.node, weights=bed.threshold[: ops.n_friction_rows], minlength=ops.n_nodes)
         if ops.dim == 2:
             load[ops.n_nodes :] += bed.gravity_load_x2
         if ops.kinks is not None:
@@ -384,7 +431,11 @@ def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, h, hw, F, G2, curv
     if curvature_force is not None:
         wet = hw[ops.pair_cells] > 0
         friction = friction + np.where(wet, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
-    volume, weight, pe = hw[ops.pair_cells] * share, pair_mass, np.zeros(0)
+    fr = ops.friction_rows
+    nr = len(fr.node)
+    friction = np.bincount(fr.row_of_pair, weights=friction, minlength=nr)
+    volume = np.bincount(fr.row_of_pair, weights=hw[ops.pair_cells] * share, minlength=nr)
+    weight, pe = np.bincount(fr.row_of_pair, weights=pair_mass, minlength=nr), np.zeros(0)
     k = ops.kinks
     if k is not None:
         Ke, Pe = edge_layer_integrals(mesh, k.facets, hw, law, ops.bed)
@@ -393,7 +444,7 @@ def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, h, hw, F, G2, curv
         kv = 0.5 * (hw[c0] + hw[c1]) * k.facets.measure[k.edge] * ops.cell_size / k.facets.nodes.shape[1]
         kv = kv / np.trace(k.gram, axis1=1, axis2=2)  # b |B v|^2 ~ (volume) |v|^2, as the pairs'
         friction, volume = np.concatenate([friction, ke]), np.concatenate([volume, np.where(ke > 0, kv, 0.0)])
-        weight = np.concatenate([weight, law.density * volume[ops.n_pairs :]])
+        weight = np.concatenate([weight, law.density * volume[nr:]])
     terms = BedStepTerms(
         pair_mass=pair_mass,
         mass_blocks=ops.frame_blocks(pair_mass),
