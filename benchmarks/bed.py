@@ -1,137 +1,84 @@
-"""The cost of a bed against the plane problem of the same mesh (ratios in one run).
+"""The cost of a bed: onset p1 on a smooth terrain-like bed against the plane problem on the same mesh.
 
-Dynamics part: a Drucker-Prager dome flowing on a 25-degree plane (ALG2 at tolerance 1e-4), the
-first ``--steps`` steps with dt_max fixed so that every run takes the same steps, three ways on
-the same triangles:
+    OMP_NUM_THREADS=1 python benchmarks/bed.py [--cells 6000] [--repeat 2] [--method p1]
 
-- plane: the plane model (slope coordinates);
-- plane as a bed: the same plane given as a bed over the horizontal, its fall line at 30 deg to
-  the mesh axes, on the plane's mesh mapped affinely (the same physics: the same iterations, so
-  the ratio is the bed path's own cost);
-- curved bed: that plane with bumps of 0.3 m over 4 m wavelengths added (facet slopes vary, every
-  edge a kink; the iterations differ, so the time per ALG2 iteration is printed too).
-
-Runs alternate (plane, plane as a bed, curved bed, twice) and the faster of each pair counts.
-
-    OMP_NUM_THREADS=1 python benchmarks/bed.py [--part dynamics] [--mesh-size 0.15] [--steps 30]
+One mesh of a 40 m x 20 m rectangle (about --cells cells), a dome of 1.5 m. The plane problem is
+the [slope] of 30 deg; the bed problem has a horizontal reference plane and a bed that falls at
+35 deg at the top, flattens to 15 deg at the bottom, with a channel across and gentle waves
+(about what a DEM of a release slope gives once smoothed by its P1 interpolation). Both are solved
+in turn, --repeat times each, on the same mesh; printed are the CPU seconds of the best run of each
+(the discretisation and the layer integrals, the operators, the conic solve), both factors and the
+ratio bed / plane of the totals (the target is at most 1.3).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses as dc
+import dataclasses
 import math
 import os
 import sys
 import time
 
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 HERE = os.path.dirname(os.path.abspath(__file__))
-# this folder off the path: benchmarks/dynamics.py would shadow the package
 sys.path[:] = [q for q in sys.path if os.path.abspath(q or ".") != HERE]
 
-import numpy as np  # noqa: E402
-import skfem  # noqa: E402
-
-from dynamics.simulate import initial_state, setup_flow, simulate  # noqa: E402
+from onset import Base, Domain, Material, Problem, Slope, Thickness  # noqa: E402
+from onset.bounds.kinematic import OPERATORS, solve_kinematic  # noqa: E402
+from onset.fem import discretise  # noqa: E402
 from onset.mesh import build_mesh  # noqa: E402
-from onset.model import Slope, parse_problem  # noqa: E402
 from onset.model.bed import Bed  # noqa: E402
 
-THETA, PHI = 25.0, 30.0
+T35, T15 = math.tan(math.radians(35.0)), math.tan(math.radians(15.0))
+BED = f"{-T35!r} * x + {(T35 - T15) / 80!r} * x**2 + 0.01 * (y - 10)**2 + 0.3 * sin(x / 3.0) * cos(y / 4.0)"
 
 
-def _dome(mesh_size: float, steps: int):
-    return parse_problem(
-        {
-            "slope": {"angle": THETA},
-            "material": {
-                "law": "drucker-prager",
-                "density": 1800.0,
-                "yield_stress": 100.0,
-                "friction_coefficient": 0.3,
-                "viscosity": 0.0,
-            },
-            "base": {"friction": 0.45},
-            "domain": {"shape": "rectangle", "length": 12.0, "width": 6.0, "mesh_size": mesh_size},
-            "thickness": {"kind": "dome", "center": [3.0, 3.0], "radius": 2.0, "height": 0.8},
-            "dynamics": {
-                "t_end": 10.0,
-                "dt_max": 2e-3,
-                "stop_at_arrest": False,
-                "dry_threshold": 1e-4,
-                "velocity": {"tolerance": 1e-4},
-            },
-        }
+def problems(n_cells: int):
+    """(plane problem, bed problem, mesh) with about n_cells cells."""
+    size = math.sqrt(2 * 40.0 * 20.0 / n_cells)
+    plane = Problem(
+        slope=Slope(30.0, 9.81),
+        material=Material("drucker-prager", 1800.0, 800.0, 0.2, 10.0),
+        base=Base(0.45),
+        domain=Domain("rectangle", size, length=40.0, width=20.0),
+        thickness=Thickness("dome", center=(20.0, 10.0), radius=8.0, height=1.5),
     )
+    bed = dataclasses.replace(plane, slope=Slope(0.0, 9.81), bed=Bed(expression=BED))
+    return plane, bed, build_mesh(plane.domain, ())
 
 
-def _cases(mesh_size: float):
-    """(name, problem, mesh) of the three runs on the same triangles."""
-    plane = _dome(mesh_size, 0)
-    mesh = build_mesh(plane.domain, (), resolve=plane.resolve)
-    c, s = math.cos(math.radians(PHI)), math.sin(math.radians(PHI))
-    A = np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(THETA)), 1.0])
-    bed_mesh = skfem.MeshTri(A @ mesh.p, mesh.t)
-    t = math.tan(math.radians(THETA))
-    b = f"{-t * c!r} * x + {-t * s!r} * y"
-    horizontal = dc.replace(plane, slope=Slope(0.0, plane.slope.gravity))
-    return [
-        ("plane", plane, mesh),
-        ("plane as a bed", dc.replace(horizontal, bed=Bed(expression=b)), bed_mesh),
-        (
-            "curved bed",
-            dc.replace(horizontal, bed=Bed(expression=f"{b} + 0.3 * sin(x * 1.5708) * cos(y * 1.5708)")),
-            bed_mesh,
-        ),
-    ]
+def run(problem, mesh, method: str) -> tuple[float, float, float, float]:
+    """(factor, CPU s of the discretisation, of the operators, of the solve)."""
+    t0 = time.process_time()
+    disc = discretise(problem, mesh)
+    t1 = time.process_time()
+    ops = OPERATORS[method](disc.mesh, disc.layer, disc.walls)
+    t2 = time.process_time()
+    res = solve_kinematic(ops)
+    return res.factor, t1 - t0, t2 - t1, time.process_time() - t2
 
 
-def _run(problem, mesh, h0, steps: int) -> dict:
-    setup = setup_flow(problem, mesh)
-    its = []
-    t0 = time.perf_counter()
-    res = simulate(
-        problem,
-        setup=setup,
-        state=initial_state(setup, h0),
-        final_factor=False,
-        max_steps=steps,
-        on_step=lambda st, status: its.append(status.iterations),
-    )
-    return {"seconds": time.perf_counter() - t0, "steps": res.state.step, "iterations": int(np.sum(its))}
-
-
-def dynamics_part(mesh_size: float, steps: int) -> None:
-    cases = _cases(mesh_size)
-    h0 = setup_flow(cases[0][1], cases[0][2]).discretisation.layer.h_mean
-    best: dict[str, dict] = {}
-    for _ in range(2):
-        for name, pb, mesh in cases:
-            r = _run(pb, mesh, h0, steps)
-            if name not in best or r["seconds"] < best[name]["seconds"]:
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cells", type=int, default=6000)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--method", default="p1", choices=sorted(OPERATORS))
+    a = ap.parse_args(argv)
+    plane, bed, mesh = problems(a.cells)
+    best = {}
+    for _ in range(a.repeat):
+        for name, p in (("plane", plane), ("bed", bed)):
+            r = run(p, mesh, a.method)
+            if name not in best or sum(r[1:]) < sum(best[name][1:]):
                 best[name] = r
-    base = best["plane"]
-    print(f"dynamics: {mesh.t.shape[1]} triangles, {steps} steps (dt_max = 2 ms), ALG2 tolerance 1e-4")
-    print("| case | wall s | ALG2 iterations | s per iteration (ms) | ratio to the plane | per iteration |")
-    print("|---|---|---|---|---|---|")
-    for name, _, _ in cases:
-        r = best[name]
-        per = 1e3 * r["seconds"] / max(r["iterations"], 1)
-        base_per = 1e3 * base["seconds"] / max(base["iterations"], 1)
+    print(f"{a.method} on {mesh.t.shape[1]} cells, best of {a.repeat} (CPU s)")
+    for name, (f, d, o, s) in best.items():
         print(
-            f"| {name} | {r['seconds']:.2f} | {r['iterations']} | {per:.2f} | {r['seconds'] / base['seconds']:.2f} "
-            f"| {per / base_per:.2f} |"
+            f"  {name:5s} factor {f:.6f}  discretise {d:.2f}  operators {o:.2f}  solve {s:.2f}  total {d + o + s:.2f}"
         )
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", choices=("dynamics",), default="dynamics")
-    ap.add_argument("--mesh-size", type=float, default=0.15)
-    ap.add_argument("--steps", type=int, default=30)
-    args = ap.parse_args()
-    if args.part == "dynamics":
-        dynamics_part(args.mesh_size, args.steps)
+    ratio = sum(best["bed"][1:]) / sum(best["plane"][1:])
+    print(f"  ratio bed / plane (total): {ratio:.2f}")
 
 
 if __name__ == "__main__":
