@@ -60,7 +60,7 @@ import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from onset.fem.velocity_step import P1Operators, VelocityStep, node_blocks
+from onset.fem.velocity_step import P1Operators, VelocityStep
 from onset.model import ProblemError, VelocitySettings
 
 from .velocity import VelocityNotConverged, VelocityResult, VelocityStatus
@@ -232,18 +232,17 @@ class StepSystem:
 
 @dataclass(frozen=True)
 class _BedSystem:
-    """ALG2 on a bed: the friction variable is z_k = Q_T v_i per cell-vertex pair k = (T, i) of
-    the wet cells, and z = (2 w_n, w_t) per kink row with Ke > 0 (the rows of
-    ``P1Operators.bed_rows``, ``pairs``: their indices), through the map B (z = B v on the active
-    dofs; both kinds are maps of one node's velocity), with the thresholds F_k and Ke in the same
-    shrink; the inertia and the penalty put the nodal blocks M_i / dt + r_f sum_k b_k B_k^T B_k
-    on the diagonal."""
+    """ALG2 on a bed (the field along the bed, ``onset.fem.bed_field``): the friction variable is
+    z_i = W_i v_i (V_i's components in the node's tangent frame, |z_i| = |V_i|) on the active
+    nodes of wet cells (``pairs``), through the block-diagonal map B (z = B v on the active dofs),
+    with the nodal cone's weight F_i + B_i as the shrink's threshold; the inertia and the penalty
+    put the nodal blocks (M_i / dt + r_f b_i) (I + c_i c_i^T) on the diagonal."""
 
-    pairs: np.ndarray  # (p,) the rows (pairs, then kinks) of the step
+    pairs: np.ndarray  # (p,) the nodes with a friction row
     B: sp.csr_matrix  # (dim p, n_dofs) component-major
     BT: sp.csr_matrix
-    mass_blocks: np.ndarray  # (n_active, dim, dim) M_i (kg)
-    friction_blocks: np.ndarray  # (n_active, dim, dim) sum_k b_k Q^T Q (m3)
+    mass_blocks: np.ndarray  # (n_active, dim, dim) M_i (I + c_i c_i^T) (kg)
+    friction_blocks: np.ndarray  # (n_active, dim, dim) b_i (I + c_i c_i^T) (m3)
     positions: np.ndarray  # (K,) places of the free nodes' block entries in the values
     entries: tuple  # (node, a, b) index arrays (K,) of those entries
     pair_weights: np.ndarray  # (p,) mass weights of the rows (summing to one)
@@ -259,27 +258,19 @@ def _bed_system(step: VelocityStep, dofs: np.ndarray, pattern: _Pattern, previou
     if previous is not None and previous.bed is not None and np.array_equal(previous.bed.pairs, pairs):
         B, BT, positions, entries = previous.bed.B, previous.bed.BT, previous.bed.positions, previous.bed.entries
     else:
-        rows = np.concatenate([pairs + k * ops.n_rows for k in range(ops.dim)])
+        rows = np.concatenate([pairs + k * ops.n_nodes for k in range(ops.dim)])
         B = ops.bed_rows[rows][:, dofs].tocsr()
         BT = B.T.tocsr()
         positions, entries = _block_positions(pattern, len(act), ops.dim)
-    b = bed.volume[pairs]
-    bw = np.bincount(pairs, weights=b, minlength=ops.n_rows)
-    fr, nr = ops.friction_rows, ops.n_friction_rows
-    fb = node_blocks(fr.node, bw[:nr], fr.grad, ops.n_nodes)
-    if ops.kinks is not None:
-        wk, g = bw[nr:], ops.kinks.gram
-        for a in range(ops.dim):
-            for c in range(ops.dim):
-                fb[:, a, c] += np.bincount(ops.kinks.node, weights=wk * g[:, a, c], minlength=ops.n_nodes)
-    fb = fb[act]
+    b = np.zeros(ops.n_nodes)
+    b[pairs] = bed.volume[pairs]
     pm = bed.weight[pairs]
     return _BedSystem(
         pairs=pairs,
         B=B,
         BT=BT,
         mass_blocks=bed.mass_blocks[act],
-        friction_blocks=fb,
+        friction_blocks=ops.metric(b)[act],
         positions=positions,
         entries=entries,
         pair_weights=pm / max(float(pm.sum()), 1e-300),
@@ -517,8 +508,8 @@ class Alg2Solver:
 
     def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
         z = np.asarray(velocity, dtype=float).T.copy()
-        if ops.bed_rows is not None:  # on a bed: z = Q_T v per cell-vertex pair, then the kinks
-            z = ops.row_values(np.asarray(velocity, dtype=float))
+        if ops.field is not None:  # on a bed: z = W_i v_i, V's components in the node's frame
+            z = ops.row_values(velocity)
         return Alg2Warm(
             sigma=np.zeros((ops.n_strain, ops.n_cells)),
             tau=np.zeros_like(z),
@@ -618,12 +609,12 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
-    zi, nz = (act, n) if system.bed is None else (system.bed.pairs, ops.n_rows)
+    zi = act if system.bed is None else system.bed.pairs
     warm = Alg2Warm(
         sigma=_scatter(x.sig, ns, wc, m),
-        tau=_scatter(x.tau, dim, zi, nz),
+        tau=_scatter(x.tau, dim, zi, n),
         q=_scatter(x.q, ns, wc, m),
-        z=_scatter(x.z, dim, zi, nz),
+        z=_scatter(x.z, dim, zi, n),
         penalty_factors=np.array(penalty_factors(system), dtype=float),
         system=system,
     )
@@ -631,14 +622,11 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     if np.any(step.viscous):
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
         membrane = membrane + (step.viscous / ops.area)[None, :] * e
-    edge = None
     if system.bed is None:
         basal = warm.tau * step.volume[None, :]
-    else:  # the rows' forces b_k tau_k on the nodes, B^T (b tau): the pairs' basal shear, the kinks'
-        force = _scatter(system.b * x.tau, dim, zi, nz)
-        basal = step.bed.friction_force(ops, force)
-        edge = step.bed.friction_force(ops, force, kinks=True)
-    return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm, edge=edge)
+    else:  # the nodal cones' forces b_i tau_i (tangent frame) on the dofs: W_i^T (b tau)_i
+        basal = step.bed.friction_force(ops, _scatter(system.b * x.tau, dim, zi, n))
+    return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm)
 
 
 def penalty_factors(system: StepSystem) -> tuple:

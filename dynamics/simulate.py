@@ -435,7 +435,7 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
     transport needs a shorter step."""
     s = setup.settings
     is_open = open_facets(setup.geom, inflow.feeding)
-    bed = setup.ops.bed
+    bed = setup.ops.field
     tr = transport(
         setup.geom, setup.dual, h, u, dt, is_open, inflow.rates, inflow.velocity, setup.reconstruction, bed=bed
     )
@@ -485,7 +485,7 @@ def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pen
     if not second.arrested and tr2.metric is None:
         u[ok] = momentum[ok] / V[ok, None]
     elif not second.arrested:  # on a bed: u = (metric of the mean h)^-1 (mean covariant momentum)
-        A = nodal_metric(setup.dual, setup.ops.bed.grad_b, h * _area_factor(setup), setup.geom.area)
+        A = nodal_metric(setup.ops.field, h * _area_factor(setup), setup.dual.lumping)
         u[ok] = np.linalg.solve(A[ok], momentum[ok][:, :, None])[:, :, 0]
     tr = replace(
         tr2,
@@ -556,8 +556,8 @@ def _metric(setup: FlowSetup):
     nodal metric of J h times u on a bed (``dynamics.transport.nodal_metric``)."""
     if setup.ops.bed is None:
         return lambda h, u: (setup.dual.lumping @ h)[:, None] * u
-    c, J, area = setup.ops.bed.grad_b, setup.ops.bed.area_factor, setup.geom.area
-    return lambda h, u: np.einsum("nij,nj->ni", nodal_metric(setup.dual, c, h * J, area), u)
+    field, J, lumping = setup.ops.field, setup.ops.bed.area_factor, setup.dual.lumping
+    return lambda h, u: np.einsum("nij,nj->ni", nodal_metric(field, h * J, lumping), u)
 
 
 def _wall_momentum(setup: FlowSetup, tr) -> np.ndarray:

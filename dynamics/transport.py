@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from onset.fem.bed import FacetGeometry
+from onset.fem.bed_field import BedField
 from onset.fem.p1 import lumping_matrix
 from onset.fem.velocity_step import node_blocks
 from onset.mesh import Mesh
@@ -65,6 +65,9 @@ class DualCells:
     pairs: tuple  # local vertex pairs (i, j), i < j: the dual faces of a cell
     lumping: sp.csr_matrix  # (n, m): |T| / nv at the vertices of T
     n_nodes: int
+    facet_local: np.ndarray | None = (
+        None  # (nf, ne, 2) local vertex of facet node a in cells c0, c1 (c0 on the boundary)
+    )
 
 
 def dual_cells(mesh: Mesh, geom: FVGeometry) -> DualCells:
@@ -83,7 +86,15 @@ def dual_cells(mesh: Mesh, geom: FVGeometry) -> DualCells:
     cells = np.arange(m)
     sign = np.where(geom.c0[opposite] == cells[None, :], 1.0, -1.0)
     pairs = tuple((i, j) for i in range(nv) for j in range(i + 1, nv))
-    return DualCells(nv, t, opposite, sign, pairs, lumping_matrix(mesh), mesh.p.shape[1])
+    c1 = np.where(geom.c1 >= 0, geom.c1, geom.c0)
+    local = np.stack(
+        [
+            np.stack([np.argmax(t[:, c] == geom.nodes[:, a][None, :], axis=0) for c in (geom.c0, c1)], axis=-1)
+            for a in range(geom.nodes.shape[1])
+        ],
+        axis=1,
+    )
+    return DualCells(nv, t, opposite, sign, pairs, lumping_matrix(mesh), mesh.p.shape[1], local)
 
 
 @dataclass(frozen=True)
@@ -101,9 +112,9 @@ class TransportStep:
     cell_ratio: float  # max_T dt (outgoing) / (h_T |T|): <= 1 keeps h >= 0
     node_ratio: float  # max_i dt (outgoing) / V_i^n over nodes not fed by an inflow: <= 1 makes
     # u* a convex combination
-    # on a bed (None on the plane): the nodal metric sum_k (J h |T| / nv)_k Q^T Q of h^{n+1} (n, dim,
-    # dim) (m3; ``momentum`` is then covariant: the metric times the velocity) and the normal force
-    # rho phi max(0, (c_L - c_K) . u_i) / J_L of the facet crossings, per cell-vertex pair (N)
+    # on a bed (None on the plane): the nodal metric V_i (I + c_i c_i^T) of h^{n+1} (n, dim, dim) (m3;
+    # ``momentum`` is then covariant: the metric times the velocity) and the normal force per unit
+    # density phi max(0, (c_L - c_K) . v_Ki) / J_L of the facet crossings at the nodes (m4/s2)
     metric: np.ndarray | None = None
     curvature_force: np.ndarray | None = None
 
@@ -146,12 +157,12 @@ def transport(
     inflow_rate: np.ndarray | None = None,
     inflow_velocity: np.ndarray | None = None,
     reconstruction=None,
-    bed: FacetGeometry | None = None,
+    bed: BedField | None = None,
 ) -> TransportStep:
     """One explicit step of mass and momentum (module docstring). ``reconstruction``: an object
     with ``facet_thickness``, ``nodal_gradient`` and ``face_velocity`` (order 2: a
     ``dynamics.reconstruction.Reconstruction``), or None (first-order upwind). ``bed``: the
-    facets of a bed (``bed_transport``; None: the plane)."""
+    field along a bed (``onset.fem.bed_field``; ``bed_transport``; None: the plane)."""
     if bed is not None:
         return bed_transport(geom, dual, h, u, dt, is_open, bed, inflow_rate, inflow_velocity, reconstruction)
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(h)
@@ -198,10 +209,11 @@ def _cell_update(geom: FVGeometry, h: np.ndarray, F: np.ndarray, dt: float):
     return np.where(tiny, 0.0, h_new), float(ratio.max(initial=0.0))
 
 
-def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction, grad_b=None):
+def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction, field=None):
     """Rates of momentum (n, dim) and volume (n,) out of every node through the dual faces
-    inside the cells, and the outgoing volume rate (n,) of every node. ``grad_b`` (m, dim): on a
-    bed the momentum carried inside T is covariant, A_T u_up = u_up + c_T (c_T . u_up)."""
+    inside the cells, and the outgoing volume rate (n,) of every node. ``field`` (a bed's
+    ``BedField``): the momentum carried inside T is the facet's covariant one, p = (I + c_T c_T^T)
+    v_T,up with v_T,up = A_T,up u_up the facet's vertex velocity, and node k of T books A_Tk^T p."""
     n, dim = dual.n_nodes, u.shape[1]
     f = dual.sign * F[dual.opposite]  # (nv, m) outward flux of T through the facet opposite i
     c = 1.0 / (dual.nv * (dual.nv - 1))
@@ -216,22 +228,26 @@ def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction
             u_up = np.where((G > 0)[:, None], u[t[i]], u[t[j]])
         else:
             u_up = reconstruction.face_velocity(u, grad, k, G > 0)
-        if grad_b is not None:
-            u_up = _covariant(grad_b, u_up)
-        Gu = G[:, None] * u_up
+        if field is None:
+            Gu_i = Gu_j = G[:, None] * u_up
+        else:
+            Ai, Aj = field.vertex_blocks[i], field.vertex_blocks[j]
+            p = _covariant(field.facets.grad_b, _apply(np.where((G > 0)[:, None, None], Ai, Aj), u_up))
+            Gu_i = G[:, None] * _apply(Ai, p, transpose=True)
+            Gu_j = G[:, None] * _apply(Aj, p, transpose=True)
         for d in range(dim):
-            mom[:, d] += np.bincount(t[i], weights=Gu[:, d], minlength=n)
-            mom[:, d] -= np.bincount(t[j], weights=Gu[:, d], minlength=n)
+            mom[:, d] += np.bincount(t[i], weights=Gu_i[:, d], minlength=n)
+            mom[:, d] -= np.bincount(t[j], weights=Gu_j[:, d], minlength=n)
         vol += np.bincount(t[i], weights=G, minlength=n) - np.bincount(t[j], weights=G, minlength=n)
         out += np.bincount(t[i], weights=np.maximum(G, 0.0), minlength=n)
         out += np.bincount(t[j], weights=np.maximum(-G, 0.0), minlength=n)
     return mom, vol, out
 
 
-def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in, grad_b=None):
+def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in, node_grad=None):
     """Boundary facets: a facet's flux is split equally among its nodes; what leaves carries the
     node's velocity, what enters (an inflow) the prescribed velocity u_in of the node (covariant
-    on the facet's cell, A_T u, with ``grad_b``)."""
+    in the node's tangent plane, (I + c_i c_i^T) u, with the bed's ``node_grad``)."""
     n, dim = dual.n_nodes, u.shape[1]
     bnd = np.flatnonzero((geom.c1 < 0) & (F != 0))
     mom = np.zeros((n, dim))
@@ -245,8 +261,8 @@ def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.n
     for a in range(geom.nodes.shape[1]):
         nodes = geom.nodes[bnd, a]
         carried = np.where((share > 0)[:, None], u[nodes], u_enter[nodes])
-        if grad_b is not None:
-            carried = _covariant(grad_b[geom.c0[bnd]], carried)
+        if node_grad is not None:
+            carried = _covariant(node_grad[nodes], carried)
         for d in range(dim):
             mom[:, d] += np.bincount(nodes, weights=share * carried[:, d], minlength=n)
         vol += np.bincount(nodes, weights=share, minlength=n)
@@ -267,18 +283,22 @@ def transported_velocity(step: TransportStep, active: np.ndarray) -> np.ndarray:
     return us
 
 
+def _apply(A: np.ndarray, u: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """A_k u_k (or A_k^T u_k) for stacks of small matrices A (k, d, d) and vectors u (k, d)."""
+    return ((np.swapaxes(A, 1, 2) if transpose else A) @ u[:, :, None])[:, :, 0]
+
+
 def _covariant(grad_b: np.ndarray, u: np.ndarray) -> np.ndarray:
     """A u = (M^T M) u = u + c (c . u) row by row (c = grad b of the facet): the covariant
     components of the bed-tangent velocity M u (m/s)."""
     return u + grad_b * np.einsum("kd,kd->k", grad_b, u)[:, None]
 
 
-def nodal_metric(dual: DualCells, grad_b: np.ndarray, H: np.ndarray, area: np.ndarray) -> np.ndarray:
-    """(n, dim, dim) sum over the cells T at node i of (H_T |T| / nv) (I + c_T c_T^T) (m3): the
-    lumped facet mass over rho of H = J h (``P1Operators.frame_blocks``, per unit density)."""
-    w = np.tile(H * area / dual.nv, dual.nv)
-    c = np.tile(grad_b, (dual.nv, 1))
-    return node_blocks(dual.cell_nodes.ravel(), w, c, dual.n_nodes)
+def nodal_metric(field: BedField, H: np.ndarray, lumping: sp.csr_matrix) -> np.ndarray:
+    """(n, dim, dim) V_i (I + c_i c_i^T) with V_i = lumping @ H (m3): the lumped mass over rho of
+    H = J h for the field along the bed (``P1Operators.metric``, per unit density)."""
+    V = lumping @ H
+    return node_blocks(np.arange(len(V)), V, field.node_grad, len(V))
 
 
 def bed_transport(
@@ -288,33 +308,33 @@ def bed_transport(
     u: np.ndarray,
     dt: float,
     is_open: np.ndarray,
-    bed: FacetGeometry,
+    field: BedField,
     inflow_rate=None,
     inflow_velocity=None,
     reconstruction=None,
 ) -> TransportStep:
     """The transport on a bed (docs/bed.md, "Flow on a bed: the scheme"): the plane scheme on the
     mass per projected area H = J h (so conservative in it, positive, of order 1 or 2 as on the
-    plane) and on the covariant momentum p_i = sum_T (H_T |T| / nv) A_T u_i (A_T = I + c_T c_T^T),
-    carried inside each cell T as A_T u_up. A facet crossing from K to L (volume rate phi =
-    |F_e| / (nv - 1) at each of the facet's nodes i) moves the 3D momentum M_K u_i into L, whose
-    covariant components are M_L^T M_K u_i: node i gains phi (c_L - c_K)(c_K . u_i) (zero on a
-    plane), the component normal to L being taken by the bed, with the normal force
-    rho phi max(0, (c_L - c_K) . u_i) / J_L on the pair (L, i) (``curvature_force`` per unit
-    density here: the time loop multiplies by rho)."""
-    J, c = bed.area_factor, bed.grad_b
+    plane) and on the covariant momentum p_i = V_i (I + c_i c_i^T) u_i of the field along the bed
+    (node i's velocity in its tangent plane, turned into each facet T as v_Ti = A_Ti u_i; the
+    bed-tangent speed is the same on all of them). Inside T the momentum moves in T's plane
+    (``_dual_exchange``). A facet crossing from K to L (volume rate phi = |F_e| / (nv - 1) at each
+    of the facet's nodes i) moves the 3D momentum M_K v_Ki into L, whose covariant components
+    there are (I + c_L c_K^T) v_Ki: the component normal to L is taken by the bed, which presses
+    with phi max(0, (c_L - c_K) . v_Ki) / J_L (per unit density, ``curvature_force``; the time
+    loop multiplies by rho) on node i."""
+    J = field.facets.area_factor
     H = h * J
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(H)
     F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces)
     H_new, cell_ratio = _cell_update(geom, H, F, dt)
-    mom, vol_change, out = _dual_exchange(dual, F, u, reconstruction, c)
-    bmom, bvol, bout, fed = _boundary_exchange(geom, dual, F, u, inflow_velocity, c)
-    cmom, normal = _crossings(geom, dual, bed, F, u)
+    mom, vol_change, out = _dual_exchange(dual, F, u, reconstruction, field)
+    bmom, bvol, bout, fed = _boundary_exchange(geom, dual, F, u, inflow_velocity, field.node_grad)
+    cmom, normal = _crossings(geom, dual, field, F, u)
     mom, vol_change, out = mom + bmom + cmom, vol_change + bvol, out + bout
     out[fed] = 0.0
     V0 = dual.lumping @ H
-    metric0 = nodal_metric(dual, c, H, geom.area)
-    momentum = np.einsum("nij,nj->ni", metric0, u) - dt * mom
+    momentum = np.einsum("nij,nj->ni", nodal_metric(field, H, dual.lumping), u) - dt * mom
     with np.errstate(divide="ignore", invalid="ignore"):
         node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
     bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
@@ -329,33 +349,41 @@ def bed_transport(
         boundary_outflow=bnd_out,
         cell_ratio=cell_ratio,
         node_ratio=float(node_ratio.max(initial=0.0)),
-        metric=nodal_metric(dual, c, H_new, geom.area),
+        metric=nodal_metric(field, H_new, dual.lumping),
         curvature_force=normal,
     )
 
 
-def _crossings(geom: FVGeometry, dual: DualCells, bed: FacetGeometry, F: np.ndarray, u: np.ndarray):
+def _crossings(geom: FVGeometry, dual: DualCells, field: BedField, F: np.ndarray, u: np.ndarray):
     """The covariant momentum rate out of every node (n, dim) of the facet crossings K -> L
-    (``bed_transport``) and the crossings' normal force per unit density per cell-vertex pair
-    (nv m,) (m4/s2, times rho: N)."""
+    (``bed_transport``): node i loses phi A_Ki^T (I + c_K c_K^T) v_Ki (what left K's sub-cell)
+    and gains phi A_Li^T (I + c_L c_K^T) v_Ki, zero on a plane; and the crossings' normal force
+    per unit density at the nodes (n,) (m4/s2, times rho: N)."""
     n, dim = dual.n_nodes, u.shape[1]
-    nv, m = dual.cell_nodes.shape
+    nv = dual.nv
     e = np.flatnonzero((geom.c1 >= 0) & (F != 0))
     mom = np.zeros((n, dim))
-    normal = np.zeros(nv * m)
+    normal = np.zeros(n)
     if len(e) == 0:
         return mom, normal
-    K = np.where(F[e] > 0, geom.c0[e], geom.c1[e])
-    L = np.where(F[e] > 0, geom.c1[e], geom.c0[e])
+    forward = F[e] > 0
+    K = np.where(forward, geom.c0[e], geom.c1[e])
+    L = np.where(forward, geom.c1[e], geom.c0[e])
     phi = np.abs(F[e]) / (nv - 1)
-    cK, cL = bed.grad_b[K], bed.grad_b[L]
+    c = field.facets.grad_b
+    cK, cL, A = c[K], c[L], field.vertex_blocks
     for a in range(geom.nodes.shape[1]):
         i = geom.nodes[e, a]
-        ui = u[i]
-        gain = phi[:, None] * (cL - cK) * np.einsum("kd,kd->k", cK, ui)[:, None]
+        loc = dual.facet_local[e, a]  # (k, 2): the node's local vertex in c0, c1
+        AK = A[np.where(forward, loc[:, 0], loc[:, 1]), K]
+        AL = A[np.where(forward, loc[:, 1], loc[:, 0]), L]
+        v = _apply(AK, u[i])  # the facet K's vertex velocity
+        cKv = np.einsum("kd,kd->k", cK, v)
+        lost = _apply(AK, v + cK * cKv[:, None], transpose=True)
+        kept = _apply(AL, v + cL * cKv[:, None], transpose=True)
+        gain = phi[:, None] * (kept - lost)
         for d in range(dim):
             mom[:, d] -= np.bincount(i, weights=gain[:, d], minlength=n)
-        press = phi * np.maximum(np.einsum("kd,kd->k", cL - cK, ui), 0.0) / bed.area_factor[L]
-        local = np.argmax(dual.cell_nodes[:, L] == i[None, :], axis=0)
-        normal += np.bincount(local * m + L, weights=press, minlength=nv * m)
+        press = phi * np.maximum(np.einsum("kd,kd->k", cL - cK, v), 0.0) / field.facets.area_factor[L]
+        normal += np.bincount(i, weights=press, minlength=n)
     return mom, normal

@@ -8,16 +8,14 @@ A solver is data (``[dynamics.velocity] solver = "..."``, ``dynamics.solvers``):
               coordinates of the strain (the dual of e_T: the internal force of the cells is
               S^T (|T| n)); N' = E^T n, (N'_11, N'_22, 2 N'_12), in 2D; N'_11 = n in 1D
     basal     b_i (dim, n) (N): the basal shear force lumped at the nodes (|b_i| <= F_i; on a bed
-              the sum over the node's facets of Q_T^T times each facet vertex's shear)
-    edge      k_i (dim, n) (N), on a bed only (None otherwise): the force of the kink rows (the
-              dissipation of the jump of the bed-tangent velocity where two facets meet)
+              W_i^T times the shear in the node's tangent frame, of size <= F_i + B_i: the friction
+              and the bound of the jumps between facets, ``onset.fem.bed_field``)
 
 with which the step's discrete momentum balance reads, on every free node i,
 
-    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i - k_i
+    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i
 
-(M_i the nodal metric sum_k m_k Q_T^T Q_T on a bed, the lumped mass on the plane),
-
+(on a bed M_i is the nodal metric M_i (I + c_i c_i^T) of the field along the bed),
 and a status (iterations, the error estimate relative to U = g dt, the tolerance). What the
 solver needs from step to step (multipliers, penalties, factorisations) is its ``warm`` state:
 opaque to the time loop, which hands it back on the next step; restart files store
@@ -72,7 +70,6 @@ class VelocityResult:
     basal: np.ndarray  # (dim, n) N
     status: VelocityStatus
     warm: object = None
-    edge: np.ndarray | None = None  # (dim, n) N, on a bed: the kinks' force on the nodes (None: none)
 
     def internal_force(self, step: VelocityStep) -> np.ndarray:
         """S^T (|T| n) (dim n,) (N): the cells' stress on the nodes."""

@@ -157,13 +157,11 @@ def wall_reaction(
 
 def external_force(step: VelocityStep, result: VelocityResult) -> np.ndarray:
     """E = sum_i G_i - sum_i b_i (dim,) (N): the weight along the slope minus the basal shear (on a
-    bed the load's x2 component too, and minus the kinks' force)."""
+    bed the load's x2 component too)."""
     E = -result.basal.sum(axis=1)
     E[0] += float(step.gravity_load.sum())
     if step.bed is not None and len(E) > 1:
         E[1] += float(step.bed.gravity_load_x2.sum())
-    if result.edge is not None:  # on a bed, the kinks' force is the bed's too
-        E -= result.edge.sum(axis=1)
     return E
 
 

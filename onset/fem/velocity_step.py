@@ -31,45 +31,12 @@ import numpy as np
 import scipy.sparse as sp
 
 from onset.mesh import Mesh, cell_measures, wall_nodes
-from onset.mesh.geometry import Facets, mesh_facets
 from onset.model import ShallowLaw, ViscosityLaw, Wall
 
 from .bed import FacetGeometry
-from .bed_operators import facet_strain_blocks, facet_vertex_velocity, kink_jumps
+from .bed_field import BedField, bed_field
 from .layer import cell_layer_integrals, edge_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
-
-KINK_TOLERANCE = 1e-12  # a kink row whose map's entries sum below this (coplanar facets to round-off) is left out
-
-
-FRAME_TOLERANCE = 1e-12  # facets whose grad b agree to this share a frame (one friction row at their node)
-
-
-@dataclass(frozen=True)
-class FrictionRows:
-    """The friction rows of a bed: sum_(T,i) F[T,i] |Q_T v_i| (the facet vertex pairs) with the
-    pairs of a node whose facets all share a frame merged into one row (the node's sum of F times
-    |Q v_i|: the same dissipation, a plane's number of rows on a plane given as a bed)."""
-
-    row_of_pair: np.ndarray  # (n_pairs,) the row of every cell-vertex pair
-    node: np.ndarray  # (r,) the row's node
-    grad: np.ndarray  # (r, dim) the row's facet gradient c (its frame Q)
-
-
-@dataclass(frozen=True)
-class KinkRows:
-    """The kinks of a continuous projected velocity on a bed (``onset.fem.bed_operators.kink_jumps``):
-    one row per end point a of an interior edge e whose two facets are not coplanar, with the
-    jump w = (w_n, w_t) of the bed-tangent velocity there (a map of the velocity of that end node
-    only). The step pays Ke[e, a] |(2 w_n, w_t)| (1D: Ke |2 w_n|) and the pressure's power
-    Pe[e, a] w_n enters its load, as in the kinematic bound."""
-
-    edge: np.ndarray  # (k,) facet index (``mesh_facets`` order)
-    end: np.ndarray  # (k,) end point a of the edge
-    node: np.ndarray  # (k,) its node
-    normal_jump: sp.csr_matrix  # (k, dim n) w_n
-    gram: np.ndarray  # (k, dim, dim) sum over the row's components of (row) (row)^T at its node
-    facets: Facets  # the mesh's facets
 
 
 def node_blocks(nodes: np.ndarray, w: np.ndarray, c: np.ndarray, n: int) -> np.ndarray:
@@ -100,51 +67,31 @@ class P1Operators:
     cell_size: float  # mean cell size l (m)
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
     bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
-    # bed only: the rows of the friction and kink terms, component c of row r at c * n_rows + r,
-    # the friction rows (w = Q_T v_i, ``FrictionRows``) then the kinks' (2 w_n, w_t) (``KinkRows``)
-    bed_rows: sp.csr_matrix | None = None  # (dim * n_rows, dim n)
-    friction_rows: FrictionRows | None = None
-    kinks: KinkRows | None = None
-
-    @property
-    def n_pairs(self) -> int:
-        """Cell-vertex pairs (T, i), numbered k = i m + T (the order of ``mesh.t.ravel()``)."""
-        return self.cell_nodes.size
+    field: BedField | None = None  # the continuous field along the bed's fixed maps (bed only)
 
     @cached_property
-    def pair_nodes(self) -> np.ndarray:
-        """(nv m,) the node of every cell-vertex pair."""
-        return self.cell_nodes.ravel()
-
-    @cached_property
-    def pair_cells(self) -> np.ndarray:
-        """(nv m,) the cell of every cell-vertex pair."""
-        return np.tile(np.arange(self.n_cells), self.cell_nodes.shape[0])
+    def bed_rows(self) -> sp.csr_matrix:
+        """(dim n, dim n) the block-diagonal map v -> W_i v_i (|W_i v_i| = |V_i|; bed only)."""
+        n, dim = self.n_nodes, self.dim
+        W = self.field.speed
+        rows = np.concatenate([np.arange(n) + a * n for a in range(dim) for _ in range(dim)])
+        cols = np.concatenate([np.arange(n) + b * n for _ in range(dim) for b in range(dim)])
+        vals = np.concatenate([W[:, a, b] for a in range(dim) for b in range(dim)])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(dim * n, dim * n))
 
     @cached_property
     def bed_rows_t(self) -> sp.csr_matrix:
         """The transpose of ``bed_rows`` (bed only)."""
         return self.bed_rows.T.tocsr()
 
-    @property
-    def n_rows(self) -> int:
-        """Rows of ``bed_rows``: the pairs, then the kinks."""
-        return len(self.friction_rows.node) + (0 if self.kinks is None else len(self.kinks.node))
-
-    @property
-    def n_friction_rows(self) -> int:
-        return len(self.friction_rows.node)
-
     def row_values(self, velocity: np.ndarray) -> np.ndarray:
-        """(dim, n_rows) ``bed_rows`` of a nodal velocity (n, dim) (bed only)."""
-        return (self.bed_rows @ np.asarray(velocity, dtype=float).T.ravel()).reshape(self.dim, self.n_rows)
+        """(dim, n) W_i v_i of a nodal velocity (n, dim): V_i's components (bed only)."""
+        return np.einsum("nab,nb->an", self.field.speed, np.asarray(velocity, dtype=float))
 
-    def frame_blocks(self, pair_weight: np.ndarray) -> np.ndarray:
-        """(n, dim, dim) sum over the pairs k = (T, i) at node i of w_k Q_T^T Q_T = w_k (I + c c^T)
-        (bed only): the nodal metric of a pair-weighted |Q v|^2 (the lumped facet mass matrix)."""
-        c = self.bed.grad_b[self.pair_cells]
-        w = np.asarray(pair_weight, dtype=float)
-        return node_blocks(self.pair_nodes, w, c, self.n_nodes)
+    def metric(self, weight: np.ndarray) -> np.ndarray:
+        """(n, dim, dim) w_i W_i^T W_i = w_i (I + c_i c_i^T) (bed only): the nodal metric of
+        sum_i w_i |V_i|^2 (the lumped mass matrix of the field along the bed for w = masses)."""
+        return node_blocks(np.arange(self.n_nodes), np.asarray(weight, dtype=float), self.field.node_grad, self.n_nodes)
 
     def strain_block(self, c: int) -> sp.csr_matrix:
         """Row c of E d on every cell, (m, dim n)."""
@@ -169,17 +116,18 @@ class P1Operators:
 
 def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry | None = None) -> P1Operators:
     """The P1 operators of ``onset.fem.p1`` (strain blocks of the constitutive norm map,
-    divergence, lumping) on the nodes of the mesh, and its wall nodes; on a bed the facet strain
-    rate (``onset.fem.bed_operators.facet_strain_blocks``; tr D = div v, the divergence is the
-    plane one) and the facet-frame velocity at every cell vertex (``facet_vertex_velocity``)."""
+    divergence, lumping) on the nodes of the mesh, and its wall nodes; on a bed those of the
+    continuous field along the bed (``onset.fem.bed_field``: the facet strain rate and the
+    divergence of the facets' vertex velocities)."""
     dim = mesh.p.shape[0]
     grads = gradient_matrices(mesh)
-    rows, friction, kinks = None, None, None
+    field = None
     if bed is None:
         strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+        div = divergence_matrix(mesh, grads=grads)
     else:
-        strain = sp.vstack(facet_strain_blocks(mesh, bed)).tocsr()
-        rows, friction, kinks = _bed_rows(mesh, bed)
+        field = bed_field(mesh, bed)
+        strain, div = sp.vstack(field.strain).tocsr(), field.divergence
     area = cell_measures(mesh)
     return P1Operators(
         dim=dim,
@@ -188,79 +136,14 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
         n_strain=strain.shape[0] // mesh.t.shape[1],
         area=area,
         strain=strain,
-        divergence=divergence_matrix(mesh, grads=grads),
+        divergence=div,
         lumping=lumping_matrix(mesh),
         wall=wall_nodes(mesh, walls),
         cell_size=float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0)),
         cell_nodes=mesh.t,
         bed=bed,
-        bed_rows=rows,
-        friction_rows=friction,
-        kinks=kinks,
+        field=field,
     )
-
-
-def _bed_rows(mesh: Mesh, bed: FacetGeometry):
-    """``P1Operators.bed_rows`` and ``KinkRows`` of a bed: the facet-frame velocity at every cell
-    vertex (``facet_vertex_velocity``), then the kink rows (2 w_n, w_t) of the interior edges
-    where the map is not zero."""
-    nv, m = mesh.t.shape
-    dim = mesh.p.shape[0]
-    cells, vertices = np.tile(np.arange(m), nv), np.repeat(np.arange(nv), m)
-    friction = _friction_rows(mesh, bed)
-    rep = np.full(len(friction.node), -1)
-    rep[friction.row_of_pair[::-1]] = np.arange(len(cells))[::-1]  # a representative pair per row
-    frame = facet_vertex_velocity(mesh, bed, cells[rep], vertices[rep])
-    fac = mesh_facets(mesh)
-    inner = np.flatnonzero(fac.interior)
-    jumps = [M.tocsr() for M in kink_jumps(mesh, bed, fac, inner)]
-    comps = [2.0 * jumps[0]] + jumps[1:]
-    size = sum(abs(M).sum(axis=1).A1 for M in comps)
-    keep = np.flatnonzero(size > KINK_TOLERANCE)
-    if len(keep) == 0:  # no kink (a plane given as a bed): the friction rows only
-        return sp.vstack(frame).tocsr(), friction, None
-    ne = fac.nodes.shape[1]
-    edge, end = inner[keep // ne], keep % ne
-    node = fac.nodes[edge, end]
-    comps = [M[keep] for M in comps]
-    n = mesh.p.shape[1]
-    local = np.stack(
-        [np.stack([np.asarray(M[np.arange(len(keep)), node + a * n]).ravel() for a in range(dim)], -1) for M in comps],
-        axis=1,
-    )  # (k, comps, dim): each row's entries at its node
-    kinks = KinkRows(
-        edge=edge,
-        end=end,
-        node=node,
-        normal_jump=jumps[0][keep],
-        gram=np.einsum("kca,kcb->kab", local, local),
-        facets=fac,
-    )
-    rows = sp.vstack([sp.vstack([frame[c], comps[c]]) for c in range(dim)]).tocsr()
-    return rows, friction, kinks
-
-
-def _friction_rows(mesh: Mesh, bed: FacetGeometry) -> FrictionRows:
-    """``FrictionRows``: one row per node whose facets' gradients agree to FRAME_TOLERANCE, one
-    per pair at the other nodes."""
-    nv, m = mesh.t.shape
-    n = mesh.p.shape[1]
-    node = mesh.t.ravel()
-    c = bed.grad_b[np.tile(np.arange(m), nv)]
-    ref = np.zeros((n, c.shape[1]))
-    ref[node] = c
-    odd = np.bincount(node, weights=np.any(np.abs(c - ref[node]) > FRAME_TOLERANCE, axis=1), minlength=n) > 0
-    on = np.bincount(node, minlength=n) > 0
-    merged = np.flatnonzero(on & ~odd)
-    index = -np.ones(n, dtype=int)
-    index[merged] = np.arange(len(merged))
-    own = np.flatnonzero(odd[node])
-    row = index[node]
-    row[own] = len(merged) + np.arange(len(own))
-    grad = np.zeros((len(merged) + len(own), c.shape[1]))
-    grad[row] = c
-    rnode = np.concatenate([merged, node[own]])
-    return FrictionRows(row_of_pair=row, node=rnode, grad=grad)
 
 
 def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
@@ -279,31 +162,21 @@ def active_nodes(ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | Non
 
 @dataclass(frozen=True)
 class BedStepTerms:
-    """What a bed changes in a step (module docstring, "On a bed"), per cell-vertex pair
-    k = (T, i) (``P1Operators.n_pairs``, k = i m + T) and per node."""
+    """What a bed changes in a step (module docstring, "On a bed"), per node."""
 
-    pair_mass: np.ndarray  # (nv m,) m_k = rho J_T h_T |T| / nv (kg)
-    mass_blocks: np.ndarray  # (n, dim, dim) sum_k m_k Q_T^T Q_T (kg): the inertia's nodal metric
-    gravity_load_x2: np.ndarray  # (n,) G2_i (N): the x2 component of the load
-    # per row of ``P1Operators.bed_rows`` (the friction rows, sums over their pairs, then the kinks):
-    threshold: np.ndarray  # (n_rows,) F_k = tf(hw_T; g_n,T) J_T |T| / nv + mu_f N_k, then Ke[e, a] (N)
-    volume: np.ndarray  # (n_rows,) hw_T |T| / nv, then h_e |e| l / (ne |B_k|^2) (m3): ALG2's penalty weights
-    weight: np.ndarray  # (n_rows,) m_k, then rho times the volume (kg): weights of velocity norms
+    mass_blocks: np.ndarray  # (n, dim, dim) M_i (I + c_i c_i^T) (kg): the inertia's nodal metric
+    gravity_load_x2: np.ndarray  # (n,) the load's x2 component (N)
+    threshold: np.ndarray  # (n,) F_i + B_i + mu_f N_i (N): the nodal friction cone's weight
+    volume: np.ndarray  # (n,) lumping @ hw (m3): ALG2's friction penalty weights
+    weight: np.ndarray  # (n,) M_i (kg): weights of velocity norms
 
     def rows(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
-        """The rows of the step: the pairs of wet cells (F_k may be 0: the pattern of the wet set)
-        and the kinks with Ke > 0, at active nodes."""
-        node = ops.friction_rows.node
-        node = node if ops.kinks is None else np.concatenate([node, ops.kinks.node])
-        return np.flatnonzero((self.volume > 0) & active[node])
+        """The nodes with a friction row: active and on a wet cell."""
+        return np.flatnonzero((self.volume > 0) & active)
 
-    def friction_force(self, ops: P1Operators, row_force: np.ndarray, kinks: bool = False) -> np.ndarray:
-        """(dim, n) B^T f of row forces f (dim, n_rows) restricted to the pairs (the basal shear) or to
-        the kinks (their force on the nodes) (N)."""
-        f = np.array(row_force, dtype=float)
-        sel = np.arange(ops.n_rows) < ops.n_friction_rows
-        f[:, sel if kinks else ~sel] = 0.0
-        return (ops.bed_rows_t @ f.ravel()).reshape(ops.dim, ops.n_nodes)
+    def friction_force(self, ops: P1Operators, row_force: np.ndarray) -> np.ndarray:
+        """(dim, n) W_i^T f_i of row forces f (dim, n) in the nodes' tangent frames (N)."""
+        return np.einsum("nba,bn->an", ops.field.speed, np.asarray(row_force, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -368,9 +241,9 @@ def velocity_step(
 ) -> VelocityStep:
     """The step on thickness h (m, per cell) over dt (s), from rest (u* = 0; ``with_target``).
     prescribed (n,) bool: nodes with a given velocity v_D = prescribed_velocity (n, dim) (inflow;
-    walls take precedence). curvature_force (nv m,) N, on a bed only: the normal force of the
-    transport's normal impulses per cell-vertex pair (``dynamics.transport``), whose Coulomb
-    friction mu_f N_k adds to the pair's threshold."""
+    walls take precedence). curvature_force (n,) N, on a bed only: the normal force of the
+    transport's normal impulses at the nodes (``dynamics.transport``), whose Coulomb friction
+    mu_f N_i adds to the node's friction weight."""
     h = np.asarray(h, dtype=float)
     wet = h > dry_threshold
     hw = wet_thickness(h, dry_threshold)
@@ -381,19 +254,15 @@ def velocity_step(
     J = 1.0 if ops.bed is None else ops.bed.area_factor
     if viscosity.kind == "constant":
         visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area * J, 0.0)
-    bed, mass = None, law.density * (ops.lumping @ np.maximum(h, 0.0))
-    G = nodal_sum(mesh, G)
-    load = load_vector(G, P, ops.divergence, ops.dim)
+    bed = None
     if ops.bed is None:
-        F = nodal_sum(mesh, F)
+        mass = law.density * (ops.lumping @ np.maximum(h, 0.0))
+        G, F = nodal_sum(mesh, G), nodal_sum(mesh, F)
+        load = load_vector(G, P, ops.divergence, ops.dim)
     else:
-        bed, pe = _bed_terms(ops, mesh, law, h, hw, F, G2, curvature_force)
-        mass = np.bincount(ops.pair_nodes, weights=bed.pair_mass, minlength=ops.n_nodes)
-        F = np.bincount(ops.friction_rows.node, weights=bed.threshold[: ops.n_friction_rows], minlength=ops.n_nodes)
-        if ops.dim == 2:
-            load[ops.n_nodes :] += bed.gravity_load_x2
-        if ops.kinks is not None:
-            load += ops.kinks.normal_jump.T @ pe
+        mass = law.density * (ops.lumping @ (np.maximum(h, 0.0) * ops.bed.area_factor))
+        bed, load = _bed_terms(ops, mesh, law, hw, mass, P, G, G2, F, curvature_force)
+        G, F = load_x1(ops, G, G2), bed.threshold
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -419,38 +288,36 @@ def velocity_step(
     )
 
 
-def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, h, hw, F, G2, curvature_force):
-    """(``BedStepTerms``, Pe at the kink rows): the pair masses m_k = rho J_T h_T |T| / nv (all the
-    mass, as on the plane), the pair friction F_k (+ mu_f N_k, the transport's curvature force),
-    the kinks' Ke (``edge_layer_integrals`` of hw), the penalty weights and the nodal metric."""
-    nv = ops.cell_nodes.shape[0]
-    share = np.tile(ops.area / nv, nv)
-    J = ops.bed.area_factor[ops.pair_cells]
-    pair_mass = law.density * J * np.maximum(h, 0.0)[ops.pair_cells] * share
-    friction = F.T.ravel()
+def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, hw, mass, P, G, G2, F, curvature_force):
+    """(``BedStepTerms``, the load (dim n,)) of the field along the bed (``onset.fem.bed_field``):
+    the load C^T (G, G2) + div^T P + w_n^T Pe, the friction cone's weight F_i + B_i (+ mu_f N_i,
+    the transport's curvature force), Ke and Pe of the jumps from ``edge_layer_integrals`` of hw."""
+    fd = ops.field
+    load = _local_load(ops, G, G2) + ops.divergence.T @ P
+    Ke, Pe = edge_layer_integrals(mesh, fd.mesh_facets, hw, law, ops.bed)
+    load += fd.normal_jump.T @ Pe[fd.jump_edge, fd.jump_end]
+    bound = np.bincount(fd.jump_node, weights=Ke[fd.jump_edge, fd.jump_end] * fd.jump_bound, minlength=ops.n_nodes)
+    threshold = nodal_sum(mesh, F) + bound
+    volume = ops.lumping @ hw
     if curvature_force is not None:
-        wet = hw[ops.pair_cells] > 0
-        friction = friction + np.where(wet, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
-    fr = ops.friction_rows
-    nr = len(fr.node)
-    friction = np.bincount(fr.row_of_pair, weights=friction, minlength=nr)
-    volume = np.bincount(fr.row_of_pair, weights=hw[ops.pair_cells] * share, minlength=nr)
-    weight, pe = np.bincount(fr.row_of_pair, weights=pair_mass, minlength=nr), np.zeros(0)
-    k = ops.kinks
-    if k is not None:
-        Ke, Pe = edge_layer_integrals(mesh, k.facets, hw, law, ops.bed)
-        ke, pe = Ke[k.edge, k.end], Pe[k.edge, k.end]
-        c0, c1 = k.facets.cells[k.edge, 0], k.facets.cells[k.edge, 1]
-        kv = 0.5 * (hw[c0] + hw[c1]) * k.facets.measure[k.edge] * ops.cell_size / k.facets.nodes.shape[1]
-        kv = kv / np.trace(k.gram, axis1=1, axis2=2)  # b |B v|^2 ~ (volume) |v|^2, as the pairs'
-        friction, volume = np.concatenate([friction, ke]), np.concatenate([volume, np.where(ke > 0, kv, 0.0)])
-        weight = np.concatenate([weight, law.density * volume[nr:]])
+        threshold = threshold + np.where(volume > 0, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
+    x2 = _local_load(ops, np.zeros_like(G), G2)[ops.n_nodes :] if ops.dim == 2 else np.zeros(ops.n_nodes)
     terms = BedStepTerms(
-        pair_mass=pair_mass,
-        mass_blocks=ops.frame_blocks(pair_mass),
-        gravity_load_x2=np.bincount(ops.pair_nodes, weights=G2.T.ravel(), minlength=ops.n_nodes),
-        threshold=friction,
+        mass_blocks=ops.metric(mass),
+        gravity_load_x2=x2,
+        threshold=threshold,
         volume=volume,
-        weight=weight,
+        weight=mass,
     )
-    return terms, pe
+    return terms, load
+
+
+def _local_load(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
+    """C^T of the facets' vertex loads (G, G2) (m, nv) each: the nodal load (dim n,) (N)."""
+    comps = [G, G2][: ops.dim]
+    return ops.field.local.T @ np.concatenate([c.ravel() for c in comps])
+
+
+def load_x1(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
+    """The x1 component (n,) of the gravity load on a bed (N)."""
+    return _local_load(ops, G, G2)[: ops.n_nodes]
