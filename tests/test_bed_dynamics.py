@@ -169,3 +169,4 @@ def test_flow_in_a_bowl_keeps_the_mass_j_h_and_positivity(order):
     assert res.state.mass_outflow == 0.0
     assert res.summary["min_thickness"] >= 0.0
     assert np.max(np.abs(res.state.u)) > 0.3
+

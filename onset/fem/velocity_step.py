@@ -20,6 +20,19 @@ cells (h > dry threshold; hw = h there, 0 elsewhere),
 rest v = 0 is the minimiser iff the P1 factor of the wet layer is >= 1: exact blocking). The
 nodes of the problem (``active``) are the nodes of wet cells and the prescribed ones, not on a
 wall. Every solver (``dynamics.solvers``) reads only this.
+
+On a bed (``P1Operators.field``, ``onset.fem.bed_field``; docs/bed.md, "Flow on a bed: the
+scheme") v is the kinematic bound's field along the bed (V_i = M_i v_i in node i's tangent plane,
+turned into each facet T as v_Ti = A_Ti v_i) and every term is the bound's on the facets:
+
+    inertia    sum_i (v_i - u*_i)^T M_i (I + c_i c_i^T) (v_i - u*_i) / (2 dt)   (M_i |V - V*|^2 / (2 dt))
+    plastic    sum_T 2 K_T ||D_T(C v)||_s,  K_T = kbar(hw_T; g_n,T) J_T |T|
+    friction   sum_i (F_i + B_i + mu_f N_i) |V_i|,  F_i = sum_T tf(hw_T; g_n,T) J_T |T| / nv,
+               B_i the jumps' bound (Ke s_max), N_i the transport's curvature force (N)
+    load       C^T (G, G2) + div(C v)^T P + w_n^T Pe,  G[T, i] = rho hw_T J_T |T| a_T / nv
+    masses     M_i = rho sum_T J_T h_T |T| / nv   (the mass per projected area is J h)
+
+(``BedStepTerms``); the viscous weight carries J_T.
 """
 
 from __future__ import annotations
