@@ -113,3 +113,133 @@ def dam_break_errors(result, front_level: float = 1e-3, rear_level: float = 0.99
         "front": level_position(xc, h, front_level, "front") - level_position(xc, he, front_level, "front"),
         "rear": level_position(xc[wc], h[wc], rear_level, "rear") - level_position(xc[wc], he[wc], rear_level, "rear"),
     }
+
+
+# --- Flow on a bed (docs/bed.md, "Flow on a bed: reference solutions") ---------------------------
+#
+# Thacker (1981), in the classical shallow-water variables: the vertical depth H (m) over the bed
+# z = b(x, y) and the horizontal velocity u (m/s), frictionless, in the paraboloidal bowl
+# b = (x^2 + y^2) / (2 R). The project's model measures h normal to the bed and its mass per
+# projected area is J h (J = sqrt(1 + |grad b|^2)): the model's own solution differs from these
+# by terms of relative order |grad b|^2 (``thacker_model_variables``).
+
+
+def bowl_frequency(radius: float, gravity: float) -> float:
+    """omega = sqrt(g / R) (1/s): a point mass's small oscillation in the bowl, and the planar
+    solution's; the radial (breathing) solution oscillates at 2 omega."""
+    return math.sqrt(gravity / radius)
+
+
+def thacker_planar(x, y, t: float, radius: float, h_centre: float, amplitude, gravity: float):
+    """Thacker's planar solution: the lens H = max(0, h_c - |x - x_c(t)|^2 / (2 R)) translating
+    rigidly with x_c = (X0 cos(omega t), Y0 sin(omega t)), u = dx_c/dt everywhere, omega =
+    sqrt(g / R) (``amplitude`` = (X0, Y0) in m; Y0 = 0: the back-and-forth motion). Returns
+    (H (m), u1, u2 (m/s)); u is the lens's velocity wherever H > 0 (0 on dry ground)."""
+    X0, Y0 = amplitude
+    w = bowl_frequency(radius, gravity)
+    xc, yc = X0 * math.cos(w * t), Y0 * math.sin(w * t)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    H = np.maximum(0.0, h_centre - ((x - xc) ** 2 + (y - yc) ** 2) / (2.0 * radius))
+    wet = H > 0.0
+    return H, np.where(wet, -X0 * w * math.sin(w * t), 0.0), np.where(wet, Y0 * w * math.cos(w * t), 0.0)
+
+
+def thacker_channel(x, t: float, radius: float, h_centre: float, amplitude: float, gravity: float):
+    """The same in the parabolic channel b = x^2 / (2 R) (1D): (H, u) at x (m) and time t (s)."""
+    H, u, _ = thacker_planar(
+        x, np.zeros_like(np.asarray(x, dtype=float)), t, radius, h_centre, (amplitude, 0.0), gravity
+    )
+    return H, u
+
+
+def thacker_radial(x, y, t: float, radius: float, h_centre: float, curvature: float, gravity: float):
+    """Thacker's radially symmetric (breathing) solution, at rest at t = 0 with
+    H = h0 - q0 r^2 / 2 (``h_centre`` h0 in m, ``curvature`` q0 in 1/m; q0 = 1/R is the lake at
+    rest): with m(t) = ((1 + q0 R) + (1 - q0 R) cos(2 omega t)) / 2,
+
+        H = max(0, h0 / m - q0 r^2 / (2 m^2)),   u = (dm/dt / (2 m)) (x, y)
+
+    (the Ermakov-Pinney equation of the lens's scale l = sqrt(m)). Returns (H, u1, u2)."""
+    w = bowl_frequency(radius, gravity)
+    e = curvature * radius
+    m = 0.5 * ((1.0 + e) + (1.0 - e) * math.cos(2.0 * w * t))
+    dm = -w * (1.0 - e) * math.sin(2.0 * w * t)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    H = np.maximum(0.0, h_centre / m - curvature * (x * x + y * y) / (2.0 * m * m))
+    wet = H > 0.0
+    s = dm / (2.0 * m)
+    return H, np.where(wet, s * x, 0.0), np.where(wet, s * y, 0.0)
+
+
+def thacker_model_variables(H, grad_b):
+    """The classical depth H (m) in the model's variables on a bed of gradient ``grad_b`` (..., dim):
+    the thickness normal to the bed h = H / J and the mass per projected area J h = H, with
+    J = sqrt(1 + |grad b|^2). Returns (h, J). The two models agree to relative order |grad b|^2."""
+    c = np.asarray(grad_b, dtype=float)
+    J = np.sqrt(1.0 + np.sum(c * c, axis=-1))
+    return np.asarray(H, dtype=float) / J, J
+
+
+# A point mass on a bed profile z(x) (``dynamics.thalweg_profile``): speed V along the bed,
+#     dV/dt = g sin(phi) - mu_f (g cos(phi) + kappa V^2) sgn(V),   dx/dt = V cos(phi).
+# From rest at x0 its kinetic energy E = V^2 / 2 obeys, in x (J = sqrt(1 + z'^2)),
+#     dE/dx = -g z' - mu_f g - 2 mu_f kappa J E,
+# so without the centripetal term E = g (z(x0) - z(x)) - mu_f g (x - x0): it stops on the
+# energy line, at a horizontal travel L = H / mu_f for a drop H. The centripetal term (kappa > 0
+# where the bed flattens) shortens the travel.
+
+
+def point_mass_runout(profile, x0: float, friction: float, gravity: float, curvature: bool = True, x_max=1e4) -> float:
+    """The horizontal position (m) where a point mass released at rest at x0 (where the bed is
+    steeper than the friction) stops, from the energy equation above (DOP853, rtol 1e-12)."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(x, E):
+        d = profile.dz(np.array([x]))[0]
+        k = profile.d2z(np.array([x]))[0] / (1.0 + d * d) if curvature else 0.0
+        return [-gravity * d - friction * gravity - 2.0 * friction * k * E[0]]
+
+    stop = lambda x, E: E[0]  # noqa: E731
+    stop.terminal, stop.direction = True, -1
+    eps = 1e-9
+    E0 = [gravity * (-profile.dz(np.array([x0]))[0] - friction) * eps]  # one step of size eps from rest
+    sol = solve_ivp(rhs, (x0 + eps, x_max), E0, method="DOP853", rtol=1e-12, atol=1e-14, events=stop)
+    if not len(sol.t_events[0]):
+        raise ValueError("the point mass does not stop before x_max")
+    return float(sol.t_events[0][0])
+
+
+def _point_mass_ode(profile, friction: float, gravity: float, curvature: bool, x0: float, speed: float, t_end: float):
+    """solve_ivp of (x, V) from (x0, speed > 0) to its first stop (event V = 0) or t_end."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        x, V = y
+        sn, cs = (float(a[0]) for a in profile.angles(np.array([x])))
+        N = gravity * cs + (float(profile.curvature(np.array([x]))[0]) * V * V if curvature else 0.0)
+        return [V * cs, gravity * sn - friction * max(N, 0.0) * math.copysign(1.0, V)]
+
+    stop = lambda t, y: y[1]  # noqa: E731
+    stop.terminal = True
+    return solve_ivp(
+        rhs, (0.0, t_end), [x0, speed], method="DOP853", rtol=1e-12, atol=1e-13, events=stop, dense_output=True
+    )
+
+
+def point_mass_path(profile, x0: float, speed: float, friction: float, gravity: float, times, curvature: bool = True):
+    """(x (m), V (m/s)) at ``times`` (s, increasing) of a point mass started at x0 with the speed
+    ``speed`` > 0, until its first stop (after it: nan). DOP853, rtol 1e-12."""
+    times = np.asarray(times, dtype=float)
+    sol = _point_mass_ode(profile, friction, gravity, curvature, x0, speed, float(times[-1]))
+    t_stop = sol.t_events[0][0] if len(sol.t_events[0]) else math.inf
+    xv = sol.sol(np.minimum(times, sol.t[-1]))
+    late = times > t_stop
+    return np.where(late, np.nan, xv[0]), np.where(late, np.nan, xv[1])
+
+
+def point_mass_stop(profile, x0: float, speed: float, friction: float, gravity: float, curvature: bool = True):
+    """(time (s), x (m)) of the first stop of a point mass started at x0 with the speed > 0."""
+    sol = _point_mass_ode(profile, friction, gravity, curvature, x0, speed, 1e4)
+    if not len(sol.t_events[0]):
+        raise ValueError("the point mass does not stop")
+    return float(sol.t_events[0][0]), float(sol.y_events[0][0][0])

@@ -98,7 +98,7 @@ class ThalwegRun:
 
 
 def release(
-    profile: BedProfile, thickness, x_left: float, x_right: float, cells: int, speed: float = 0.0, cluster: float = 1.0
+    profile: BedProfile, thickness, x_left: float, x_right: float, cells: int, speed: float = 0.0, cluster: float = 0.0
 ):
     """A layer of thickness ``thickness(x)`` (m, normal to the bed; a vectorised function of the
     horizontal x) on [x_left, x_right] in ``cells`` cells, all nodes at the speed ``speed`` (m/s).
@@ -124,8 +124,9 @@ def _node_masses(m: np.ndarray) -> np.ndarray:
 
 
 def _forces(flow: ThalwegFlow, x: np.ndarray, V: np.ndarray, m: np.ndarray, M: np.ndarray):
-    """(acceleration without friction (m/s2), normal force per unit mass N and its centripetal
-    part kappa V^2 (m/s2), the stable step (s)) at nodes x with speeds V."""
+    """(acceleration without friction (m/s2), the normal force per unit mass without the
+    centripetal term g cos(phi) (m/s2), the curvature kappa (1/m; 0 without the centripetal term),
+    the stable step (s)) at nodes x with speeds V."""
     prof, g = flow.profile, flow.gravity
     ds = prof.arc_length(x[:-1], x[1:])
     h = m / ds
@@ -144,21 +145,34 @@ def _forces(flow: ThalwegFlow, x: np.ndarray, V: np.ndarray, m: np.ndarray, M: n
         with np.errstate(divide="ignore"):
             dt = min(dt, flow.cfl * float(np.min(ds / np.maximum(speed, 1e-300))))
     sin_n, cos_n = prof.angles(x)
-    centripetal = prof.curvature(x) * V * V if flow.curvature else np.zeros_like(V)
-    N = np.maximum(g * cos_n + centripetal, 0.0)
-    return F / M + g * sin_n, N, np.minimum(centripetal, N), dt
+    kappa = prof.curvature(x) if flow.curvature else np.zeros_like(x)
+    return F / M + g * sin_n, g * cos_n, kappa, dt
 
 
-def _half(flow: ThalwegFlow, V, acc, N, Nc, M, dt: float, work: np.ndarray):
-    """Half a kick: V + dt acc, then the implicit Coulomb friction over dt,
-    V <- sgn(V*) max(0, |V*| - dt mu_f N). Adds the kinetic energy the friction took (per unit
-    width and density, m3/s2) and its centripetal share (Nc / N of it) to ``work``."""
+def _half(flow: ThalwegFlow, V, acc, N0, kappa, M, dt: float, work: np.ndarray, implicit: bool):
+    """Half a kick: V* = V + dt acc, then the Coulomb friction over dt with the normal force
+    N = g cos(phi) + kappa V^2 at the start V (``implicit`` False) or at the end (True: for
+    |V*| > dt mu_f g cos(phi), |V| = r - dt mu_f kappa V^2 with r = |V*| - dt mu_f g cos(phi), so
+    |V| = 2 r / (1 + sqrt(1 + 4 dt mu_f kappa r)); kappa >= 0 there, else the start's V). The
+    first half kick explicit and the second implicit make the step symmetric (second order).
+    Adds the friction's work (its impulse times the mean of the speeds before and after; per
+    unit width and density, m3/s2) and its centripetal share to ``work``."""
+    mu = flow.friction
     Vs = V + dt * acc
-    Vn = np.sign(Vs) * np.maximum(np.abs(Vs) - dt * flow.friction * N, 0.0)
-    w = M * 0.5 * (Vs * Vs - Vn * Vn)
+    Nc = kappa * V * V
+    Vn = np.sign(Vs) * np.maximum(np.abs(Vs) - dt * mu * np.maximum(N0 + Nc, 0.0), 0.0)
+    if implicit and flow.curvature:
+        r = np.abs(Vs) - dt * mu * N0
+        ok = (kappa >= 0.0) & (r > 0.0)
+        a = dt * mu * np.where(ok, kappa, 0.0)
+        Vi = np.sign(Vs) * 2.0 * np.maximum(r, 0.0) / (1.0 + np.sqrt(1.0 + 4.0 * a * np.maximum(r, 0.0)))
+        Vn = np.where(ok | (kappa >= 0.0), np.where(r > 0.0, Vi, 0.0), Vn)
+        Nc = np.where(kappa >= 0.0, kappa * Vn * Vn, Nc)
+    w = M * (Vs - Vn) * 0.5 * (V + Vn)  # the friction's impulse times the mean speed (0 at rest)
+    N = np.maximum(N0 + Nc, 0.0)
     work[0] += float(w.sum())
     with np.errstate(invalid="ignore", divide="ignore"):
-        work[1] += float(np.sum(np.where(N > 0.0, w * Nc / N, 0.0)))
+        work[1] += float(np.sum(np.where(N > 0.0, w * np.minimum(Nc, N) / N, 0.0)))
     return Vn
 
 
@@ -172,15 +186,15 @@ def step(flow: ThalwegFlow, state: ThalwegState, dt: float | None = None, dt_cap
     """One kick-drift-kick step of length dt (None: the stable step, at most dt_cap). Returns
     (the new state, [the friction's work, its centripetal part] over the step (m3/s2))."""
     M = _node_masses(state.m)
-    acc, N, Nc, dt_stable = _forces(flow, state.x, state.V, state.m, M)
+    acc, N0, kappa, dt_stable = _forces(flow, state.x, state.V, state.m, M)
     dt = min(dt_stable, dt_cap) if dt is None else min(dt, dt_cap)
     work = np.zeros(2)
-    Vh = _half(flow, state.V, acc, N, Nc, M, 0.5 * dt, work)
+    Vh = _half(flow, state.V, acc, N0, kappa, M, 0.5 * dt, work, implicit=False)
     x = _drift(flow, state.x, Vh, dt)
     if flow.pressure and np.any(np.diff(x) <= 0.0):
         raise FloatingPointError("thalweg reference: cells inverted (step too large)")
-    acc, N, Nc, _ = _forces(flow, x, Vh, state.m, M)
-    V = _half(flow, Vh, acc, N, Nc, M, 0.5 * dt, work)
+    acc, N0, kappa, _ = _forces(flow, x, Vh, state.m, M)
+    V = _half(flow, Vh, acc, N0, kappa, M, 0.5 * dt, work, implicit=True)
     return ThalwegState(t=state.t + dt, x=x, V=V, m=state.m), work
 
 
@@ -189,8 +203,8 @@ def held(flow: ThalwegFlow, state: ThalwegState) -> bool:
     if np.any(state.V != 0.0):
         return False
     M = _node_masses(state.m)
-    acc, N, _, _ = _forces(flow, state.x, state.V, state.m, M)
-    return bool(np.all(np.abs(acc) <= flow.friction * N))
+    acc, N0, _, _ = _forces(flow, state.x, state.V, state.m, M)
+    return bool(np.all(np.abs(acc) <= flow.friction * N0))
 
 
 def run(flow: ThalwegFlow, state: ThalwegState, t_end: float, until_arrest: bool = True, dt: float | None = None):
