@@ -243,3 +243,81 @@ def point_mass_stop(profile, x0: float, speed: float, friction: float, gravity: 
     if not len(sol.t_events[0]):
         raise ValueError("the point mass does not stop")
     return float(sol.t_events[0][0]), float(sol.y_events[0][0][0])
+
+
+def thacker_lens(radius: float, slope: float) -> tuple[float, float]:
+    """The planar lens whose slope scale is ``slope`` = eps in the bowl of radius R: the amplitude
+    X0 and the lens radius r0 both eps R / 2 (the bed's slope over the wet region stays <= eps),
+    h_c = r0^2 / (2 R). Returns (X0 = r0, h_c) (m)."""
+    r0 = 0.5 * slope * radius
+    return r0, r0 * r0 / (2.0 * radius)
+
+
+def thacker_problem(mesh_size: float, radius: float = 1000.0, slope: float = 0.05, t_end: float = 10.0, order: int = 1):
+    """Thacker's planar lens (Y0 = 0, at rest at t = 0 at x_c = X0, ``thacker_lens``) as a flow
+    problem on a bed: the bowl b = (x^2 + y^2) / (2 R) over a horizontal reference plane, a
+    rectangle 20 % larger than the lens's path, h = H / J normal to the bed, no friction, no yield
+    stress, no viscosity. Thacker's solution is the model's to the relative order slope^2
+    (docs/bed.md). The default R = 1000 m, eps = 0.05: a lens 50 m across and 0.31 m deep, period
+    2 pi sqrt(R / g) = 63 s."""
+    import dataclasses
+
+    from onset.model import parse_problem
+    from onset.model.bed import Bed
+
+    X0, hc = thacker_lens(radius, slope)
+    ax, ay = 1.2 * 2.0 * X0, 1.2 * X0
+    H = f"maximum({hc!r} - ((x - {X0!r})**2 + y**2) / {2.0 * radius!r}, 0.0)"
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.0},
+            "domain": {
+                "shape": "rectangle",
+                "origin": [-ax, -ay],
+                "length": 2 * ax,
+                "width": 2 * ay,
+                "mesh_size": mesh_size,
+            },
+            "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + (x**2 + y**2) / {radius * radius!r})"},
+            "dynamics": {
+                "t_end": t_end,
+                "cfl": 0.45,
+                "output_interval": t_end,
+                "dry_threshold": 1e-6,
+                "order": order,
+                "stop_at_arrest": False,
+                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
+            },
+        }
+    )
+    return dataclasses.replace(problem, bed=Bed(expression=f"(x**2 + y**2) / {2.0 * radius!r}"))
+
+
+def thacker_errors(result, radius: float = 1000.0, slope: float = 0.05) -> dict:
+    """Errors of a run of ``thacker_problem`` at its final time t against ``thacker_planar`` in the
+    model's variables: the L1 error of the mass per projected area J h against H over the cells
+    relative to the volume (-), the mass-weighted L1 error of the projected velocity over the nodes
+    where the exact H > 1 % of h_c, relative to X0 omega (-), and the centre of mass's x minus
+    X0 cos(omega t), relative to X0 (-)."""
+    from onset.fem.bed import problem_facets
+
+    setup, st = result.setup, result.state
+    g = setup.problem.slope.gravity
+    X0, hc = thacker_lens(radius, slope)
+    mesh, area = setup.mesh, setup.ops.area
+    J = problem_facets(setup.problem, mesh).area_factor
+    xc, yc = (mesh.p[k][mesh.t].mean(axis=0) for k in (0, 1))
+    He, _, _ = thacker_planar(xc, yc, st.t, radius, hc, (X0, 0.0), g)
+    Hn, un, vn = thacker_planar(mesh.p[0], mesh.p[1], st.t, radius, hc, (X0, 0.0), g)
+    w_nodes = np.bincount(mesh.t.ravel(), weights=np.tile(J * st.h * area / 3.0, 3), minlength=mesh.p.shape[1])
+    wet = Hn > 0.01 * hc
+    du = np.hypot(st.u[:, 0] - un, st.u[:, 1] - vn)
+    mass = J * st.h * area
+    w = bowl_frequency(radius, g)
+    return {
+        "h_l1": float(np.sum(np.abs(J * st.h - He) * area) / np.sum(He * area)),
+        "u_l1": float(np.sum((du * w_nodes)[wet]) / np.sum(w_nodes[wet]) / (X0 * w)),
+        "centre": float((mass @ xc / mass.sum() - X0 * math.cos(w * st.t)) / X0),
+    }

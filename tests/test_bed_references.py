@@ -217,3 +217,22 @@ def test_parabolic_channel_departs_from_thacker_at_the_order_slope_squared():
         assert np.sum(np.abs(Jh - He) * np.diff(r.state.x)) < 2 * dev[eps, n] * hc * r0
     assert 3.6 < dev[0.2, 60] / dev[0.1, 60] < 4.4
     assert dev[0.1, 60] == pytest.approx(dev[0.1, 120], rel=0.02)
+
+
+def test_thacker_problem_starts_as_the_lens_in_the_model_variables():
+    """The flow problem of Thacker's lens on the bowl (eps = 0.4, so that J - 1 reaches 8 % and a
+    missing J would show): its initial thickness, read as J h per projected area, is Thacker's H
+    to the second order of the mesh (the cells' means against the values at their centroids:
+    L1 relative error falling about fourfold from 20 to 10 m), the centre of mass at X0, at rest."""
+    from types import SimpleNamespace
+
+    from dynamics.exact import thacker_errors, thacker_problem
+    from dynamics.simulate import initial_state, setup_flow
+
+    errs = []
+    for dx in (20.0, 10.0):
+        setup = setup_flow(thacker_problem(dx, slope=0.4))
+        e = thacker_errors(SimpleNamespace(setup=setup, state=initial_state(setup)), slope=0.4)
+        assert e["u_l1"] == 0.0 and abs(e["centre"]) < 1e-4
+        errs.append(e["h_l1"])
+    assert errs[0] / errs[1] > 3.0 and errs[1] < 2e-3
