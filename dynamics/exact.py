@@ -321,3 +321,45 @@ def thacker_errors(result, radius: float = 1000.0, slope: float = 0.05) -> dict:
         "u_l1": float(np.sum((du * w_nodes)[wet]) / np.sum(w_nodes[wet]) / (X0 * w)),
         "centre": float((mass @ xc / mass.sum() - X0 * math.cos(w * st.t)) / X0),
     }
+
+
+def thacker_channel_problem(
+    mesh_size: float, radius: float = 10.0, slope: float = 0.1, t_end: float = 1.0, order: int = 1
+):
+    """Thacker's lens across the parabolic channel b = x^2 / (2 R) as an interval problem (the
+    mesh's x = 0 at the profile's x = -length / 2, ``thacker_channel_shift``), at rest at t = 0
+    at x_c = X0 (``thacker_lens``), h = H / J, no friction. Its reference in the model's own
+    variables is dynamics.thalweg_reference on ``thalweg_profile.parabola_profile(R)``."""
+    import dataclasses
+
+    from onset.model import parse_problem
+    from onset.model.bed import Bed
+
+    X0, hc = thacker_lens(radius, slope)
+    shift = thacker_channel_shift(radius, slope)
+    X = f"(x + {shift!r})"
+    H = f"maximum({hc!r} - ({X} - {X0!r})**2 / {2.0 * radius!r}, 0.0)"
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.0},
+            "domain": {"shape": "interval", "length": -2.0 * shift, "mesh_size": mesh_size},
+            "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + {X}**2 / {radius * radius!r})"},
+            "dynamics": {
+                "t_end": t_end,
+                "cfl": 0.45,
+                "output_interval": t_end,
+                "dry_threshold": 1e-8,
+                "order": order,
+                "stop_at_arrest": False,
+                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
+            },
+        }
+    )
+    return dataclasses.replace(problem, bed=Bed(expression=f"{X}**2 / {2.0 * radius!r}"))
+
+
+def thacker_channel_shift(radius: float = 10.0, slope: float = 0.1) -> float:
+    """The profile's x at the mesh's x = 0 in ``thacker_channel_problem`` (m): -1.2 (X0 + r0)."""
+    return -1.2 * 2.0 * thacker_lens(radius, slope)[0]

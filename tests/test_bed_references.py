@@ -236,3 +236,48 @@ def test_thacker_problem_starts_as_the_lens_in_the_model_variables():
         assert e["u_l1"] == 0.0 and abs(e["centre"]) < 1e-4
         errs.append(e["h_l1"])
     assert errs[0] / errs[1] > 3.0 and errs[1] < 2e-3
+
+
+def _reference_channel(radius, slope, t_end, cells=400):
+    """The thalweg reference of ``thacker_channel_problem``: the final state."""
+    from dynamics.exact import thacker_lens
+
+    p = parabola_profile(radius)
+    X0, hc = thacker_lens(radius, slope)
+    H0 = lambda x: thacker_channel(x, 0.0, radius, hc, X0, G)[0]  # noqa: E731
+    s0 = release(p, lambda x: thacker_model_variables(H0(x), (x / radius)[..., None])[0], 0.0, 2 * X0, cells)
+    return run(ThalwegFlow(p, 0.0, max_step=1e-3), s0, t_end, until_arrest=False).state, p
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [1, 2])
+def test_project_channel_converges_to_the_model_reference(order):
+    """The project's 1D flow on the parabolic channel (R = 10 m, eps = 0.1, t = 1 s: a quarter
+    period is 1.57 s) against the thalweg reference in the model's variables (400 cells): the L1
+    error of J h (relative to the volume) and the centre of mass converge on 0.05 / 0.025 /
+    0.0125 m. Skipped until the flow solver takes a bed."""
+    from test_bed_runout import _dynamics_takes_a_bed
+
+    if not _dynamics_takes_a_bed():
+        pytest.skip("the flow solver does not take a bed yet")
+    from dynamics.exact import thacker_channel_problem, thacker_channel_shift
+    from dynamics.simulate import simulate
+    from onset.fem.bed import problem_facets
+
+    R, eps, T = 10.0, 0.1, 1.0
+    ref, p = _reference_channel(R, eps, T)
+    xr, hr = ref.thickness(p)
+    Jh_ref = hr * np.sqrt(1 + (xr / R) ** 2)
+    com_ref = ref.centre_of_mass(p)[0]
+    e_h, e_c = [], []
+    for dx in (0.05, 0.025, 0.0125):
+        res = simulate(thacker_channel_problem(dx, R, eps, T, order), final_factor=False)
+        su, st = res.setup, res.state
+        J = problem_facets(su.problem, su.mesh).area_factor
+        xc = su.mesh.p[0][su.mesh.t].mean(axis=0) + thacker_channel_shift(R, eps)
+        ref_at = np.interp(xc, xr, Jh_ref, left=0.0, right=0.0)
+        e_h.append(float(np.sum(np.abs(J * st.h - ref_at) * su.ops.area) / np.sum(J * st.h * su.ops.area)))
+        w = J * st.h * su.ops.area
+        e_c.append(abs(float(w @ xc / w.sum()) - com_ref))
+    assert min(_rate(e_h)) > (0.5 if order == 1 else 0.8)
+    assert e_c[-1] < e_c[0]
