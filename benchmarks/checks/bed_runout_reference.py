@@ -35,10 +35,14 @@ def main():
         rows[n] = (r.state.centre_of_mass(PROFILE)[0], r.state.x[-1], r.state.x[0], r.state.t, r.steps, L, H, m, r)
         print(f"{n} cells: {time.time() - t0:.1f} s, {r.steps} steps, arrested {r.arrested}", flush=True)
     fine = rows[max(rows)]
-    print("| cells | centre (m) | front (m) | rear (m) | arrest (s) | centre - finest | front - finest | rear - finest |")
+    print(
+        "| cells | centre (m) | front (m) | rear (m) | arrest (s) | centre - finest | front - finest | rear - finest |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for n, (c, f, b, t, *_rest) in rows.items():
-        print(f"| {n} | {c:.4f} | {f:.4f} | {b:.4f} | {t:.3f} | {c - fine[0]:+.4f} | {f - fine[1]:+.4f} | {b - fine[2]:+.4f} |")
+        print(
+            f"| {n} | {c:.4f} | {f:.4f} | {b:.4f} | {t:.3f} | {c - fine[0]:+.4f} | {f - fine[1]:+.4f} | {b - fine[2]:+.4f} |"
+        )
     c, f, b, t, steps, L, H, m, r = fine
     x0 = c - L
     point = point_mass_runout(PROFILE, x0, MU, G) - x0
