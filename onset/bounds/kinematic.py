@@ -35,9 +35,16 @@ import scipy.sparse as sp
 
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
+from onset.fem.bed_operators import (
+    bed_continuous_blocks,
+    facet_jumps,
+    facet_strain_blocks,
+    facet_vertex_velocity,
+    local_block_map,
+)
 from onset.fem.layer import LayerIntegrals
 from onset.fem.velocity_step import P1Operators, mesh_operators
-from onset.mesh import Mesh, wall_facets
+from onset.mesh import Mesh, wall_facets, wall_nodes
 from onset.model import Wall
 from onset.model.constitutive import shallow_norm_map
 
@@ -111,7 +118,10 @@ def p1_operators(
 ) -> KinematicOperators:
     """Continuous P1: dofs are the nodal velocities of the non-wall nodes, component-major. The
     strain, divergence and wall nodes are the mesh's shared operators (``ops``, the ones the
-    velocity step of the dynamics uses; built here when not given)."""
+    velocity step of the dynamics uses; built here when not given). On a bed (``layer.bed``):
+    ``_p1_bed_operators``."""
+    if layer.bed is not None:
+        return _p1_bed_operators(mesh, layer, walls, ops)
     ops = ops or mesh_operators(mesh, walls)
     dim, n = ops.dim, ops.n_nodes
     free = ~ops.wall
@@ -141,6 +151,151 @@ def p1_operators(
     )
 
 
+def _free_expand(free: np.ndarray, dim: int) -> sp.csr_matrix:
+    """(dim n, dim nfree): the free nodes' dofs -> the full component-major field (0 on walls)."""
+    n, nfree = len(free), int(free.sum())
+    pick = sp.csr_matrix((np.ones(nfree), (np.flatnonzero(free), np.arange(nfree))), shape=(n, nfree))
+    return sp.block_diag([pick] * dim, format="csr")
+
+
+def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...], ops: P1Operators | None):
+    """Continuous P1 along the bed (docs/bed.md): dofs are the projected velocities v_i of the
+    non-wall nodes, turned into each facet T of node i as v_Ti = A_Ti v_i
+    (``bed_continuous_blocks``; A = I on a plane), C that map (nodal -> local dofs):
+
+        j(v) = sum_T 2 K_T ||D_T(C v)||_s + sum_i (F_i + B_i) |V_i|
+        L(v) = sum_(T,i) (G, G2)[T,i] . A_Ti v_i + sum_T P_T div(C v)_T + sum_(e,a) Pe w_n
+
+    D_T the facet strain rate; |V_i| = |W_Ti v_i| (W = Q_T A_Ti) the bed-tangent speed at node i,
+    the same on every facet of the node (a rotation keeps lengths), so the friction
+    sum_T F[T,i] |V_i| is one nodal cone F_i |V_i| exactly; w the jump of C v across interior edges
+    in the unfolded frame (``facet_jumps``; O(angle^2)): its dissipation Ke sqrt(4 w_n^2 + w_t^2)
+    is bounded by B_i |V_i| (``bed_jump_weights``), so that the program has the plane's cones."""
+    bed = layer.bed
+    wall = ops.wall if ops is not None else wall_nodes(mesh, walls)
+    dim, n = mesh.p.shape
+    expand = _free_expand(~wall, dim)
+    A = bed_continuous_blocks(mesh, bed)
+    C = local_block_map(mesh, A)
+    strain = [(M @ C @ expand).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)]
+    nv = mesh.t.shape[0]
+    W = bed.frame[np.arange(A.shape[0]) // nv] @ A  # w = Q_T A_Ti v_i
+    bound, w_n = bed_jump_weights(mesh, layer, C)
+    friction, fweight = _nodal_friction(mesh, W, p1.nodal_sum(mesh, layer.F) + bound, expand)
+    inner = np.flatnonzero(layer.facets.interior)
+    pe = layer.Pe[inner][:, : layer.facets.nodes.shape[1]].ravel()
+    comps = layer.load_components
+    div = p1.divergence_matrix(mesh, discontinuous=True)
+    load = expand.T @ (C.T @ (np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P) + w_n.T @ pe)
+    gross = abs(C).T @ (np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P)
+    gross = expand.T @ (gross + abs(w_n).T @ np.abs(pe))
+    return KinematicOperators(
+        strain=strain,
+        strain_weight=2 * layer.K,
+        friction=friction,
+        friction_weight=fweight,
+        jump=[],
+        jump_weight=np.zeros(0),
+        load=load,
+        load_gross=gross,
+        expand=expand,
+        full_shape=(dim, n),
+    )
+
+
+_ROUNDOFF = 1e-13  # a coefficient this small relative to the unit of a map is round-off of a zero
+
+
+def bed_jump_weights(mesh: Mesh, layer: LayerIntegrals, C: sp.spmatrix) -> tuple[np.ndarray, sp.csr_matrix]:
+    """(B (n_nodes,) in N, the map of w_n): for the field C v (C: nodal -> local dofs), the jump
+    w = U_r v_i at end point a of an interior edge (node i; ``facet_jumps``), its dissipation
+
+        Ke[e,a] sqrt(4 w_n^2 + w_t^2) = Ke[e,a] |S U_r v_i| <= Ke[e,a] s_max(S U_r) |V_i|
+
+    (S = diag(2, 1), s_max the largest singular value, |v_i| <= |V_i|): B_i = sum over the end
+    points at node i of Ke s_max(S U_r). Entries that are round-off (``_ROUNDOFF``; the maps are of
+    order one) count as zero: a plane given as a bed has B = 0."""
+    fac = layer.facets
+    inner = np.flatnonzero(fac.interior)
+    dim, n = mesh.p.shape
+    ne = fac.nodes.shape[1]
+    maps = [
+        _drop_roundoff(M @ C)
+        for M in facet_jumps(mesh, layer.bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])
+    ]
+    node = fac.nodes[inner].ravel()  # row r = e * ne + a
+    rows = np.arange(len(node))
+    U = np.stack(
+        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
+    )  # (rows, n components of w, dim)
+    U[:, 0, :] *= 2.0
+    smax = _largest_singular_values(U)
+    ke = layer.Ke[inner][:, :ne].ravel()
+    return np.bincount(node, weights=ke * smax, minlength=n), maps[0]
+
+
+def _largest_singular_values(U: np.ndarray) -> np.ndarray:
+    """s_max of each (k, r, c) block with c = 1 or 2 (closed form: the larger eigenvalue of U^T U)."""
+    G = np.transpose(U, (0, 2, 1)) @ U
+    if G.shape[1] == 1:
+        return np.sqrt(G[:, 0, 0])
+    a, b, d = G[:, 0, 0], G[:, 0, 1], G[:, 1, 1]
+    return np.sqrt(0.5 * (a + d) + np.hypot(0.5 * (a - d), b))
+
+
+def _drop_roundoff(M: sp.spmatrix) -> sp.csr_matrix:
+    """M with its round-off entries (|.| <= _ROUNDOFF) set to zero."""
+    M = sp.csr_matrix(M)
+    M.data[np.abs(M.data) <= _ROUNDOFF] = 0.0
+    M.eliminate_zeros()
+    return M
+
+
+def _nodal_friction(mesh: Mesh, blocks: np.ndarray, weight: np.ndarray, expand: sp.csr_matrix):
+    """Nodal cones weight_i |W v_i| with W = blocks[k] of one pair k = T * nv + i of each node
+    (every pair of the node gives the same |W v_i|: the bed-tangent speed there): (maps of the dofs
+    behind ``expand``, weights), the cones with a positive weight that see a dof."""
+    n, dim = mesh.p.shape[1], mesh.p.shape[0]
+    node = mesh.t.T.ravel()  # node of local pair k = T * nv + i
+    first = np.zeros(n, dtype=int)
+    first[node[::-1]] = np.arange(len(node))[::-1]  # a representative pair per node
+    B = blocks[first]
+    rows = np.arange(n)
+    cols = np.concatenate([rows + a * n for a in range(dim)])
+    maps = [
+        sp.csr_matrix((B[:, k, :].T.ravel(), (np.tile(rows, dim), cols)), shape=(n, dim * n)) @ expand
+        for k in range(dim)
+    ]
+    return _keep_cones(maps, np.asarray(weight, dtype=float))
+
+
+def _keep_cones(maps: list, weight: np.ndarray):
+    """The cone rows with a positive weight that see a dof: (maps, weights)."""
+    maps = [M.tocsr() for M in maps]
+    keep = np.flatnonzero((weight > 0) & (_row_size(maps) > 0))
+    return [M[keep] for M in maps], weight[keep]
+
+
+def _row_size(maps: list) -> np.ndarray:
+    """sum of |entries| of each row over the component maps (0: a row that sees no dof)."""
+    return sum(abs(M).sum(axis=1).A1 for M in maps)
+
+
+def _jump_rows(maps: list, layer: LayerIntegrals, edges: np.ndarray, expand: sp.csr_matrix):
+    """Jump cones (2 w_n, w_t) (1D: 2 w_n) from the maps [w_n, w_t] of ``facet_jumps`` on
+    ``edges`` (composed with ``expand``), weighted by Ke at the end points, and the pressure's
+    power sum Pe w_n: (cone maps, weights, (load, gross load)). Rows whose map is zero are left out."""
+    ne = layer.facets.nodes.shape[1]
+    maps = [(M @ expand).tocsr() for M in maps]
+    ke = layer.Ke[edges][:, :ne].ravel()
+    pe = layer.Pe[edges][:, :ne].ravel()
+    keep = np.flatnonzero((ke > 0) & (_row_size(maps) > 0))
+    load = maps[0].T @ pe
+    gross = abs(maps[0]).T @ np.abs(pe)
+    cones = [(2.0 * maps[0][keep]).tocsr()] + [M[keep] for M in maps[1:]]
+    return cones, ke[keep], (load, gross)
+
+
 def _jump_sides(fac, on_wall: np.ndarray):
     """Facets with a jump and the cells on their two sides (-1: the wall, which does not move):
     interior facets off walls (cells0, cells1); every wall facet (cells0, wall); interior wall
@@ -159,7 +314,9 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
 
     Jumps w = v(cells[:,1]) - v(cells[:,0]) across interior facets, and w = -v across wall facets
     (the wall does not move; the field may slip along it, paying the jump); free boundary facets
-    cost nothing. No dof is removed at walls."""
+    cost nothing. No dof is removed at walls. On a bed: ``_p1_discontinuous_bed_operators``."""
+    if layer.bed is not None:
+        return _p1_discontinuous_bed_operators(mesh, layer, walls)
     dim = mesh.p.shape[0]
     nloc = mesh.t.size
     grads = p1.gradient_matrices(mesh, discontinuous=True)
@@ -200,6 +357,42 @@ def p1_discontinuous_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[W
         load_gross=gross,
         expand=sp.identity(dim * nloc, format="csr"),
         full_shape=(dim, mesh.t.shape[1], mesh.t.shape[0]),
+    )
+
+
+def _p1_discontinuous_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]) -> KinematicOperators:
+    """Discontinuous projected P1 on the facets of ``layer.bed`` (docs/bed.md): the facet strain
+    rate per cell, the friction F[T,i] |Q_T v_T,i| at every cell vertex, and the jumps of the
+    bed-tangent velocity across interior and wall edges in the unfolded edge frame (``facet_jumps``
+    from each side's own facet), with the load of ``_p1_bed_operators``."""
+    bed = layer.bed
+    dim, (nv, m) = mesh.p.shape[0], mesh.t.shape
+    nloc = mesh.t.size
+    strain = facet_strain_blocks(mesh, bed, discontinuous=True)
+    fw = layer.F.ravel()  # friction at every cell vertex, local dof T * nv + i
+    pos = np.flatnonzero(fw > 0)
+    friction = facet_vertex_velocity(mesh, bed, pos // nv, pos % nv, discontinuous=True)
+    fac = layer.facets
+    on_wall = wall_facets(mesh, walls) if walls else np.zeros(len(fac.nodes), dtype=bool)
+    fidx, minus, plus = _jump_sides(fac, on_wall)
+    expand = sp.identity(dim * nloc, format="csr")
+    maps = facet_jumps(mesh, bed, fac, fidx, minus, plus, discontinuous=True)
+    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, fidx, expand)
+    div = p1.divergence_matrix(mesh, discontinuous=True)
+    comps = layer.load_components
+    load = np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P + jload
+    gross = np.concatenate([np.abs(G).ravel() for G in comps]) + abs(div).T @ layer.P + jgross
+    return KinematicOperators(
+        strain=strain,
+        strain_weight=2 * layer.K,
+        friction=friction,
+        friction_weight=fw[pos],
+        jump=jump,
+        jump_weight=jweight,
+        load=load,
+        load_gross=gross,
+        expand=expand,
+        full_shape=(dim, m, nv),
     )
 
 
