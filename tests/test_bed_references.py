@@ -255,11 +255,7 @@ def test_project_channel_converges_to_the_model_reference(order):
     """The project's 1D flow on the parabolic channel (R = 10 m, eps = 0.1, t = 1 s: a quarter
     period is 1.57 s) against the thalweg reference in the model's variables (400 cells): the L1
     error of J h (relative to the volume) and the centre of mass converge on 0.05 / 0.025 /
-    0.0125 m. Skipped until the flow solver takes a bed."""
-    from test_bed_runout import _dynamics_takes_a_bed
-
-    if not _dynamics_takes_a_bed():
-        pytest.skip("the flow solver does not take a bed yet")
+    0.0125 m."""
     from dynamics.exact import thacker_channel_problem, thacker_channel_shift
     from dynamics.simulate import simulate
     from onset.fem.bed import problem_facets

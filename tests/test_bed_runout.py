@@ -4,7 +4,7 @@ zone, mu_f = tan 22 deg. It stops there; its centre of mass travels less than th
 (H / mu_f for a point mass without the centripetal term) by about the centripetal friction's work,
 and close to the point mass with it; the fine 1D reference (dynamics.thalweg_reference) converges;
 the project's 1D flow on the same bed (a shape = "interval" problem with [bed]) against it at
-several mesh sizes (slow; where the flow solver takes a bed)."""
+several mesh sizes (slow)."""
 
 from __future__ import annotations
 
@@ -89,14 +89,6 @@ SHIFT = CENTRE - HALF - 1.0  # the mesh's x = 0 at this profile x (m)
 LENGTH = 40.0  # the mesh interval [0, LENGTH] (m): the profile's x from SHIFT to SHIFT + LENGTH
 
 
-def _dynamics_takes_a_bed() -> bool:
-    """Whether the flow solver carries the bed (its setup holds the bed's facets). Until it does,
-    the comparison below is skipped: the plane solver would run the problem without its bed."""
-    from dynamics.simulate import FlowSetup
-
-    return any("bed" in f.name or "facet" in f.name for f in dataclasses.fields(FlowSetup))
-
-
 def project_problem(mesh_size: float, order: int = 1):
     """The same release and bed as a shape = "interval" problem (horizontal reference plane)."""
     from onset.model import parse_problem
@@ -146,7 +138,6 @@ def project_runout(mesh_size: float, order: int = 1) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _dynamics_takes_a_bed(), reason="the flow solver does not take a bed yet")
 @pytest.mark.parametrize("order", [1, 2])
 def test_project_runout_converges_to_the_reference(order):
     """The project's 1D flow on the bed at 0.4 / 0.2 / 0.1 m against the reference (400 cells):
