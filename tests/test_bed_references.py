@@ -253,9 +253,11 @@ def _reference_channel(radius, slope, t_end, cells=400):
 @pytest.mark.parametrize("order", [1, 2])
 def test_project_channel_converges_to_the_model_reference(order):
     """The project's 1D flow on the parabolic channel (R = 10 m, eps = 0.1, t = 1 s: a quarter
-    period is 1.57 s) against the thalweg reference in the model's variables (400 cells): the L1
-    error of J h (relative to the volume) and the centre of mass converge on 0.05 / 0.025 /
-    0.0125 m."""
+    period is 1.57 s) against the thalweg reference in the model's variables (400 cells) on 0.05 /
+    0.025 / 0.0125 m. Measured: L1 error of J h relative to the volume 0.0745 / 0.0378 / 0.0200
+    at order 1, 0.0200 / 0.0073 / 0.0034 at order 2; centre of mass 5.3e-3 / 2.5e-3 / 1.2e-3 m and
+    1.4e-3 / 7.1e-4 / 3.6e-4 m. (Against Thacker's H instead, order 2 at 0.0125 m gives 0.0048: the
+    model's own departure, 0.5 eps^2, shows.)"""
     from dynamics.exact import thacker_channel_problem, thacker_channel_shift
     from dynamics.simulate import simulate
     from onset.fem.bed import problem_facets
@@ -275,5 +277,6 @@ def test_project_channel_converges_to_the_model_reference(order):
         e_h.append(float(np.sum(np.abs(J * st.h - ref_at) * su.ops.area) / np.sum(J * st.h * su.ops.area)))
         w = J * st.h * su.ops.area
         e_c.append(abs(float(w @ xc / w.sum()) - com_ref))
-    assert min(_rate(e_h)) > (0.5 if order == 1 else 0.8)
-    assert e_c[-1] < e_c[0]
+    assert min(_rate(e_h)) > (0.8 if order == 1 else 1.0)
+    assert min(_rate(e_c)) > 0.8
+    assert e_h[-1] < (0.025 if order == 1 else 0.005)
