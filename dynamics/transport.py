@@ -325,6 +325,8 @@ def bed_transport(
     loop multiplies by rho) on node i."""
     J = field.facets.area_factor
     H = h * J
+    if not np.any(u) and (inflow_rate is None or not np.any(inflow_rate)):
+        return _at_rest(geom, dual, field, h, H)
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(H)
     F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces)
     H_new, cell_ratio = _cell_update(geom, H, F, dt)
@@ -351,6 +353,26 @@ def bed_transport(
         node_ratio=float(node_ratio.max(initial=0.0)),
         metric=nodal_metric(field, H_new, dual.lumping),
         curvature_force=normal,
+    )
+
+
+def _at_rest(geom: FVGeometry, dual: DualCells, field: BedField, h: np.ndarray, H: np.ndarray) -> TransportStep:
+    """The transport of a layer at rest with nothing entering: nothing moves (h kept as it is)."""
+    V = dual.lumping @ H
+    nf = len(geom.c0)
+    return TransportStep(
+        h=h.copy(),
+        momentum=np.zeros((dual.n_nodes, field.node_grad.shape[1])),
+        volume=V,
+        dual_volume=V,
+        fluxes=np.zeros(nf),
+        outflow=0.0,
+        inflow=0.0,
+        boundary_outflow=np.zeros(nf),
+        cell_ratio=0.0,
+        node_ratio=0.0,
+        metric=nodal_metric(field, H, dual.lumping),
+        curvature_force=np.zeros(dual.n_nodes),
     )
 
 

@@ -272,7 +272,11 @@ def wall_forces(setup, state, walls: tuple[Wall, ...] | None = None, tolerance: 
     wc, act = np.flatnonzero(step.wet), np.flatnonzero(step.active)
     stress = np.linalg.norm(res.membrane[:, wc], axis=0) * rops.area[wc]  # dual of s.e <= 2 K_T |e|
     yield_ratio = float(np.max(stress / np.maximum(step.plastic[wc], 1e-300), initial=0.0))
-    fr = np.linalg.norm(res.basal[:, act], axis=0)
+    basal = res.basal[:, act]
+    if step.bed is not None:  # the shear in the nodes' tangent frames: W^-T of the nodal force
+        W = setup.ops.field.speed[act]
+        basal = np.linalg.solve(np.swapaxes(W, 1, 2), basal.T[:, :, None])[:, :, 0].T
+    fr = np.linalg.norm(basal, axis=0)
     friction_ratio = float(np.max(fr / np.maximum(step.friction[act], 1e-300), initial=0.0))
     normal, tangential = frame_components(rops.frame, nodal)
     return WallForce(

@@ -189,3 +189,32 @@ def test_thacker_planar_lens_in_the_paraboloidal_bowl_converges_at_first_order()
     for key in ("h_l1", "u_l1", "centre"):
         assert math.log2(errors[0][key] / errors[1][key]) > 0.8
     assert errors[1]["h_l1"] < 0.07 and errors[1]["u_l1"] < 0.04 and errors[1]["centre"] < 6e-3
+
+
+def test_flow_down_a_curved_channel_stops_against_a_wall_with_a_factor_above_one():
+    """A Bingham slab released on a channel that flattens (31 to 14 deg along x, sides up to 22
+    deg, mu_f = 0.5) runs into a wall across it: it arrests (measured at 2.9 s), the P1 factor of
+    the deposit on the bed is >= 1 (a flow that stops is one the onset factor holds; measured
+    1.07), and the rest stress behind the wall is within the yield and friction limits, the
+    friction read in the nodes' tangent frames."""
+    from dynamics.wall_force import wall_forces
+
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 150.0, "viscosity": 0.0},
+            "base": {"friction": 0.5},
+            "domain": {"shape": "rectangle", "length": 12.0, "width": 4.0, "mesh_size": 0.5},
+            "thickness": {"kind": "expression", "expression": "0.5 * heaviside(4 - x)"},
+            "walls": [{"segment": [[6.0, -1.0], [6.0, 5.0]]}],
+            "dynamics": {"t_end": 6.0, "stop_at_arrest": True, "dry_threshold": 1e-4, "velocity": {"tolerance": 1e-4}},
+        }
+    )
+    problem = dc.replace(problem, bed=Bed(expression="-0.6 * x + 0.03 * x * x + 0.1 * (y - 2)**2"))
+    res = simulate(problem)
+    assert res.stop_reason == "arrested" and res.state.arrest_time < 4.0
+    assert res.final_safety_factor >= 1.0
+    assert abs(res.summary["mass_balance_error"]) < 1e-11 * res.summary["mass_initial"]
+    wf = wall_forces(res.setup, res.state)
+    assert wf.yield_ratio <= 1.0 + 1e-6 and wf.friction_ratio <= 1.0 + 1e-6
+    assert wf.normal[0] > 0.0  # the wall holds the deposit back
