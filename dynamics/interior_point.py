@@ -22,6 +22,11 @@ the status reports sqrt(2 dt gap / sum M) / (g dt), which must be <= tolerance (
 root of one in energy): tolerances below about 1e-5 g dt are then out of reach of double
 precision on large steps, where ALG2 (whose estimate is not a bound) is the solver to use.
 Constant viscosity only (a power law would need power cones). No warm start (Clarabel has none).
+
+On a bed (``onset.fem.bed_field``) the inertia's diag(M) is the nodal metric M_i (I + c_i c_i^T)
+and a friction cone is (s_i, W_i v_i), |W_i v_i| = |V_i| the speed along the bed, with weight
+F_i + B_i (``onset.fem.velocity_step``); its dual is the shear in the node's tangent frame, and
+the basal force on the dofs is W_i^T of it. The error bound holds as it is: the metric is >= M_i.
 """
 
 from __future__ import annotations
@@ -71,11 +76,6 @@ class InteriorPointSolver:
         return cls(settings.tolerance, settings.max_iterations)
 
     def check_problem(self, problem) -> None:
-        if problem.bed is not None:  # its cones are the plane's (one friction cone per node)
-            raise ProblemError(
-                "dynamics.velocity.solver: 'interior-point' does not take a [bed] yet (its friction cones are "
-                "per node, a bed's are per facet and node); use 'alg2'"
-            )
         if problem.material.viscosity_law.kind != "constant":
             raise ProblemError(
                 "dynamics.velocity.solver: 'interior-point' needs a constant viscosity "
@@ -92,8 +92,6 @@ class InteriorPointSolver:
         return None
 
     def solve(self, step: VelocityStep, warm=None) -> VelocityResult:
-        if step.bed is not None:
-            raise ProblemError("dynamics.velocity.solver: 'interior-point' does not take a [bed] yet; use 'alg2'")
         t0 = time.perf_counter()
         ops = step.ops
         act = np.flatnonzero(step.active)
@@ -169,11 +167,11 @@ def _program(step: VelocityStep, act: np.ndarray) -> _Program:
     rows = (wc[:, None] + m * np.arange(ns)[None, :]).ravel()  # cell-major rows of the strain map
     S_wet = ops.strain[rows][:, dofs].tocsr()
     visc = np.repeat(step.viscous[wc], ns)
-    mass = np.tile(step.mass[act], dim)
-    H = (sp.diags(mass / step.dt) + S_wet.T @ sp.diags(visc) @ S_wet).tocsr()
+    inertia = _inertia_matrix(step, act)
+    H = (inertia + S_wet.T @ sp.diags(visc) @ S_wet).tocsr()
     # w = v - u* on the free dofs, v = v_D on the fixed ones
     v0 = np.where(fixed, v_fixed, u_star)
-    rhs = mass / step.dt * u_star + step.load[dofs]
+    rhs = inertia @ u_star + step.load[dofs]
     g = (H @ v0 - rhs)[free]
     cells = wc[step.plastic[wc] > 0]
     cell_rows = (cells[:, None] + m * np.arange(ns)[None, :]).ravel()
@@ -190,9 +188,12 @@ def _program(step: VelocityStep, act: np.ndarray) -> _Program:
     A_rows.append(blocks)
     b_parts.append(np.concatenate([np.zeros((nc, 1)), e0], axis=1).ravel())
     cones += [clarabel.SecondOrderConeT(ns + 1)] * nc
-    # friction cones: (s_i, v_i) with v = v0 + w
-    A_rows.append(_node_cone_rows(free, nodes, na, dim, nf, nc, nn))
-    b_parts.append(np.concatenate([np.zeros((nn, 1)), v0.reshape(dim, na)[:, nodes].T], axis=1).ravel())
+    # friction cones: (s_i, v_i) with v = v0 + w (on a bed (s_i, W_i v_i): |W_i v_i| = |V_i|)
+    W = None if step.bed is None else ops.field.speed[act[nodes]]
+    A_rows.append(_node_cone_rows(free, nodes, na, dim, nf, nc, nn, W))
+    V0 = v0.reshape(dim, na)[:, nodes].T
+    V0 = V0 if W is None else np.einsum("kab,kb->ka", W, V0)
+    b_parts.append(np.concatenate([np.zeros((nn, 1)), V0], axis=1).ravel())
     cones += [clarabel.SecondOrderConeT(dim + 1)] * nn
     A = sp.vstack(A_rows).tocsc()
     return _Program(
@@ -221,19 +222,34 @@ def _cell_cone_rows(S_free: sp.csr_matrix, nc: int, ns: int, nf: int, nn: int) -
     return sp.csr_matrix((v, (r, c)), shape=(nc * (ns + 1), width))
 
 
-def _node_cone_rows(free, nodes, na, dim, nf, nc, nn) -> sp.csr_matrix:
-    """Rows -[s_i; w_i] of the friction cones (the nodes' dofs are all free)."""
+def _node_cone_rows(free, nodes, na, dim, nf, nc, nn, W=None) -> sp.csr_matrix:
+    """Rows -[s_i; w_i] of the friction cones (the nodes' dofs are all free); on a bed
+    -[s_i; W_i w_i] (W (nn, dim, dim))."""
     width = nf + nc + nn
     pos = -np.ones(dim * na, dtype=int)
     pos[free] = np.arange(nf)
     k = np.arange(nn)
-    r = [k * (dim + 1)]
-    c = [nf + nc + k]
+    r, c, v = [k * (dim + 1)], [nf + nc + k], [-np.ones(nn)]
     for d in range(dim):
-        r.append(k * (dim + 1) + 1 + d)
-        c.append(pos[d * na + nodes])
-    r, c = np.concatenate(r), np.concatenate(c)
-    return sp.csr_matrix((-np.ones(len(r)), (r, c)), shape=(nn * (dim + 1), width))
+        for b in range(dim) if W is not None else (d,):
+            r.append(k * (dim + 1) + 1 + d)
+            c.append(pos[b * na + nodes])
+            v.append(-np.ones(nn) if W is None else -W[:, d, b])
+    r, c, v = np.concatenate(r), np.concatenate(c), np.concatenate(v)
+    return sp.csr_matrix((v, (r, c)), shape=(nn * (dim + 1), width))
+
+
+def _inertia_matrix(step: VelocityStep, act: np.ndarray) -> sp.csr_matrix:
+    """M / dt on the active dofs: diag(M) on the plane, the nodal metric blocks on a bed."""
+    dim, na = step.ops.dim, len(act)
+    if step.bed is None:
+        return sp.diags(np.tile(step.mass[act], dim) / step.dt).tocsr()
+    B = step.bed.mass_blocks[act] / step.dt
+    j = np.arange(na)
+    r = np.concatenate([j + a * na for a in range(dim) for _ in range(dim)])
+    c = np.concatenate([j + b * na for _ in range(dim) for b in range(dim)])
+    v = np.concatenate([B[:, a, b] for a in range(dim) for b in range(dim)])
+    return sp.csr_matrix((v, (r, c)), shape=(dim * na, dim * na))
 
 
 def _result(step: VelocityStep, act, prog: _Program, v: np.ndarray, z: np.ndarray, status) -> VelocityResult:
@@ -251,5 +267,8 @@ def _result(step: VelocityStep, act, prog: _Program, v: np.ndarray, z: np.ndarra
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
         stress = stress + step.viscous[None, :] * e
     basal = np.zeros((dim, n))
-    basal[:, act[prog.nodes]] = -z_nodes.T
+    if step.bed is None:
+        basal[:, act[prog.nodes]] = -z_nodes.T
+    else:  # the cone's dual is the shear in the node's tangent frame: W^T of it on the dofs
+        basal[:, act[prog.nodes]] = -np.einsum("kba,kb->ak", step.ops.field.speed[act[prog.nodes]], z_nodes)
     return VelocityResult(velocity=vel, membrane=stress / ops.area[None, :], basal=basal, status=status)

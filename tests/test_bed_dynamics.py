@@ -218,3 +218,32 @@ def test_flow_down_a_curved_channel_stops_against_a_wall_with_a_factor_above_one
     wf = wall_forces(res.setup, res.state)
     assert wf.yield_ratio <= 1.0 + 1e-6 and wf.friction_ratio <= 1.0 + 1e-6
     assert wf.normal[0] > 0.0  # the wall holds the deposit back
+
+
+def test_alg2_and_the_interior_point_give_the_same_step_on_a_bed():
+    """Two independent methods for the step on a bed (ALG2 with the nodal metric and the tangent
+    frames, the conic program with the metric in its quadratic term and W_i v_i in its friction
+    cones), from a random inertia target on a Bingham cap in the bowl: the same velocity to the
+    tolerances, the same basal shear and membrane stress where the layer flows, and the momentum
+    balance M (u - u*) / dt = l - S^T (|T| n) - b of the step on the free nodes."""
+    from dynamics.alg2 import Alg2Solver
+    from dynamics.interior_point import InteriorPointSolver
+    from dynamics.simulate import step_on
+
+    setup = setup_flow(_bowl(100.0, 0.2, 10, mesh_size=0.6))
+    st = initial_state(setup)
+    rng = np.random.default_rng(7)
+    step = step_on(setup, st.h, 0.01, rng.uniform(-0.3, 0.5, st.u.shape))
+    a = Alg2Solver(1e-9, 50000).solve(step)
+    b = InteriorPointSolver(1e-5).solve(step)
+    d = a.velocity - b.velocity
+    rms = np.sqrt(np.sum(step.mass * np.sum(d * d, axis=1)) / step.mass[step.active].sum())
+    assert rms <= 1e-5 * step.velocity_scale and np.abs(a.velocity).max() > 0.1
+    assert np.abs(a.basal - b.basal).max() <= 1e-3 * np.abs(a.basal).max()
+    assert np.abs(a.membrane - b.membrane).max() <= 1e-3 * np.abs(a.membrane).max()
+    free = step.active & ~step.prescribed
+    Mdu = np.einsum("nij,nj->ni", step.bed.mass_blocks, a.velocity - step.u_star) / step.dt
+    residual = step.load - a.internal_force(step) - a.basal.ravel() - Mdu.T.ravel()
+    n = step.ops.n_nodes
+    scale = np.abs(step.load).max()
+    assert max(np.abs(residual[k * n : (k + 1) * n][free]).max() for k in range(2)) < 1e-5 * scale
