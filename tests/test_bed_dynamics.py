@@ -172,23 +172,29 @@ def test_flow_in_a_bowl_keeps_the_mass_j_h_and_positivity(order):
 
 
 @pytest.mark.slow
-def test_thacker_planar_lens_in_the_paraboloidal_bowl_converges_at_first_order():
+@pytest.mark.parametrize("order", [1, 2])
+def test_thacker_planar_lens_in_the_paraboloidal_bowl_converges(order):
     """Thacker's planar lens (R = 1000 m, eps = 0.05, frictionless, no yield stress) over a quarter
-    period (15.7 s), order 1 on 4 / 2 m: the L1 error of J h relative to the volume, of the
-    projected velocity (mass-weighted, relative to X0 omega) and of the centre of mass (relative to
-    X0) fall at first order (measured 0.112 / 0.057, 0.057 / 0.030, 8.9e-3 / 4.0e-3: rates 0.98,
-    0.91, 1.16); mass kept to round-off."""
+    period (15.7 s) on 4 / 2 m: the L1 error of J h relative to the volume, of the projected
+    velocity (mass-weighted, relative to X0 omega) and of the centre of mass (relative to X0).
+    Measured at order 1 0.112 / 0.057, 0.057 / 0.030, 8.9e-3 / 4.0e-3 (rates 0.98, 0.91, 1.16), at
+    order 2 0.0275 / 0.0106, 0.0121 / 0.0049, 3.5e-3 / 2.0e-3 (1.38, 1.32, 0.85); mass to round-off."""
     from dynamics.exact import bowl_frequency, thacker_errors, thacker_problem
 
     quarter = 0.5 * math.pi / bowl_frequency(1000.0, 9.81)
     errors = []
     for mesh_size in (4.0, 2.0):
-        res = simulate(thacker_problem(mesh_size, t_end=quarter), final_factor=False)
+        res = simulate(thacker_problem(mesh_size, t_end=quarter, order=order), final_factor=False)
         assert abs(res.summary["mass_balance_error"]) < 1e-12 * res.summary["mass_initial"]
         errors.append(thacker_errors(res))
-    for key in ("h_l1", "u_l1", "centre"):
-        assert math.log2(errors[0][key] / errors[1][key]) > 0.8
-    assert errors[1]["h_l1"] < 0.07 and errors[1]["u_l1"] < 0.04 and errors[1]["centre"] < 6e-3
+    rates = {k: math.log2(errors[0][k] / errors[1][k]) for k in ("h_l1", "u_l1", "centre")}
+    fine = errors[1]
+    if order == 1:
+        assert min(rates.values()) > 0.8
+        assert fine["h_l1"] < 0.07 and fine["u_l1"] < 0.04 and fine["centre"] < 6e-3
+    else:
+        assert rates["h_l1"] > 1.2 and rates["u_l1"] > 1.2 and rates["centre"] > 0.7
+        assert fine["h_l1"] < 0.013 and fine["u_l1"] < 0.006 and fine["centre"] < 2.5e-3
 
 
 def test_flow_down_a_curved_channel_stops_against_a_wall_with_a_factor_above_one():
