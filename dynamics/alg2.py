@@ -756,8 +756,7 @@ def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residu
     force = ST @ (system.a * (q_new - x.q)).ravel() * system.r  # (n_dofs,) N
     if system.fixed_dofs is not None:
         force[system.fixed_dofs] = 0.0  # the prescribed velocities are exact
-    na = len(system.mass)
-    dv = (dt * force).reshape(-1, na) / np.maximum(system.mass, 1e-300)
+    dv = (dt * force).reshape(dV.shape[0], len(system.mass)) / np.maximum(system.mass, 1e-300)
     if system.bed is None:
         slip = _rms(dV, wb)
         slip_dual = _rms(dt * system.r_f * system.b * (z_new - x.z) / np.maximum(system.mass, 1e-300), wb)

@@ -51,9 +51,10 @@ class Envelopes:
             arrival_time=np.full(n_cells, np.nan),
         )
 
-    def update(self, t: float, h: np.ndarray, u: np.ndarray) -> None:
-        """Include the state (t, h per cell, u per node) in the envelopes."""
-        speed = np.sqrt(np.einsum("nd,nd->n", u, u))
+    def update(self, t: float, h: np.ndarray, u: np.ndarray, speed: np.ndarray | None = None) -> None:
+        """Include the state (t, h per cell, u per node) in the envelopes; ``speed`` (n,) m/s: the
+        nodes' speed when it is not |u| (on a bed, along the bed)."""
+        speed = np.sqrt(np.einsum("nd,nd->n", u, u)) if speed is None else speed
         np.maximum(self.max_thickness, h, out=self.max_thickness)
         np.maximum(self.max_speed, speed, out=self.max_speed)
         np.maximum(self.max_dynamic_pressure, self.density * speed * speed, out=self.max_dynamic_pressure)

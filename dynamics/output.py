@@ -126,7 +126,7 @@ class SnapshotWriter:
 def write_vtu(path: Path, setup: FlowSetup, state: FlowState, envelopes=None) -> None:
     """One snapshot (fields: module docstring); written atomically. On a site (a ``[site]`` in the
     problem) the points are map coordinates (E, N, z) and the velocity has map components."""
-    speed = np.linalg.norm(state.u, axis=1)
+    speed = np.linalg.norm(state.u, axis=1) if setup.ops.bed is None else setup.ops.bed_speed(state.u)
     wet = (state.h > setup.settings.dry_threshold).astype(float)
     point = {"u": state.u, "speed": speed, "dynamic_pressure": setup.law.density * speed * speed}
     point["h_nodal"] = _nodal_mean(setup.mesh, state.h)

@@ -60,7 +60,9 @@ class FlowRecorder:
 
     def observe(self, state) -> None:
         """Include a state in the envelopes (idempotent: the initial state, restart states)."""
-        self.envelopes.update(float(state.t), state.h, state.u)
+        ops = self.setup.ops
+        along = None if ops.bed is None else ops.bed_speed(state.u)  # the speed along the bed
+        self.envelopes.update(float(state.t), state.h, state.u, along)
 
     def front(self, h):
         return front_contour(self.setup.mesh, self.front_geom, h, self.level)

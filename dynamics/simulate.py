@@ -246,7 +246,7 @@ def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
     ops = setup.ops
     hw = wet_thickness(st.h, setup.settings.dry_threshold)
     mass_nodes = setup.law.density * (ops.lumping @ (hw * _area_factor(setup)))
-    speed = np.linalg.norm(st.u, axis=1)
+    speed = np.linalg.norm(st.u, axis=1) if ops.bed is None else ops.bed_speed(st.u)  # along the bed
     M = float(mass_nodes.sum())
     mean = (mass_nodes @ st.u) / M if M > 0 else np.zeros(ops.dim)
     # kinetic energy sum_i u_i . M_i u_i / 2: diag(M) on the plane, the facet metric on a bed (|V|^2)

@@ -101,6 +101,10 @@ class P1Operators:
         """(dim, n) W_i v_i of a nodal velocity (n, dim): V_i's components (bed only)."""
         return np.einsum("nab,nb->an", self.field.speed, np.asarray(velocity, dtype=float))
 
+    def bed_speed(self, velocity: np.ndarray) -> np.ndarray:
+        """(n,) the speed along the bed |V_i| = |W_i v_i| of a nodal velocity (n, dim) (m/s; bed only)."""
+        return np.linalg.norm(self.row_values(velocity), axis=0)
+
     def metric(self, weight: np.ndarray) -> np.ndarray:
         """(n, dim, dim) w_i W_i^T W_i = w_i (I + c_i c_i^T) (bed only): the nodal metric of
         sum_i w_i |V_i|^2 (the lumped mass matrix of the field along the bed for w = masses)."""
