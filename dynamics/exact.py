@@ -113,3 +113,253 @@ def dam_break_errors(result, front_level: float = 1e-3, rear_level: float = 0.99
         "front": level_position(xc, h, front_level, "front") - level_position(xc, he, front_level, "front"),
         "rear": level_position(xc[wc], h[wc], rear_level, "rear") - level_position(xc[wc], he[wc], rear_level, "rear"),
     }
+
+
+# --- Flow on a bed (docs/bed.md, "Flow on a bed: reference solutions") ---------------------------
+#
+# Thacker (1981), in the classical shallow-water variables: the vertical depth H (m) over the bed
+# z = b(x, y) and the horizontal velocity u (m/s), frictionless, in the paraboloidal bowl
+# b = (x^2 + y^2) / (2 R). The project's model measures h normal to the bed and its mass per
+# projected area is J h (J = sqrt(1 + |grad b|^2)): the model's own solution differs from these
+# by terms of relative order |grad b|^2 (``thacker_model_variables``).
+
+
+def bowl_frequency(radius: float, gravity: float) -> float:
+    """omega = sqrt(g / R) (1/s): a point mass's small oscillation in the bowl, and the planar
+    solution's; the radial (breathing) solution oscillates at 2 omega."""
+    return math.sqrt(gravity / radius)
+
+
+def thacker_planar(x, y, t: float, radius: float, h_centre: float, amplitude, gravity: float):
+    """Thacker's planar solution: the lens H = max(0, h_c - |x - x_c(t)|^2 / (2 R)) translating
+    rigidly with x_c = (X0 cos(omega t), Y0 sin(omega t)), u = dx_c/dt everywhere, omega =
+    sqrt(g / R) (``amplitude`` = (X0, Y0) in m; Y0 = 0: the back-and-forth motion). Returns
+    (H (m), u1, u2 (m/s)); u is the lens's velocity wherever H > 0 (0 on dry ground)."""
+    X0, Y0 = amplitude
+    w = bowl_frequency(radius, gravity)
+    xc, yc = X0 * math.cos(w * t), Y0 * math.sin(w * t)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    H = np.maximum(0.0, h_centre - ((x - xc) ** 2 + (y - yc) ** 2) / (2.0 * radius))
+    wet = H > 0.0
+    return H, np.where(wet, -X0 * w * math.sin(w * t), 0.0), np.where(wet, Y0 * w * math.cos(w * t), 0.0)
+
+
+def thacker_channel(x, t: float, radius: float, h_centre: float, amplitude: float, gravity: float):
+    """The same in the parabolic channel b = x^2 / (2 R) (1D): (H, u) at x (m) and time t (s)."""
+    H, u, _ = thacker_planar(
+        x, np.zeros_like(np.asarray(x, dtype=float)), t, radius, h_centre, (amplitude, 0.0), gravity
+    )
+    return H, u
+
+
+def thacker_radial(x, y, t: float, radius: float, h_centre: float, curvature: float, gravity: float):
+    """Thacker's radially symmetric (breathing) solution, at rest at t = 0 with
+    H = h0 - q0 r^2 / 2 (``h_centre`` h0 in m, ``curvature`` q0 in 1/m; q0 = 1/R is the lake at
+    rest): with m(t) = ((1 + q0 R) + (1 - q0 R) cos(2 omega t)) / 2,
+
+        H = max(0, h0 / m - q0 r^2 / (2 m^2)),   u = (dm/dt / (2 m)) (x, y)
+
+    (the Ermakov-Pinney equation of the lens's scale l = sqrt(m)). Returns (H, u1, u2)."""
+    w = bowl_frequency(radius, gravity)
+    e = curvature * radius
+    m = 0.5 * ((1.0 + e) + (1.0 - e) * math.cos(2.0 * w * t))
+    dm = -w * (1.0 - e) * math.sin(2.0 * w * t)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    H = np.maximum(0.0, h_centre / m - curvature * (x * x + y * y) / (2.0 * m * m))
+    wet = H > 0.0
+    s = dm / (2.0 * m)
+    return H, np.where(wet, s * x, 0.0), np.where(wet, s * y, 0.0)
+
+
+def thacker_model_variables(H, grad_b):
+    """The classical depth H (m) in the model's variables on a bed of gradient ``grad_b`` (..., dim):
+    the thickness normal to the bed h = H / J and the mass per projected area J h = H, with
+    J = sqrt(1 + |grad b|^2). Returns (h, J). The two models agree to relative order |grad b|^2."""
+    c = np.asarray(grad_b, dtype=float)
+    J = np.sqrt(1.0 + np.sum(c * c, axis=-1))
+    return np.asarray(H, dtype=float) / J, J
+
+
+# A point mass on a bed profile z(x) (``dynamics.thalweg_profile``): speed V along the bed,
+#     dV/dt = g sin(phi) - mu_f (g cos(phi) + kappa V^2) sgn(V),   dx/dt = V cos(phi).
+# From rest at x0 its kinetic energy E = V^2 / 2 obeys, in x (J = sqrt(1 + z'^2)),
+#     dE/dx = -g z' - mu_f g - 2 mu_f kappa J E,
+# so without the centripetal term E = g (z(x0) - z(x)) - mu_f g (x - x0): it stops on the
+# energy line, at a horizontal travel L = H / mu_f for a drop H. The centripetal term (kappa > 0
+# where the bed flattens) shortens the travel.
+
+
+def point_mass_runout(profile, x0: float, friction: float, gravity: float, curvature: bool = True, x_max=1e4) -> float:
+    """The horizontal position (m) where a point mass released at rest at x0 (where the bed is
+    steeper than the friction) stops, from the energy equation above (DOP853, rtol 1e-12)."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(x, E):
+        d = profile.dz(np.array([x]))[0]
+        k = profile.d2z(np.array([x]))[0] / (1.0 + d * d) if curvature else 0.0
+        return [-gravity * d - friction * gravity - 2.0 * friction * k * E[0]]
+
+    stop = lambda x, E: E[0]  # noqa: E731
+    stop.terminal, stop.direction = True, -1
+    eps = 1e-9
+    E0 = [gravity * (-profile.dz(np.array([x0]))[0] - friction) * eps]  # one step of size eps from rest
+    sol = solve_ivp(rhs, (x0 + eps, x_max), E0, method="DOP853", rtol=1e-12, atol=1e-14, events=stop)
+    if not len(sol.t_events[0]):
+        raise ValueError("the point mass does not stop before x_max")
+    return float(sol.t_events[0][0])
+
+
+def _point_mass_ode(profile, friction: float, gravity: float, curvature: bool, x0: float, speed: float, t_end: float):
+    """solve_ivp of (x, V) from (x0, speed > 0) to its first stop (event V = 0) or t_end."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        x, V = y
+        sn, cs = (float(a[0]) for a in profile.angles(np.array([x])))
+        N = gravity * cs + (float(profile.curvature(np.array([x]))[0]) * V * V if curvature else 0.0)
+        return [V * cs, gravity * sn - friction * max(N, 0.0) * math.copysign(1.0, V)]
+
+    stop = lambda t, y: y[1]  # noqa: E731
+    stop.terminal = True
+    return solve_ivp(
+        rhs, (0.0, t_end), [x0, speed], method="DOP853", rtol=1e-12, atol=1e-13, events=stop, dense_output=True
+    )
+
+
+def point_mass_path(profile, x0: float, speed: float, friction: float, gravity: float, times, curvature: bool = True):
+    """(x (m), V (m/s)) at ``times`` (s, increasing) of a point mass started at x0 with the speed
+    ``speed`` > 0, until its first stop (after it: nan). DOP853, rtol 1e-12."""
+    times = np.asarray(times, dtype=float)
+    sol = _point_mass_ode(profile, friction, gravity, curvature, x0, speed, float(times[-1]))
+    t_stop = sol.t_events[0][0] if len(sol.t_events[0]) else math.inf
+    xv = sol.sol(np.minimum(times, sol.t[-1]))
+    late = times > t_stop
+    return np.where(late, np.nan, xv[0]), np.where(late, np.nan, xv[1])
+
+
+def point_mass_stop(profile, x0: float, speed: float, friction: float, gravity: float, curvature: bool = True):
+    """(time (s), x (m)) of the first stop of a point mass started at x0 with the speed > 0."""
+    sol = _point_mass_ode(profile, friction, gravity, curvature, x0, speed, 1e4)
+    if not len(sol.t_events[0]):
+        raise ValueError("the point mass does not stop")
+    return float(sol.t_events[0][0]), float(sol.y_events[0][0][0])
+
+
+def thacker_lens(radius: float, slope: float) -> tuple[float, float]:
+    """The planar lens whose slope scale is ``slope`` = eps in the bowl of radius R: the amplitude
+    X0 and the lens radius r0 both eps R / 2 (the bed's slope over the wet region stays <= eps),
+    h_c = r0^2 / (2 R). Returns (X0 = r0, h_c) (m)."""
+    r0 = 0.5 * slope * radius
+    return r0, r0 * r0 / (2.0 * radius)
+
+
+def thacker_problem(mesh_size: float, radius: float = 1000.0, slope: float = 0.05, t_end: float = 10.0, order: int = 1):
+    """Thacker's planar lens (Y0 = 0, at rest at t = 0 at x_c = X0, ``thacker_lens``) as a flow
+    problem on a bed: the bowl b = (x^2 + y^2) / (2 R) over a horizontal reference plane, a
+    rectangle 20 % larger than the lens's path, h = H / J normal to the bed, no friction, no yield
+    stress, no viscosity. Thacker's solution is the model's to the relative order slope^2
+    (docs/bed.md). The default R = 1000 m, eps = 0.05: a lens 50 m across and 0.31 m deep, period
+    2 pi sqrt(R / g) = 63 s."""
+    import dataclasses
+
+    from onset.model import parse_problem
+    from onset.model.bed import Bed
+
+    X0, hc = thacker_lens(radius, slope)
+    ax, ay = 1.2 * 2.0 * X0, 1.2 * X0
+    H = f"maximum({hc!r} - ((x - {X0!r})**2 + y**2) / {2.0 * radius!r}, 0.0)"
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.0},
+            "domain": {
+                "shape": "rectangle",
+                "origin": [-ax, -ay],
+                "length": 2 * ax,
+                "width": 2 * ay,
+                "mesh_size": mesh_size,
+            },
+            "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + (x**2 + y**2) / {radius * radius!r})"},
+            "dynamics": {
+                "t_end": t_end,
+                "cfl": 0.45,
+                "output_interval": t_end,
+                "dry_threshold": 1e-6,
+                "order": order,
+                "stop_at_arrest": False,
+                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
+            },
+        }
+    )
+    return dataclasses.replace(problem, bed=Bed(expression=f"(x**2 + y**2) / {2.0 * radius!r}"))
+
+
+def thacker_errors(result, radius: float = 1000.0, slope: float = 0.05) -> dict:
+    """Errors of a run of ``thacker_problem`` at its final time t against ``thacker_planar`` in the
+    model's variables: the L1 error of the mass per projected area J h against H over the cells
+    relative to the volume (-), the mass-weighted L1 error of the projected velocity over the nodes
+    where the exact H > 1 % of h_c, relative to X0 omega (-), and the centre of mass's x minus
+    X0 cos(omega t), relative to X0 (-)."""
+    from onset.fem.bed import problem_facets
+
+    setup, st = result.setup, result.state
+    g = setup.problem.slope.gravity
+    X0, hc = thacker_lens(radius, slope)
+    mesh, area = setup.mesh, setup.ops.area
+    J = problem_facets(setup.problem, mesh).area_factor
+    xc, yc = (mesh.p[k][mesh.t].mean(axis=0) for k in (0, 1))
+    He, _, _ = thacker_planar(xc, yc, st.t, radius, hc, (X0, 0.0), g)
+    Hn, un, vn = thacker_planar(mesh.p[0], mesh.p[1], st.t, radius, hc, (X0, 0.0), g)
+    w_nodes = np.bincount(mesh.t.ravel(), weights=np.tile(J * st.h * area / 3.0, 3), minlength=mesh.p.shape[1])
+    wet = Hn > 0.01 * hc
+    du = np.hypot(st.u[:, 0] - un, st.u[:, 1] - vn)
+    mass = J * st.h * area
+    w = bowl_frequency(radius, g)
+    return {
+        "h_l1": float(np.sum(np.abs(J * st.h - He) * area) / np.sum(He * area)),
+        "u_l1": float(np.sum((du * w_nodes)[wet]) / np.sum(w_nodes[wet]) / (X0 * w)),
+        "centre": float((mass @ xc / mass.sum() - X0 * math.cos(w * st.t)) / X0),
+    }
+
+
+def thacker_channel_problem(
+    mesh_size: float, radius: float = 10.0, slope: float = 0.1, t_end: float = 1.0, order: int = 1
+):
+    """Thacker's lens across the parabolic channel b = x^2 / (2 R) as an interval problem (the
+    mesh's x = 0 at the profile's x = -length / 2, ``thacker_channel_shift``), at rest at t = 0
+    at x_c = X0 (``thacker_lens``), h = H / J, no friction. Its reference in the model's own
+    variables is dynamics.thalweg_reference on ``thalweg_profile.parabola_profile(R)``."""
+    import dataclasses
+
+    from onset.model import parse_problem
+    from onset.model.bed import Bed
+
+    X0, hc = thacker_lens(radius, slope)
+    shift = thacker_channel_shift(radius, slope)
+    X = f"(x + {shift!r})"
+    H = f"maximum({hc!r} - ({X} - {X0!r})**2 / {2.0 * radius!r}, 0.0)"
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.0},
+            "domain": {"shape": "interval", "length": -2.0 * shift, "mesh_size": mesh_size},
+            "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + {X}**2 / {radius * radius!r})"},
+            "dynamics": {
+                "t_end": t_end,
+                "cfl": 0.45,
+                "output_interval": t_end,
+                "dry_threshold": 1e-8,
+                "order": order,
+                "stop_at_arrest": False,
+                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
+            },
+        }
+    )
+    return dataclasses.replace(problem, bed=Bed(expression=f"{X}**2 / {2.0 * radius!r}"))
+
+
+def thacker_channel_shift(radius: float = 10.0, slope: float = 0.1) -> float:
+    """The profile's x at the mesh's x = 0 in ``thacker_channel_problem`` (m): -1.2 (X0 + r0)."""
+    return -1.2 * 2.0 * thacker_lens(radius, slope)[0]
