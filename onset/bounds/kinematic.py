@@ -35,6 +35,7 @@ import scipy.sparse as sp
 
 from onset.conic import Candidate, Outcome, SolveStatus, solve_conic
 from onset.fem import p1
+from onset.fem.bed_field import edge_jump_bounds
 from onset.fem.bed_operators import (
     bed_continuous_blocks,
     facet_jumps,
@@ -203,52 +204,15 @@ def _p1_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tuple[Wall, ...]
     )
 
 
-_ROUNDOFF = 1e-13  # a coefficient this small relative to the unit of a map is round-off of a zero
-
-
 def bed_jump_weights(mesh: Mesh, layer: LayerIntegrals, C: sp.spmatrix) -> tuple[np.ndarray, sp.csr_matrix]:
     """(B (n_nodes,) in N, the map of w_n): for the field C v (C: nodal -> local dofs), the jump
-    w = U_r v_i at end point a of an interior edge (node i; ``facet_jumps``), its dissipation
-
-        Ke[e,a] sqrt(4 w_n^2 + w_t^2) = Ke[e,a] |S U_r v_i| <= Ke[e,a] s_max(S U_r) |V_i|
-
-    (S = diag(2, 1), s_max the largest singular value, |v_i| <= |V_i|): B_i = sum over the end
-    points at node i of Ke s_max(S U_r). Entries that are round-off (``_ROUNDOFF``; the maps are of
-    order one) count as zero: a plane given as a bed has B = 0."""
-    fac = layer.facets
-    inner = np.flatnonzero(fac.interior)
-    dim, n = mesh.p.shape
-    ne = fac.nodes.shape[1]
-    maps = [
-        _drop_roundoff(M @ C)
-        for M in facet_jumps(mesh, layer.bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])
-    ]
-    node = fac.nodes[inner].ravel()  # row r = e * ne + a
-    rows = np.arange(len(node))
-    U = np.stack(
-        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
-    )  # (rows, n components of w, dim)
-    U[:, 0, :] *= 2.0
-    smax = _largest_singular_values(U)
-    ke = layer.Ke[inner][:, :ne].ravel()
-    return np.bincount(node, weights=ke * smax, minlength=n), maps[0]
-
-
-def _largest_singular_values(U: np.ndarray) -> np.ndarray:
-    """s_max of each (k, r, c) block with c = 1 or 2 (closed form: the larger eigenvalue of U^T U)."""
-    G = np.transpose(U, (0, 2, 1)) @ U
-    if G.shape[1] == 1:
-        return np.sqrt(G[:, 0, 0])
-    a, b, d = G[:, 0, 0], G[:, 0, 1], G[:, 1, 1]
-    return np.sqrt(0.5 * (a + d) + np.hypot(0.5 * (a - d), b))
-
-
-def _drop_roundoff(M: sp.spmatrix) -> sp.csr_matrix:
-    """M with its round-off entries (|.| <= _ROUNDOFF) set to zero."""
-    M = sp.csr_matrix(M)
-    M.data[np.abs(M.data) <= _ROUNDOFF] = 0.0
-    M.eliminate_zeros()
-    return M
+    w = U_r v_i at end point a of an interior edge (node i; ``onset.fem.bed_field.edge_jump_bounds``)
+    dissipates Ke[e,a] sqrt(4 w_n^2 + w_t^2) = Ke[e,a] |S U_r v_i| <= Ke[e,a] s_max(S U_r) |V_i|
+    (S = diag(2, 1), |v_i| <= |V_i|): B_i = sum over the end points at node i of Ke s_max(S U_r).
+    A plane given as a bed has B = 0."""
+    jumps = edge_jump_bounds(mesh, layer.bed, C, layer.facets)
+    ke = layer.Ke[jumps.edge, jumps.end]
+    return np.bincount(jumps.node, weights=ke * jumps.bound, minlength=mesh.p.shape[1]), jumps.normal_jump
 
 
 def _nodal_friction(mesh: Mesh, blocks: np.ndarray, weight: np.ndarray, expand: sp.csr_matrix):

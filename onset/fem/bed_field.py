@@ -63,15 +63,7 @@ def bed_field(mesh: Mesh, bed: FacetGeometry) -> BedField:
     first = np.zeros(n, dtype=int)
     first[mesh.t.T.ravel()[::-1]] = np.arange(m * nv)[::-1]  # a pair of each node
     fac = mesh_facets(mesh)
-    inner = np.flatnonzero(fac.interior)
-    maps = [_drop_roundoff(M @ C) for M in facet_jumps(mesh, bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])]
-    ne = fac.nodes.shape[1]
-    node = fac.nodes[inner].ravel()  # row r = e * ne + a
-    rows = np.arange(len(node))
-    U = np.stack(
-        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
-    )
-    U[:, 0, :] *= 2.0
+    jumps = edge_jump_bounds(mesh, bed, C, fac)
     return BedField(
         facets=bed,
         node_grad=node_gradients(mesh, bed),
@@ -81,12 +73,49 @@ def bed_field(mesh: Mesh, bed: FacetGeometry) -> BedField:
         speed=W[first],
         strain=[(M @ C).tocsr() for M in facet_strain_blocks(mesh, bed, discontinuous=True)],
         divergence=(divergence_matrix(mesh, discontinuous=True) @ C).tocsr(),
-        jump_node=node,
-        jump_edge=np.repeat(inner, ne),
-        jump_end=np.tile(np.arange(ne), len(inner)),
-        jump_bound=largest_singular_values(U),
-        normal_jump=maps[0],
+        jump_node=jumps.node,
+        jump_edge=jumps.edge,
+        jump_end=jumps.end,
+        jump_bound=jumps.bound,
+        normal_jump=jumps.normal_jump,
         mesh_facets=fac,
+    )
+
+
+@dataclass(frozen=True)
+class EdgeJumpBounds:
+    """The jumps w = U_r v_i of a field C v at the end points of the interior edges (row r: end point
+    ``end`` of edge ``edge``, node ``node``) and s_max(S U_r), S = diag(2, 1): their dissipation
+    Ke[e, a] |S U_r v_i| <= Ke[e, a] s_max(S U_r) |v_i|."""
+
+    node: np.ndarray  # (r,)
+    edge: np.ndarray  # (r,) in ``mesh_facets`` order
+    end: np.ndarray  # (r,)
+    bound: np.ndarray  # (r,) s_max(S U_r) (-)
+    normal_jump: sp.csr_matrix  # (r, dim n) w_n of C v
+
+
+def edge_jump_bounds(mesh: Mesh, bed: FacetGeometry, C: sp.spmatrix, fac: Facets | None = None) -> EdgeJumpBounds:
+    """``EdgeJumpBounds`` of the field C v (C: nodal -> local dofs, e.g. ``local_block_map``) across
+    the interior edges, from ``facet_jumps`` (the unfolded edge frame). Entries that are round-off
+    (``ROUNDOFF``; the maps are of order one) count as zero: a plane given as a bed has no jump."""
+    fac = mesh_facets(mesh) if fac is None else fac
+    dim, n = mesh.p.shape
+    inner = np.flatnonzero(fac.interior)
+    maps = [_drop_roundoff(M @ C) for M in facet_jumps(mesh, bed, fac, inner, fac.cells[inner, 0], fac.cells[inner, 1])]
+    ne = fac.nodes.shape[1]
+    node = fac.nodes[inner].ravel()  # row r = e * ne + a
+    rows = np.arange(len(node))
+    U = np.stack(
+        [np.stack([np.asarray(M[rows, node + b * n]).ravel() for b in range(dim)], axis=-1) for M in maps], axis=1
+    )  # (rows, components of w, dim)
+    U[:, 0, :] *= 2.0
+    return EdgeJumpBounds(
+        node=node,
+        edge=np.repeat(inner, ne),
+        end=np.tile(np.arange(ne), len(inner)),
+        bound=largest_singular_values(U),
+        normal_jump=maps[0],
     )
 
 
