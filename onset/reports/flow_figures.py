@@ -13,6 +13,7 @@ every colour bar names its quantity and unit.
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,9 @@ from .plan_view import (
 FIGURES = ("thickness.png", "front_energy.png", "envelopes.png", "wall_force.png")
 DRY_COLOUR = "0.85"  # grey: dry ground (h <= dry threshold)
 THICKNESS_CMAP = "viridis"
+
+
+BAR_LABEL_WIDTH = 42  # characters: a longer colour-bar label is wrapped (it ran into the next panel)
 
 
 def save_figure(fig, path: Path, dpi: int) -> None:
@@ -251,7 +255,7 @@ def plot_envelopes(path: Path, setup, envelopes, h0) -> Path:
         draw_domain_outline(ax, mesh, frame)
         plan_view_axes(ax, setup.problem.walls, frame=frame)
         ax.set_title(title, fontsize=10)
-        fig.colorbar(c, ax=ax, label=bar, shrink=0.85)
+        fig.colorbar(c, ax=ax, label=textwrap.fill(bar, BAR_LABEL_WIDTH), shrink=0.85)
     fig.suptitle(
         "Envelopes over the whole run (grey: never wet; white in the arrival map: wet but never thicker "
         f"than {envelopes.level * 100:g} cm; dashed: initial deposit)",
