@@ -280,3 +280,23 @@ def test_project_channel_converges_to_the_model_reference(order):
     assert min(_rate(e_h)) > (0.8 if order == 1 else 1.0)
     assert min(_rate(e_c)) > 0.8
     assert e_h[-1] < (0.025 if order == 1 else 0.005)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [1, 2])
+def test_project_thacker_lens_converges(order):
+    """The project's 2D flow on the bowl (thacker_problem: R = 1000 m, eps = 0.05, so the model
+    is Thacker's to 1.3e-3; a lens 50 m across, 0.31 m deep) at t = 10 s on 8 / 4 / 2 m:
+    the L1 error of J h (relative to the volume), of the projected velocity (relative to X0
+    omega) and the centre of mass (relative to X0) converge. Measured at order 1: 0.173 / 0.095 /
+    0.047, 0.041 / 0.020 / 0.010, 0.013 / 0.0059 / 0.0028."""
+    from dynamics.exact import thacker_errors, thacker_problem
+    from dynamics.simulate import simulate
+
+    errs = [
+        thacker_errors(simulate(thacker_problem(dx, t_end=10.0, order=order), final_factor=False))
+        for dx in (8.0, 4.0, 2.0)
+    ]
+    for key in ("h_l1", "u_l1", "centre"):
+        assert min(_rate([e[key] for e in errs])) > 0.8, key
+    assert errs[-1]["h_l1"] < 0.06 and errs[-1]["u_l1"] < 0.013 and abs(errs[-1]["centre"]) < 0.004
