@@ -286,10 +286,12 @@ def test_project_channel_converges_to_the_model_reference(order):
 @pytest.mark.parametrize("order", [1, 2])
 def test_project_thacker_lens_converges(order):
     """The project's 2D flow on the bowl (thacker_problem: R = 1000 m, eps = 0.05, so the model
-    is Thacker's to 1.3e-3; a lens 50 m across, 0.31 m deep) at t = 10 s on 8 / 4 / 2 m:
+    is Thacker's to about 1e-3; a lens 50 m across, 0.31 m deep) at t = 10 s on 8 / 4 / 2 m:
     the L1 error of J h (relative to the volume), of the projected velocity (relative to X0
-    omega) and the centre of mass (relative to X0) converge. Measured at order 1: 0.173 / 0.095 /
-    0.047, 0.041 / 0.020 / 0.010, 0.013 / 0.0059 / 0.0028."""
+    omega) and the centre of mass (relative to X0). Measured at order 1: 0.173 / 0.095 / 0.047,
+    0.041 / 0.020 / 0.010, 0.013 / 0.0059 / 0.0028; at order 2: 0.066 / 0.026 / 0.0094, 0.018 /
+    0.0073 / 0.0034, 0.0019 / 0.0015 / 0.0008 (the last at the model's own departure from
+    Thacker: no rate is asked of it)."""
     from dynamics.exact import thacker_errors, thacker_problem
     from dynamics.simulate import simulate
 
@@ -297,6 +299,8 @@ def test_project_thacker_lens_converges(order):
         thacker_errors(simulate(thacker_problem(dx, t_end=10.0, order=order), final_factor=False))
         for dx in (8.0, 4.0, 2.0)
     ]
-    for key in ("h_l1", "u_l1", "centre"):
-        assert min(_rate([e[key] for e in errs])) > 0.8, key
-    assert errs[-1]["h_l1"] < 0.06 and errs[-1]["u_l1"] < 0.013 and abs(errs[-1]["centre"]) < 0.004
+    for key in ("h_l1", "u_l1") + (("centre",) if order == 1 else ()):
+        assert min(_rate([e[key] for e in errs])) > (0.8 if order == 1 else 1.0), key
+    h_max, u_max = (0.06, 0.013) if order == 1 else (0.015, 0.005)
+    assert errs[-1]["h_l1"] < h_max and errs[-1]["u_l1"] < u_max
+    assert abs(errs[-1]["centre"]) < (0.004 if order == 1 else 0.002)
