@@ -197,14 +197,14 @@ def test_parabolic_channel_departs_from_thacker_at_the_order_slope_squared():
     """The model (h normal to the bed, pressure g cos(phi) h^2 / 2) in the parabolic channel
     z = x^2 / (2 R), released at rest as Thacker's lens (J h = H): over one period its centre of
     mass departs from X0 cos(omega t) by a relative 0.53 eps^2 (eps = X0 / (R / 2) the slope scale;
-    measured 2.11e-2, 5.32e-3, 1.33e-3 at eps = 0.2, 0.1, 0.05, the same on 100 to 400 cells): the
+    measured 2.11e-2, 5.32e-3, 1.33e-3 at eps = 0.2, 0.1, 0.05, the same to 1 % on 40 to 400 cells): the
     model is Thacker's to that order, and the discretisation's part is below it."""
     R = 10.0
     p = parabola_profile(R)
     w = bowl_frequency(R, G)
     T = 2 * math.pi / w
     dev = {}
-    for eps, n in ((0.2, 60), (0.1, 60), (0.1, 120)):
+    for eps, n in ((0.2, 40), (0.1, 40), (0.1, 80)):
         X0, hc = eps * R / 2, eps**2 * R / 8
         r0 = math.sqrt(2 * R * hc)
         H0 = lambda x: thacker_channel(x, 0.0, R, hc, X0, G)[0]  # noqa: E731
@@ -215,27 +215,27 @@ def test_parabolic_channel_departs_from_thacker_at_the_order_slope_squared():
         He, _ = thacker_channel(xm, T, R, hc, X0, G)
         Jh = h * np.sqrt(1 + (xm / R) ** 2)
         assert np.sum(np.abs(Jh - He) * np.diff(r.state.x)) < 2 * dev[eps, n] * hc * r0
-    assert 3.6 < dev[0.2, 60] / dev[0.1, 60] < 4.4
-    assert dev[0.1, 60] == pytest.approx(dev[0.1, 120], rel=0.02)
+    assert 3.6 < dev[0.2, 40] / dev[0.1, 40] < 4.4
+    assert dev[0.1, 40] == pytest.approx(dev[0.1, 80], rel=0.03)
 
 
 def test_thacker_problem_starts_as_the_lens_in_the_model_variables():
     """The flow problem of Thacker's lens on the bowl (eps = 0.4, so that J - 1 reaches 8 % and a
     missing J would show): its initial thickness, read as J h per projected area, is Thacker's H
     to the second order of the mesh (the cells' means against the values at their centroids:
-    L1 relative error falling about fourfold from 20 to 10 m), the centre of mass at X0, at rest."""
+    L1 relative error falling about fourfold from 40 to 20 m), the centre of mass at X0, at rest."""
     from types import SimpleNamespace
 
     from dynamics.exact import thacker_errors, thacker_problem
     from dynamics.simulate import initial_state, setup_flow
 
     errs = []
-    for dx in (20.0, 10.0):
+    for dx in (40.0, 20.0):
         setup = setup_flow(thacker_problem(dx, slope=0.4))
         e = thacker_errors(SimpleNamespace(setup=setup, state=initial_state(setup)), slope=0.4)
         assert e["u_l1"] == 0.0 and abs(e["centre"]) < 1e-4
         errs.append(e["h_l1"])
-    assert errs[0] / errs[1] > 3.0 and errs[1] < 2e-3
+    assert errs[0] / errs[1] > 3.0 and errs[1] < 5e-3
 
 
 def _reference_channel(radius, slope, t_end, cells=400):

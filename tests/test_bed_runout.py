@@ -43,7 +43,7 @@ def _travel(r, s0):
 
 
 def test_the_mass_stops_in_the_runout_zone_short_of_the_energy_line():
-    """The reference (80 cells) stops (every node at rest and held) with its front and centre of
+    """The reference (50 cells) stops (every node at rest and held) with its front and centre of
     mass in the flat zone and all of it where the bed is flatter than the friction angle. With the
     centripetal term its centre of mass travels L_c = 24.4 m for a drop H_c = 11.8 m, 17 % short
     of the energy line H_c / mu_f = 29.2 m: the energy line less the centripetal friction's work
@@ -51,7 +51,7 @@ def test_the_mass_stops_in_the_runout_zone_short_of_the_energy_line():
     within 4 % of L_c; the rest is the pressure's spreading and the bores. Without the centripetal
     term L_c is within 3 % of the energy line, below it. The friction's work without its
     centripetal part is mu_f g sum m dx: at least mu_f g m L_c (equal if no part moves back)."""
-    r, s0 = reference(80)
+    r, s0 = reference(50)
     assert r.arrested and held(ThalwegFlow(PROFILE, MU), r.state) and r.state.m.sum() == s0.m.sum()
     assert r.state.x[-1] > 0.0 and r.state.centre_of_mass(PROFILE)[0] > 0.0
     assert -PROFILE.dz(r.state.x[0]) < MU  # the rear too: tan(phi) < mu_f there
@@ -64,7 +64,7 @@ def test_the_mass_stops_in_the_runout_zone_short_of_the_energy_line():
     assert point_mass_runout(PROFILE, x0, MU, G) - x0 == pytest.approx(corrected, rel=3e-3)
     base = (r.friction_work - r.centripetal_work) / (MU * G * m)
     assert L <= base < 1.02 * L
-    flat, s0 = reference(80, curvature=False)
+    flat, s0 = reference(50, curvature=False)
     Lf, Hf = _travel(flat, s0)
     assert 0.97 * Hf / MU < Lf < Hf / MU and flat.centripetal_work == 0.0
 
