@@ -103,8 +103,9 @@ def release(
     """A layer of thickness ``thickness(x)`` (m, normal to the bed; a vectorised function of the
     horizontal x) on [x_left, x_right] in ``cells`` cells, all nodes at the speed ``speed`` (m/s).
     Cells of equal horizontal length, or with ``cluster`` = c in (0, 1] graded towards both ends
-    (x = x_left + (x_right - x_left) (xi - c sin(2 pi xi) / (2 pi)), xi uniform: cells about
-    (1 - c) times shorter at the ends), which resolves the thin tips of the fronts. Cell volumes by
+    (x = x_left + (x_right - x_left) (xi - c sin(2 pi xi) / (2 pi)), xi uniform: the end cells
+    (1 - c) times the uniform length, quadratically smaller for c = 1), which resolves the thin
+    tips of fronts that start thick. Cell volumes by
     3-point Gauss of h sqrt(1 + z'^2)."""
     xi = np.linspace(0.0, 1.0, cells + 1)
     x = x_left + (x_right - x_left) * (xi - cluster * np.sin(2.0 * np.pi * xi) / (2.0 * np.pi))
@@ -162,11 +163,9 @@ def _half(flow: ThalwegFlow, V, acc, N0, kappa, M, dt: float, work: np.ndarray, 
     Nc = kappa * V * V
     Vn = np.sign(Vs) * np.maximum(np.abs(Vs) - dt * mu * np.maximum(N0 + Nc, 0.0), 0.0)
     if implicit and flow.curvature:
-        r = np.abs(Vs) - dt * mu * N0
-        ok = (kappa >= 0.0) & (r > 0.0)
-        a = dt * mu * np.where(ok, kappa, 0.0)
-        Vi = np.sign(Vs) * 2.0 * np.maximum(r, 0.0) / (1.0 + np.sqrt(1.0 + 4.0 * a * np.maximum(r, 0.0)))
-        Vn = np.where(ok | (kappa >= 0.0), np.where(r > 0.0, Vi, 0.0), Vn)
+        r = np.maximum(np.abs(Vs) - dt * mu * N0, 0.0)  # 0: stopped by g cos(phi) alone
+        Vi = np.sign(Vs) * 2.0 * r / (1.0 + np.sqrt(1.0 + 4.0 * dt * mu * np.maximum(kappa, 0.0) * r))
+        Vn = np.where(kappa >= 0.0, Vi, Vn)
         Nc = np.where(kappa >= 0.0, kappa * Vn * Vn, Nc)
     w = M * (Vs - Vn) * 0.5 * (V + Vn)  # the friction's impulse times the mean speed (0 at rest)
     N = np.maximum(N0 + Nc, 0.0)
