@@ -255,19 +255,42 @@ def thacker_lens(radius: float, slope: float) -> tuple[float, float]:
 
 def thacker_problem(mesh_size: float, radius: float = 1000.0, slope: float = 0.05, t_end: float = 10.0, order: int = 1):
     """Thacker's planar lens (Y0 = 0, at rest at t = 0 at x_c = X0, ``thacker_lens``) as a flow
-    problem on a bed: the bowl b = (x^2 + y^2) / (2 R) over a horizontal reference plane, a
-    rectangle 20 % larger than the lens's path, h = H / J normal to the bed, no friction, no yield
-    stress, no viscosity. Thacker's solution is the model's to the relative order slope^2
-    (docs/bed.md). The default R = 1000 m, eps = 0.05: a lens 50 m across and 0.31 m deep, period
-    2 pi sqrt(R / g) = 63 s."""
+    problem on a bed (``_bowl_problem``) in a rectangle 20 % larger than the lens's path.
+    Thacker's solution is the model's to the relative order slope^2 (docs/bed.md). The default
+    R = 1000 m, eps = 0.05: a lens 50 m across and 0.31 m deep, period 2 pi sqrt(R / g) = 63 s."""
+    X0, hc = thacker_lens(radius, slope)
+    H = f"maximum({hc!r} - ((x - {X0!r})**2 + y**2) / {2.0 * radius!r}, 0.0)"
+    return _bowl_problem(mesh_size, radius, 1.2 * 2.0 * X0, 1.2 * X0, H, t_end, order)
+
+
+def thacker_radial_lens(radius: float, slope: float, expansion: float = 1.5) -> tuple[float, float]:
+    """The breathing lens of ``thacker_radial`` with q0 R = ``expansion`` (> 1: it first spreads)
+    whose widest shoreline is at r = slope R: returns (h0 (m), q0 (1/m)). Its shoreline is
+    r_s = sqrt(2 h0 m(t) / q0), widest at m = max(1, q0 R)."""
+    q0 = expansion / radius
+    r0 = slope * radius / math.sqrt(max(1.0, expansion))
+    return 0.5 * q0 * r0 * r0, q0
+
+
+def thacker_radial_problem(
+    mesh_size: float, radius: float = 1000.0, slope: float = 0.05, t_end: float = 10.0, order: int = 1
+):
+    """Thacker's breathing lens (``thacker_radial_lens``, at rest at t = 0) as a flow problem on
+    the bowl (``_bowl_problem``), in a square 20 % larger than its widest shoreline."""
+    h0, q0 = thacker_radial_lens(radius, slope)
+    H = f"maximum({h0!r} - {0.5 * q0!r} * (x**2 + y**2), 0.0)"
+    return _bowl_problem(mesh_size, radius, 1.2 * slope * radius, 1.2 * slope * radius, H, t_end, order)
+
+
+def _bowl_problem(mesh_size: float, radius: float, half_x: float, half_y: float, H: str, t_end: float, order: int):
+    """A flow problem on the bowl b = (x^2 + y^2) / (2 R) over a horizontal reference plane, in
+    the rectangle [-half_x, half_x] x [-half_y, half_y] (m), with the classical depth H (an
+    expression) as h = H / J normal to the bed; no friction, no yield stress, no viscosity."""
     import dataclasses
 
     from onset.model import parse_problem
     from onset.model.bed import Bed
 
-    X0, hc = thacker_lens(radius, slope)
-    ax, ay = 1.2 * 2.0 * X0, 1.2 * X0
-    H = f"maximum({hc!r} - ((x - {X0!r})**2 + y**2) / {2.0 * radius!r}, 0.0)"
     problem = parse_problem(
         {
             "slope": {"angle": 0.0},
@@ -275,9 +298,9 @@ def thacker_problem(mesh_size: float, radius: float = 1000.0, slope: float = 0.0
             "base": {"friction": 0.0},
             "domain": {
                 "shape": "rectangle",
-                "origin": [-ax, -ay],
-                "length": 2 * ax,
-                "width": 2 * ay,
+                "origin": [-half_x, -half_y],
+                "length": 2 * half_x,
+                "width": 2 * half_y,
                 "mesh_size": mesh_size,
             },
             "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + (x**2 + y**2) / {radius * radius!r})"},
@@ -295,31 +318,46 @@ def thacker_problem(mesh_size: float, radius: float = 1000.0, slope: float = 0.0
     return dataclasses.replace(problem, bed=Bed(expression=f"(x**2 + y**2) / {2.0 * radius!r}"))
 
 
-def thacker_errors(result, radius: float = 1000.0, slope: float = 0.05) -> dict:
-    """Errors of a run of ``thacker_problem`` at its final time t against ``thacker_planar`` in the
-    model's variables: the L1 error of the mass per projected area J h against H over the cells
-    relative to the volume (-), the mass-weighted L1 error of the projected velocity over the nodes
-    where the exact H > 1 % of h_c, relative to X0 omega (-), and the centre of mass's x minus
-    X0 cos(omega t), relative to X0 (-)."""
+def thacker_errors(result, radius: float = 1000.0, slope: float = 0.05, kind: str = "planar") -> dict:
+    """Errors of a run of ``thacker_problem`` (``kind`` "planar") or ``thacker_radial_problem``
+    ("radial") at its final time t against Thacker's solution in the model's variables: the L1
+    error of the mass per projected area J h against H over the cells relative to the volume
+    (-); the mass-weighted L1 error of the projected velocity over the nodes where the exact H
+    > 1 % of its maximum, relative to the speed scale (X0 omega; slope R omega) (-); and
+    "centre": the centre of mass's x minus X0 cos(omega t), relative to X0 (planar), or the
+    mass-weighted root mean square radius against the exact r_s / sqrt(3), relative (radial) (-)."""
     from onset.fem.bed import problem_facets
 
     setup, st = result.setup, result.state
     g = setup.problem.slope.gravity
-    X0, hc = thacker_lens(radius, slope)
+    w = bowl_frequency(radius, g)
+    if kind == "planar":
+        X0, hc = thacker_lens(radius, slope)
+        exact = lambda x, y: thacker_planar(x, y, st.t, radius, hc, (X0, 0.0), g)  # noqa: E731
+        scale = X0 * w
+    else:
+        h0, q0 = thacker_radial_lens(radius, slope)
+        exact = lambda x, y: thacker_radial(x, y, st.t, radius, h0, q0, g)  # noqa: E731
+        scale = slope * radius * w
     mesh, area = setup.mesh, setup.ops.area
     J = problem_facets(setup.problem, mesh).area_factor
     xc, yc = (mesh.p[k][mesh.t].mean(axis=0) for k in (0, 1))
-    He, _, _ = thacker_planar(xc, yc, st.t, radius, hc, (X0, 0.0), g)
-    Hn, un, vn = thacker_planar(mesh.p[0], mesh.p[1], st.t, radius, hc, (X0, 0.0), g)
-    w_nodes = np.bincount(mesh.t.ravel(), weights=np.tile(J * st.h * area / 3.0, 3), minlength=mesh.p.shape[1])
-    wet = Hn > 0.01 * hc
-    du = np.hypot(st.u[:, 0] - un, st.u[:, 1] - vn)
+    He = exact(xc, yc)[0]
+    Hn, un, vn = exact(mesh.p[0], mesh.p[1])
     mass = J * st.h * area
-    w = bowl_frequency(radius, g)
+    w_nodes = np.bincount(mesh.t.ravel(), weights=np.tile(mass / 3.0, 3), minlength=mesh.p.shape[1])
+    wet = Hn > 0.01 * Hn.max()
+    du = np.hypot(st.u[:, 0] - un, st.u[:, 1] - vn)
+    if kind == "planar":
+        centre = (mass @ xc / mass.sum() - X0 * math.cos(w * st.t)) / X0
+    else:
+        m = 0.5 * ((1.0 + q0 * radius) + (1.0 - q0 * radius) * math.cos(2.0 * w * st.t))
+        r_rms = math.sqrt(float(mass @ (xc * xc + yc * yc)) / mass.sum())
+        centre = r_rms / math.sqrt(2.0 * h0 * m / q0 / 3.0) - 1.0
     return {
         "h_l1": float(np.sum(np.abs(J * st.h - He) * area) / np.sum(He * area)),
-        "u_l1": float(np.sum((du * w_nodes)[wet]) / np.sum(w_nodes[wet]) / (X0 * w)),
-        "centre": float((mass @ xc / mass.sum() - X0 * math.cos(w * st.t)) / X0),
+        "u_l1": float(np.sum((du * w_nodes)[wet]) / np.sum(w_nodes[wet]) / scale),
+        "centre": float(centre),
     }
 
 
