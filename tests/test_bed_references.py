@@ -304,3 +304,23 @@ def test_project_thacker_lens_converges(order):
     h_max, u_max = (0.06, 0.013) if order == 1 else (0.015, 0.005)
     assert errs[-1]["h_l1"] < h_max and errs[-1]["u_l1"] < u_max
     assert abs(errs[-1]["centre"]) < (0.004 if order == 1 else 0.002)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [1, 2])
+def test_project_thacker_breathing_lens_converges(order):
+    """The project's 2D flow on the bowl against Thacker's radial solution (thacker_radial_problem:
+    R = 1000 m, q0 R = 1.5, widest shoreline at r = 50 m, eps = 0.05) at t = 10 s (the lens has
+    spread to m = 1.35) on 8 / 4 / 2 m: L1 errors of J h and of the projected velocity (relative to
+    50 m omega). Measured at order 1: 0.063 / 0.023 / 0.0108, 0.0194 / 0.0092 / 0.0047; at order 2:
+    0.050 / 0.0158 / 0.0044, 0.0120 / 0.0036 / 0.0013."""
+    from dynamics.exact import thacker_errors, thacker_radial_problem
+    from dynamics.simulate import simulate
+
+    errs = [
+        thacker_errors(simulate(thacker_radial_problem(dx, t_end=10.0, order=order), final_factor=False), kind="radial")
+        for dx in (8.0, 4.0, 2.0)
+    ]
+    for key in ("h_l1", "u_l1"):
+        assert min(_rate([e[key] for e in errs])) > (0.85 if order == 1 else 1.2), key
+    assert errs[-1]["h_l1"] < (0.014 if order == 1 else 0.008) and errs[-1]["u_l1"] < (0.006 if order == 1 else 0.002)
