@@ -142,10 +142,10 @@ def project_runout(mesh_size: float, order: int = 1) -> dict:
 def test_project_runout_converges_to_the_reference(order):
     """The project's 1D flow on the bed at 0.4 / 0.2 / 0.1 m against the reference (400 cells:
     centre of mass at rest 4.3415 m, front 8.5047 m, arrest 7.775 s). Measured (profile x):
-    centre of mass -0.410 / -0.231 / -0.126 m at order 1 (rates 0.83, 0.88), -0.243 / -0.117 /
-    -0.060 m at order 2 (1.05, 0.95); front (the furthest wet vertex, in steps of a cell) -0.30 /
-    -0.50 / -0.40 m at order 1, -0.30 / -0.30 / -0.10 m at order 2; arrest 8.016 / 7.650 / 7.690 s
-    and 7.758 / 7.755 / 7.793 s."""
+    centre of mass -0.320 / -0.180 / -0.099 m at order 1 (rates 0.83, 0.86), -0.142 / -0.062 /
+    -0.032 m at order 2 (1.19, 0.96); front (the furthest wet vertex, in steps of a cell) +0.10 /
+    -0.50 / -0.30 m at order 1, -0.30 / -0.30 / -0.10 m at order 2; arrest 7.808 / 7.665 / 7.677 s
+    and 7.837 / 7.780 / 7.800 s."""
     r, s0 = reference(400)
     ref_c, ref_f = r.state.centre_of_mass(PROFILE)[0], r.state.x[-1]
     runs = [project_runout(dx, order) for dx in (0.4, 0.2, 0.1)]
