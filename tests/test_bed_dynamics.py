@@ -172,20 +172,84 @@ def test_flow_in_a_bowl_keeps_the_mass_j_h_and_positivity(order):
 
 
 @pytest.mark.slow
-def test_thacker_planar_lens_in_the_paraboloidal_bowl_converges_at_first_order():
+@pytest.mark.parametrize("order", [1, 2])
+def test_thacker_planar_lens_in_the_paraboloidal_bowl_converges(order):
     """Thacker's planar lens (R = 1000 m, eps = 0.05, frictionless, no yield stress) over a quarter
-    period (15.7 s), order 1 on 4 / 2 m: the L1 error of J h relative to the volume, of the
-    projected velocity (mass-weighted, relative to X0 omega) and of the centre of mass (relative to
-    X0) fall at first order (measured 0.112 / 0.057, 0.057 / 0.030, 8.9e-3 / 4.0e-3: rates 0.98,
-    0.91, 1.16); mass kept to round-off."""
+    period (15.7 s) on 4 / 2 m: the L1 error of J h relative to the volume, of the projected
+    velocity (mass-weighted, relative to X0 omega) and of the centre of mass (relative to X0).
+    Measured at order 1 0.112 / 0.057, 0.057 / 0.030, 8.9e-3 / 4.0e-3 (rates 0.98, 0.91, 1.16), at
+    order 2 0.0275 / 0.0106, 0.0121 / 0.0049, 3.5e-3 / 2.0e-3 (1.38, 1.32, 0.85); mass to round-off."""
     from dynamics.exact import bowl_frequency, thacker_errors, thacker_problem
 
     quarter = 0.5 * math.pi / bowl_frequency(1000.0, 9.81)
     errors = []
     for mesh_size in (4.0, 2.0):
-        res = simulate(thacker_problem(mesh_size, t_end=quarter), final_factor=False)
+        res = simulate(thacker_problem(mesh_size, t_end=quarter, order=order), final_factor=False)
         assert abs(res.summary["mass_balance_error"]) < 1e-12 * res.summary["mass_initial"]
         errors.append(thacker_errors(res))
-    for key in ("h_l1", "u_l1", "centre"):
-        assert math.log2(errors[0][key] / errors[1][key]) > 0.8
-    assert errors[1]["h_l1"] < 0.07 and errors[1]["u_l1"] < 0.04 and errors[1]["centre"] < 6e-3
+    rates = {k: math.log2(errors[0][k] / errors[1][k]) for k in ("h_l1", "u_l1", "centre")}
+    fine = errors[1]
+    if order == 1:
+        assert min(rates.values()) > 0.8
+        assert fine["h_l1"] < 0.07 and fine["u_l1"] < 0.04 and fine["centre"] < 6e-3
+    else:
+        assert rates["h_l1"] > 1.2 and rates["u_l1"] > 1.2 and rates["centre"] > 0.7
+        assert fine["h_l1"] < 0.013 and fine["u_l1"] < 0.006 and fine["centre"] < 2.5e-3
+
+
+def test_flow_down_a_curved_channel_stops_against_a_wall_with_a_factor_above_one():
+    """A Bingham slab released on a channel that flattens (31 to 14 deg along x, sides up to 22
+    deg, mu_f = 0.5) runs into a wall across it: it arrests (measured at 2.9 s), the P1 factor of
+    the deposit on the bed is >= 1 (a flow that stops is one the onset factor holds; measured
+    1.07), and the rest stress behind the wall is within the yield and friction limits, the
+    friction read in the nodes' tangent frames."""
+    from dynamics.wall_force import wall_forces
+
+    problem = parse_problem(
+        {
+            "slope": {"angle": 0.0},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 150.0, "viscosity": 0.0},
+            "base": {"friction": 0.5},
+            "domain": {"shape": "rectangle", "length": 12.0, "width": 4.0, "mesh_size": 0.5},
+            "thickness": {"kind": "expression", "expression": "0.5 * heaviside(4 - x)"},
+            "walls": [{"segment": [[6.0, -1.0], [6.0, 5.0]]}],
+            "dynamics": {"t_end": 6.0, "stop_at_arrest": True, "dry_threshold": 1e-4, "velocity": {"tolerance": 1e-4}},
+        }
+    )
+    problem = dc.replace(problem, bed=Bed(expression="-0.6 * x + 0.03 * x * x + 0.1 * (y - 2)**2"))
+    res = simulate(problem)
+    assert res.stop_reason == "arrested" and res.state.arrest_time < 4.0
+    assert res.final_safety_factor >= 1.0
+    assert abs(res.summary["mass_balance_error"]) < 1e-11 * res.summary["mass_initial"]
+    wf = wall_forces(res.setup, res.state)
+    assert wf.yield_ratio <= 1.0 + 1e-6 and wf.friction_ratio <= 1.0 + 1e-6
+    assert wf.normal[0] > 0.0  # the wall holds the deposit back
+
+
+def test_alg2_and_the_interior_point_give_the_same_step_on_a_bed():
+    """Two independent methods for the step on a bed (ALG2 with the nodal metric and the tangent
+    frames, the conic program with the metric in its quadratic term and W_i v_i in its friction
+    cones), from a random inertia target on a Bingham cap in the bowl: the same velocity to the
+    tolerances, the same basal shear and membrane stress where the layer flows, and the momentum
+    balance M (u - u*) / dt = l - S^T (|T| n) - b of the step on the free nodes."""
+    from dynamics.alg2 import Alg2Solver
+    from dynamics.interior_point import InteriorPointSolver
+    from dynamics.simulate import step_on
+
+    setup = setup_flow(_bowl(100.0, 0.2, 10, mesh_size=0.6))
+    st = initial_state(setup)
+    rng = np.random.default_rng(7)
+    step = step_on(setup, st.h, 0.01, rng.uniform(-0.3, 0.5, st.u.shape))
+    a = Alg2Solver(1e-9, 50000).solve(step)
+    b = InteriorPointSolver(1e-5).solve(step)
+    d = a.velocity - b.velocity
+    rms = np.sqrt(np.sum(step.mass * np.sum(d * d, axis=1)) / step.mass[step.active].sum())
+    assert rms <= 1e-5 * step.velocity_scale and np.abs(a.velocity).max() > 0.1
+    assert np.abs(a.basal - b.basal).max() <= 1e-3 * np.abs(a.basal).max()
+    assert np.abs(a.membrane - b.membrane).max() <= 1e-3 * np.abs(a.membrane).max()
+    free = step.active & ~step.prescribed
+    Mdu = np.einsum("nij,nj->ni", step.bed.mass_blocks, a.velocity - step.u_star) / step.dt
+    residual = step.load - a.internal_force(step) - a.basal.ravel() - Mdu.T.ravel()
+    n = step.ops.n_nodes
+    scale = np.abs(step.load).max()
+    assert max(np.abs(residual[k * n : (k + 1) * n][free]).max() for k in range(2)) < 1e-5 * scale

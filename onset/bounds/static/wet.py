@@ -59,6 +59,46 @@ def lattice(nv: int, n: int) -> np.ndarray:
     return np.array(pts)
 
 
+def lattice_neighbours(nv: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (a, b) of neighbouring points of ``lattice(nv, n)`` (one step i / n apart)."""
+    if nv == 2:
+        return np.arange(n), np.arange(1, n + 1)
+    index = {(i, j): k for k, (i, j) in enumerate((i, j) for i in range(n + 1) for j in range(n + 1 - i))}
+    pairs = [
+        (k, index[(i + di, j + dj)])
+        for (i, j), k in index.items()
+        for di, dj in ((1, 0), (0, 1), (1, -1))
+        if (i + di, j + dj) in index
+    ]
+    a, b = zip(*pairs)
+    return np.array(a), np.array(b)
+
+
+# a thickness function must be continuous for S = pbar(h) Q: two neighbouring lattice samples may
+# differ by at most JUMP_SLACK x their distance x the larger of their sampled gradients
+JUMP_SLACK = 2.0
+STENCIL_ON_JUMP = 1e3
+
+
+def jumps(pts: np.ndarray, h: np.ndarray, dh: np.ndarray, nv: int, n: int) -> np.ndarray:
+    """(m,) cells where the samples of h are not those of a continuous function with the sampled
+    gradients: |h_a - h_b| > JUMP_SLACK |x_a - x_b| max(|grad h_a|, |grad h_b|) for two neighbouring
+    lattice points (a jump of h inside the cell, e.g. an expression with ``where``). There
+    S = pbar(h) Q would jump with h, a traction that nothing balances: such cells get S = 0."""
+    a, b = lattice_neighbours(nv, n)
+    dist = np.linalg.norm(pts[:, a] - pts[:, b], axis=2)
+    tol = 1e-9 * max(float(np.abs(h).max(initial=0.0)), 1e-300)
+    g = np.linalg.norm(dh, axis=2)  # (m, ns)
+    # a finite-difference stencil that itself straddles the jump has a gradient of the jump over the
+    # step: one that would change h across the cell by more than STENCIL_ON_JUMP times its largest
+    # value is not trusted (only more cells are flagged): a sample next to the jump hides it otherwise
+    diameter = np.linalg.norm(pts.max(axis=1) - pts.min(axis=1), axis=1)  # (m,)
+    scale = np.maximum(np.abs(h).max(axis=1), 1e-300)
+    g = np.where(g * diameter[:, None] > STENCIL_ON_JUMP * scale[:, None], 0.0, g)
+    slope = np.maximum(g[:, a], g[:, b])
+    return np.any(np.abs(h[:, a] - h[:, b]) > JUMP_SLACK * dist * slope + tol, axis=1)
+
+
 def model_gradient(q_net: np.ndarray, grads: np.ndarray) -> np.ndarray:
     """Vertex values (m, nv, dim) of grad q for quadratic Bernstein coefficients q_net."""
     be, al, kk = bernstein.derivative_table(grads.shape[1], 2)
@@ -111,6 +151,11 @@ def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
     dh = finite_difference_gradient(thickness, pts, h, size)
     e = np.linalg.norm(dh - np.einsum("sv,mvd->msd", bary, q_grad), axis=2)
     up = np.where(wet_pt, h - hv @ bary.T, -np.inf).max(axis=1)
+    grad_error = np.where(wet_pt, e, 0.0).max(axis=1)
+    jump = jumps(pts, h, dh, nv, LATTICE_ORDER[nv])
+    if thickness.discontinuous:  # values per cell of a data mesh: h may jump wherever it varies
+        jump |= h.max(axis=1) > h.min(axis=1)
+    grad_error[jump] = np.inf  # unresolved: S = 0 there
     return WetModel(
         wet=wet_pt.any(axis=1),
         hv=hv,
@@ -118,7 +163,7 @@ def _function_model(mesh: Mesh, thickness, grads: np.ndarray) -> WetModel:
         q_grad=q_grad,
         r_lo=np.minimum(r.min(axis=1), 0.0),
         r_hi=np.maximum(r.max(axis=1), 0.0),
-        grad_error=np.where(wet_pt, e, 0.0).max(axis=1),
+        grad_error=grad_error,
         h_max=h.max(axis=1),
         h_up=hv + np.where(np.isfinite(up), up, 0.0)[:, None],
     )
@@ -193,16 +238,21 @@ def _raw(thickness, pts: np.ndarray) -> np.ndarray:
     return np.broadcast_to(np.asarray(thickness.func(x, y), dtype=float), x.shape)
 
 
-def facet_side_weights(mesh: Mesh, thickness, law) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def facet_side_weights(mesh: Mesh, thickness, law, normal_gravity=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(keep, w0, w1) per facet for the traction rows of S = pbar(h) Q: a continuous thickness has
     the same pbar on both sides (w = 1 where the facet is wet somewhere, the facet dropped where it
-    is dry); P0 data the two cells' pbar, divided by the larger."""
+    is dry); P0 data the two cells' pbar, divided by the larger. On a bed (``normal_gravity`` g_n per
+    cell) each side's pbar carries its facet's g_n: w_c = g_n,c / max(g_n,0, g_n,1) for a continuous
+    thickness."""
     fac = mesh_facets(mesh)
     c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
+    g0 = g1 = None
+    if normal_gravity is not None:
+        g0, g1 = normal_gravity[c0], normal_gravity[np.maximum(c1, 0)]
     if isinstance(thickness, MeshThickness) and mesh_values(mesh, thickness)[0] == "cell":
         vals = np.asarray(mesh_values(mesh, thickness)[1], dtype=float)
-        p0 = law.depth_integrated_pressure(vals[c0])
-        p1 = np.where(c1 >= 0, law.depth_integrated_pressure(vals[np.maximum(c1, 0)]), 0.0)
+        p0 = law.depth_integrated_pressure(vals[c0], g0)
+        p1 = np.where(c1 >= 0, law.depth_integrated_pressure(vals[np.maximum(c1, 0)], g1), 0.0)
         top = np.maximum(p0, p1)
         keep = top > 0
         safe = np.where(keep, top, 1.0)
@@ -219,4 +269,7 @@ def facet_side_weights(mesh: Mesh, thickness, law) -> tuple[np.ndarray, np.ndarr
         pts = ends[0] if len(ends) == 1 else ends[0] * (1 - t) + ends[1] * t
         keep = thickness(pts).max(axis=1) > 0
     one = np.ones(len(keep))
-    return keep, one, one
+    if normal_gravity is None:
+        return keep, one, one
+    top = np.where(c1 >= 0, np.maximum(g0, g1), g0)
+    return keep, g0 / top, np.where(c1 >= 0, g1 / top, 0.0)
