@@ -227,8 +227,9 @@ def test_a_cliff_is_refused_with_its_place(tmp_path):
     msg = str(info.value)
     assert msg.startswith("bed.max_slope") and "deg steep at" in msg, msg
     x = [float(v) for v in msg.split("steep at (")[1].split(")")[0].split(", ")]
-    E_cliff = p.site.to_map(np.array(x))[0]
-    assert abs(E_cliff - (WEST + 90.0)) < 10.0  # the facet named sits on the step (mesh size 8 m)
+    e, n = (float(v) for v in msg.split("(E, N) = (")[1].split(")")[0].split(", "))
+    np.testing.assert_allclose(p.site.to_map(np.array(x)), [e, n], atol=0.01)  # one place, two frames
+    assert abs(e - (WEST + 90.0)) < 10.0  # the facet named sits on the step (mesh size 8 m)
 
 
 def test_vertical_depths_are_refused_on_a_bed(dem):
@@ -321,7 +322,7 @@ def test_the_shipped_terrain_example():
     assert abs(np.median(slope[release]) - 35.0) < 2.5 and slope[fan].max() < 6.0
     assert slope.max() < p.bed.max_slope and mesh.t.shape[1] < 3000
     wall = np.array([p.walls[0].start, p.walls[0].end])
-    assert np.allclose(wall[:, 0], 200.0, atol=0.01)
+    assert np.allclose(wall[:, 0], 180.0, atol=0.01)
     (cs, cn), a, b, height, rim = script.RELEASE
     flat = height * math.pi * a * b * (1 - rim / 2)  # int h dA over the map: 1.5 pi a b (0.6 + 0.4 / 2)
     cos35 = math.cos(math.radians(35.0))
@@ -382,3 +383,35 @@ def test_heights_above_an_inclined_site_frame_go_along_its_normal():
     n = np.concatenate([math.sin(t) * frame.downslope, [math.cos(t)]])
     np.testing.assert_allclose((P - P0) @ n, b, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(P - P0, axis=1), np.abs(b), atol=1e-12)
+
+
+def test_a_zero_bed_is_the_plane_problem():
+    """[bed] expression = "0" over a 20-degree plane gives the plane's layer integrals (the bed's
+    path with J = 1, g_n = g cos theta) to round-off; without [bed] the problem has no bed."""
+    from onset.fem.discretise import discretise
+
+    sheet = {k: v for k, v in problem_data().items() if k not in ("site", "bed")}
+    sheet["slope"] = {"angle": 20.0}
+    sheet["thickness"] = {"kind": "expression", "expression": "1 + 0.01 * x - 0.02 * y"}
+    plane = discretise(parse_problem(sheet))
+    bed = discretise(parse_problem({**sheet, "bed": {"expression": "0"}}))
+    assert plane.problem.bed is None and plane.layer.bed is None and bed.layer.bed is not None
+    for name in ("K", "P", "G", "F", "Ke", "Pe", "h_mean", "area"):
+        a, b = getattr(plane.layer, name), getattr(bed.layer, name)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * float(np.abs(a).max()), err_msg=name)
+
+
+def test_without_an_azimuth_x1_follows_the_dem_fall_line(tmp_path, dem):
+    data = problem_data()
+    del data["site"]["azimuth"]
+    data["domain"]["length"] = 60.0  # down the fall line (118.7 deg) the DEM is 80 m long from the origin
+    p = parse_problem(data, source=str(dem.parent))
+    fall = math.degrees(math.atan2(-GRAD[0], -GRAD[1])) % 360.0
+    assert p.site.azimuth_degrees == pytest.approx(fall, abs=1e-6)
+    facets = _mesh_and_facets(p)[1]
+    np.testing.assert_allclose(facets.grad_b[:, 0], -math.hypot(*GRAD), atol=1e-9)  # straight down x1
+    np.testing.assert_allclose(facets.grad_b[:, 1], 0.0, atol=1e-9)
+    E, N = centres()
+    write_tif(tmp_path / "flat.tif", np.full_like(E, 500.0))
+    msg = _error({**data, "bed": {"file": "flat.tif"}}, tmp_path)
+    assert msg.startswith("site.azimuth") and "flat" in msg, msg

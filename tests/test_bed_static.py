@@ -76,7 +76,7 @@ def _static(disc, degree, weight, walls=None):
     return solve_static(disc.mesh, disc.thickness, disc.law, walls, degree=degree, weight=weight, bed=disc.layer.bed)
 
 
-DOME = Thickness("dome", center=(6.0, 4.0), radius=4.0, height=1.2)
+DOME = Thickness("dome", center=(6.0, 4.0), radius=3.8, height=1.2)  # inside the rectangle: no rim on its sides
 WALL = (Wall((9.0, 1.5), (9.0, 6.5)),)
 
 
@@ -89,8 +89,9 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_static_bound(degree, weig
     """Every cell's stress in its facet frame, the traction in the unfolded edge frames, the facet's
     loads: on a plane seen from the horizontal (fall line at 30 deg to the mesh axes, with a wall) the
     certified bound is the plane model's to solver tolerance, for every field (rel 2e-6 where Clarabel
-    said optimal on both; its "almost solved" stops at a relative gap of up to 5e-5 on each side, and the
-    quadratic S = pbar(h) Q of the Drucker-Prager case gave 1.7e-4 between the two)."""
+    said optimal on both, 2e-5 where it said "almost solved" on one: observed 1e-11 to 1.7e-6). The
+    dome stays inside the rectangle: a rim tangent to a free side makes that side "wet" by round-off on
+    one mesh and dry on the other, and its traction rows (S = pbar(h) Q) then differ (1.7e-4)."""
     p = make_problem(
         "rectangle", angle=THETA, basal=0.35, yield_stress=500.0, mu=mu, law=law, length=12.0, width=8.0,
         mesh_size=1.2, thickness=DOME, walls=WALL,
@@ -99,7 +100,7 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_static_bound(degree, weig
     assert bed.layer.bed is not None and not np.all(bed.layer.bed.grad_b == 0)
     f0, f1 = _static(plane, degree, weight), _static(bed, degree, weight)
     optimal = all(f.status.outcome is Outcome.OPTIMAL for f in (f0, f1))
-    assert f1.factor == pytest.approx(f0.factor, rel=2e-6 if optimal else 5e-4)
+    assert f1.factor == pytest.approx(f0.factor, rel=2e-6 if optimal else 2e-5)
     assert f1.equality_residual < 1e-9
     assert stress_free_bound(bed.mesh, bed.thickness, bed.law, bed.layer.bed) == pytest.approx(
         stress_free_bound(plane.mesh, plane.thickness, plane.law), rel=1e-12
@@ -206,7 +207,7 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
     """For every interior edge of a random bed: the facet basis U = M Q^-1 is orthonormal, the
     conormal nu_c lifts to the unit vector of facet c normal to the common edge, pointing from cell
     0 to cell 1, and the rows E_c S nu_c are the components of the lifted traction U S nu_c along the
-    lifted edge and that conormal, laid on (t_x, n_x)."""
+    lifted edge and that conormal, written in facet 0's basis (the unfolding of facet 1 onto 0)."""
     rng = np.random.default_rng(4)
     mesh = skfem.MeshTri.init_symmetric().refined(2)
     mesh = skfem.MeshTri(mesh.p + 0.01 * rng.normal(size=mesh.p.shape) * (mesh.p > 0) * (mesh.p < 1), mesh.t)
@@ -219,8 +220,8 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
         n0, n1 = fac.nodes[e]
         lift = [np.r_[mesh.p[:, k], bed.heights[k]] for k in (n0, n1)]
         t3 = (lift[1] - lift[0]) / np.linalg.norm(lift[1] - lift[0])
-        tx = (mesh.p[:, n1] - mesh.p[:, n0]) / np.linalg.norm(mesh.p[:, n1] - mesh.p[:, n0])
         mid = 0.5 * (lift[0] + lift[1])
+        basis0 = None
         for side, (E, nu) in enumerate(((E0, nu0), (E1, nu1))):
             T = fac.cells[e, side]
             M = np.vstack([np.eye(2), bed.grad_b[T]])
@@ -233,11 +234,13 @@ def test_edge_frames_are_the_unfolded_frames_of_the_lifted_edges():
             if (n3 @ (c3 - mid) > 0) == (side == 0):  # cell 0 lies behind the conormal, cell 1 ahead
                 n3 = -n3
             assert np.allclose(U @ nu[e], n3, atol=1e-12)
+            if side == 0:
+                basis0 = (U.T @ t3, U.T @ n3)  # the unfolded edge frame in facet 0's components
             S = rng.normal(size=3)
             St = np.array([[S[0], S[2]], [S[2], S[1]]])
             traction = U @ St @ nu[e]
             rows = E[e] @ (St @ nu[e])
-            assert np.allclose(rows, tx * (t3 @ traction) + fac.normal[e] * (n3 @ traction), atol=1e-12)
+            assert np.allclose(rows, basis0[0] * (t3 @ traction) + basis0[1] * (n3 @ traction), atol=1e-12)
 
 
 # ---------------------------------------------------------------------------
@@ -263,10 +266,13 @@ def _bed_problem(expr, mesh_size, mu=0.0, walls=()):
 def test_on_curved_and_rough_beds_the_lower_bound_is_below_the_upper(expr, mu, walls):
     """Both fields: certified (traction residual at round-off, every cone within its radius), at least
     the stress-free field's bound, at most the p1 bound of the same mesh and bed (which counts the kink
-    jumps); with a wall the bound is at least the one without it."""
+    jumps); with a wall the bound is at least the one without it. The cells' gap shares (the facets'
+    own, without the jumps between them) add up to most of the gap (observed 99.1 % on the curved bed,
+    95.5 % on the rough one) and none is negative beyond round-off of the solvers."""
     disc = discretise(_bed_problem(expr, 1.2, mu, walls))
     assert np.ptp(disc.layer.bed.slope_degrees()) > 5.0  # the facets do differ
-    up = solve_kinematic(OPERATORS["p1"](disc.mesh, disc.layer, disc.walls)).factor
+    kin = solve_kinematic(OPERATORS["p1"](disc.mesh, disc.layer, disc.walls))
+    up = kin.factor
     floor = stress_free_bound(disc.mesh, disc.thickness, disc.law, disc.layer.bed)
     for degree, weight in ((1, "none"), (2, "pressure")):
         st = _static(disc, degree, weight)
@@ -275,6 +281,8 @@ def test_on_curved_and_rough_beds_the_lower_bound_is_below_the_upper(expr, mu, w
         assert floor * (1 - 1e-7) <= st.factor <= up
         if walls:
             assert st.factor >= _static(disc, degree, weight, walls=()).factor * (1 - 1e-6)
+    eta = bed_gap_indicator(disc, st, kin)
+    assert eta.min() > -1e-3 * (up - st.factor) and 0.9 < eta.sum() / (up - st.factor) <= 1 + 1e-6
 
 
 def _gaps(sizes):
@@ -290,7 +298,7 @@ def _gaps(sizes):
 
 def test_the_bracket_closes_under_refinement_on_a_smooth_bed():
     """Each mesh's bracket of its own piecewise-flat bed: the gap shrinks at better than order 0.7 per
-    halving of the mesh size (observed 9.5 % -> 3.7 %, order 1.4; 6.4 % -> 2.6 % -> 1.4 % from 1.2 m)."""
+    halving of the mesh size (observed 8.8 % -> 3.1 %, order 1.5; 5.8 % -> 1.9 % -> 0.7 % from 1.2 m)."""
     g = _gaps((1.6, 0.8))
     assert g[0] < 0.12 and np.log2(g[0] / g[1]) > 0.7
 
@@ -299,7 +307,7 @@ def test_the_bracket_closes_under_refinement_on_a_smooth_bed():
 def test_the_bracket_closes_under_refinement_on_a_smooth_bed_three_levels():
     g = _gaps((1.2, 0.6, 0.3))
     rates = np.log2(g[:-1] / g[1:])
-    assert np.all(rates > 0.7) and g[-1] < 0.02  # observed 6.4 %, 2.6 %, 1.37 %
+    assert np.all(rates > 0.7) and g[-1] < 0.02  # observed 5.8 %, 1.9 %, 0.7 %
 
 
 def test_the_adaptive_bracket_on_a_bed_is_of_its_last_mesh():
