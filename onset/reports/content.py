@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from onset.bounds.kinematic import OnsetMechanism
+from onset.bounds.sheet_bed import problem_bed_profile
 from onset.fem.thickness import sheet_thickness
 from onset.methods import SafetyFactor, safety_factor
 from onset.model import Problem
@@ -94,7 +95,8 @@ def _region(result: SafetyFactor, problem: Problem) -> tuple[MovingRegion | None
         a, b = det["interval"]
         dom = problem.domain
         ends = (dom.origin[0], dom.origin[0] + dom.length)
-        return moving_block(sheet_thickness(problem), a, b, int(det.get("sign", 1)), ends), ""
+        block = moving_block(sheet_thickness(problem), a, b, int(det.get("sign", 1)), ends, _bed_stretch(problem))
+        return block, ""
     if isinstance(result.mechanism, OnsetMechanism) and result.discretisation is not None:
         region = moving_region(result.discretisation, result.mechanism)
         return region, "" if region is not None else "the mechanism does not move any material"
@@ -202,3 +204,19 @@ def mechanism_words(c: ReportContent) -> str:
     if reached:
         text += f"; it reaches wall{'s' if len(reached) > 1 else ''} {', '.join(reached)}"
     return text
+
+
+def _bed_stretch(problem: Problem):
+    """J(x) = sqrt(1 + b'(x)^2) of an interval problem's bed of piecewise-constant slope (None on
+    the plane): lengths and volumes of a block are along the bed."""
+    profile = problem_bed_profile(problem)
+    if profile is None:
+        return None
+    breaks = np.asarray(profile.breaks)
+    J = np.sqrt(1.0 + np.asarray(profile.slopes) ** 2)
+
+    def stretch(x):
+        k = np.clip(np.searchsorted(breaks, np.asarray(x, dtype=float), side="right") - 1, 0, len(J) - 1)
+        return J[k]
+
+    return stretch

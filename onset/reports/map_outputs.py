@@ -79,7 +79,7 @@ def mechanism_vectors(result: SafetyFactor, problem: Problem, content=None) -> d
         "upper_bound": [np.nan if result.upper is None else float(result.upper)],
         "lower_bound": [np.nan if result.lower is None else float(result.lower)],
         "threshold": [region.threshold],
-        "area_slope_m2": [poly.area],
+        "area_slope_m2": [poly.area if problem.bed is None else region.area],  # on a bed: along it
         "area_map_m2": [poly.area * math.cos(frame.theta)],
         "volume_m3": [region.volume],
         "direction_azimuth_deg": [np.nan if az is None else az],

@@ -12,8 +12,11 @@ material is the cells whose mean thickness is at least ``MATERIAL_FRACTION`` of 
 one: on dry ground (h = 0) the velocity costs nothing and does no work, so it is arbitrary and
 is never part of the answer. From the region:
 
-    area   = sum_T |T| f_T                      (m2; 1D: m)
-    volume = sum_T f_T int_T h                   (m3; 1D: m3 per metre of width)
+    area   = sum_T |T| J_T f_T                  (m2; 1D: m)
+    volume = sum_T f_T J_T int_T h               (m3; 1D: m3 per metre of width)
+
+(J_T = sqrt(1 + |grad b|^2) the area factor of facet T on a bed, 1 on the plane: the area is
+along the bed and h is normal to it)
 
 (f_T the moving fraction of cell T), its extent in x1 and x2, the direction of the
 volume-weighted mean velocity and a name ("toe failure", "whole-layer sliding", ...).
@@ -123,14 +126,15 @@ def superlevel_points(x: np.ndarray, s: np.ndarray, c: float) -> np.ndarray:
 
 def relative_speed(disc, mechanism):
     """(s, material, vel, vmax): the speed at every cell vertex relative to its maximum over the
-    material, s (m, nv); the cells carrying material (h >= MATERIAL_FRACTION h_max); the vertex
-    velocities (m, nv, dim); the maximum speed. None when nothing moves."""
+    material, s (m, nv; on a bed the speed along it, |Q_T v|); the cells carrying material (h >=
+    MATERIAL_FRACTION h_max); the (projected) vertex velocities (m, nv, dim); the maximum speed.
+    None when nothing moves."""
     layer = disc.layer
     if mechanism is None or not np.any(layer.h_mean * layer.area > 0):
         return None
     material = layer.h_mean >= MATERIAL_FRACTION * layer.h_mean.max()
     vel = cell_vertex_velocities(disc.mesh, mechanism)
-    speed = np.linalg.norm(vel, axis=2)
+    speed = np.linalg.norm(_along_bed(layer, vel), axis=2)
     vmax = float(speed[material].max())
     if not vmax > 0:
         return None
@@ -141,7 +145,8 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
     """The moving region of a discrete mechanism on its discretisation (None: nothing moves)."""
     mesh, layer = disc.mesh, disc.layer
     dim = mesh.p.shape[0]
-    volume_cells = layer.h_mean * layer.area
+    bed_area = bed_cell_areas(layer)
+    volume_cells = layer.h_mean * bed_area
     rel = relative_speed(disc, mechanism)
     if rel is None:
         return None
@@ -152,7 +157,7 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
     pts = superlevel_points(x[moving], s[moving], threshold)
     weight = frac * volume_cells
     mean_v = (weight @ vel.mean(axis=1)) / weight.sum()
-    mean_speed = float(weight @ s.mean(axis=1)) * vmax / weight.sum()
+    mean_speed = float(weight @ np.linalg.norm(vel, axis=2).mean(axis=1)) / weight.sum()
     geometry = _region_geometry(x[material], pts, dim, _cell_size(layer.area[material], dim))
     whole = weight.sum() >= WHOLE_LAYER * volume_cells.sum()
     fast = np.where(material, superlevel_fraction(s, RIGID), 0.0) @ volume_cells
@@ -160,7 +165,7 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
     return MovingRegion(
         dim=dim,
         threshold=threshold,
-        area=float(frac @ layer.area),
+        area=float(frac @ bed_area),
         volume=float(weight.sum()),
         layer_volume=float(volume_cells.sum()),
         n_cells=int(moving.sum()),
@@ -172,6 +177,19 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
         cell_fraction=frac,
         **geometry,
     )
+
+
+def _along_bed(layer, vel: np.ndarray) -> np.ndarray:
+    """The vertex velocities' components along each cell's facet, w = Q_T v (m, nv, dim), whose
+    norm is the speed along the bed |V| (the projected velocities ``vel`` on the plane)."""
+    bed = getattr(layer, "bed", None)
+    return vel if bed is None else np.einsum("mij,mvj->mvi", bed.frame, vel)
+
+
+def bed_cell_areas(layer) -> np.ndarray:
+    """|T| J_T: each cell's area on the bed (m2; 1D: its length along the bed), |T| on the plane."""
+    bed = getattr(layer, "bed", None)
+    return layer.area if bed is None else layer.area * bed.area_factor
 
 
 def _cell_size(area: np.ndarray, dim: int) -> float:
@@ -215,19 +233,25 @@ def _kind(whole: bool, rigid: bool, g: dict) -> str:
     return "internal failure"
 
 
-def moving_block(h, a: float, b: float, sign: int, layer_ends: tuple[float, float]) -> MovingRegion:
+def moving_block(h, a: float, b: float, sign: int, layer_ends: tuple[float, float], stretch=None) -> MovingRegion:
     """The exact critical block v = sign on [a, b] of the interval formula (method "sheet"),
-    h a vectorised function of x1: volume int_a^b h (m3 per m of width; 0 for an edge collapse)."""
+    h a vectorised function of x1: volume int_a^b h J dx (m3 per m of width; 0 for an edge
+    collapse), length int_a^b J dx (m); ``stretch`` the bed's J(x) = sqrt(1 + b'(x)^2) (None: 1)."""
     c, d = layer_ends
-    layer_volume = _integral(h, c, d)
-    vol = _integral(h, a, b)
+
+    def along(f):
+        return f if stretch is None else (lambda x: f(x) * stretch(x))
+
+    layer_volume = _integral(along(h), c, d)
+    vol = _integral(along(h), a, b)
+    length = b - a if stretch is None else _integral(stretch, a, b)
     tol = 1e-9 * (d - c)
     whole = b - a >= (1 - 1e-9) * (d - c)
     g = {"x1": (a, b), "x2": None, "at_toe": b >= d - tol, "at_head": a <= c + tol, "sides": ()}
     return MovingRegion(
         dim=1,
         threshold=1.0,
-        area=b - a,
+        area=length,
         volume=vol,
         layer_volume=layer_volume,
         n_cells=0,
