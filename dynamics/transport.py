@@ -46,7 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from onset.fem.bed_field import BedField
 from onset.fem.p1 import lumping_matrix
+from onset.fem.velocity_step import node_blocks
 from onset.mesh import Mesh
 
 from .fv import FVGeometry, normal_velocity
@@ -63,6 +65,9 @@ class DualCells:
     pairs: tuple  # local vertex pairs (i, j), i < j: the dual faces of a cell
     lumping: sp.csr_matrix  # (n, m): |T| / nv at the vertices of T
     n_nodes: int
+    facet_local: np.ndarray | None = (
+        None  # (nf, ne, 2) local vertex of facet node a in cells c0, c1 (c0 on the boundary)
+    )
 
 
 def dual_cells(mesh: Mesh, geom: FVGeometry) -> DualCells:
@@ -81,7 +86,15 @@ def dual_cells(mesh: Mesh, geom: FVGeometry) -> DualCells:
     cells = np.arange(m)
     sign = np.where(geom.c0[opposite] == cells[None, :], 1.0, -1.0)
     pairs = tuple((i, j) for i in range(nv) for j in range(i + 1, nv))
-    return DualCells(nv, t, opposite, sign, pairs, lumping_matrix(mesh), mesh.p.shape[1])
+    c1 = np.where(geom.c1 >= 0, geom.c1, geom.c0)
+    local = np.stack(
+        [
+            np.stack([np.argmax(t[:, c] == geom.nodes[:, a][None, :], axis=0) for c in (geom.c0, c1)], axis=-1)
+            for a in range(geom.nodes.shape[1])
+        ],
+        axis=1,
+    )
+    return DualCells(nv, t, opposite, sign, pairs, lumping_matrix(mesh), mesh.p.shape[1], local)
 
 
 @dataclass(frozen=True)
@@ -99,6 +112,11 @@ class TransportStep:
     cell_ratio: float  # max_T dt (outgoing) / (h_T |T|): <= 1 keeps h >= 0
     node_ratio: float  # max_i dt (outgoing) / V_i^n over nodes not fed by an inflow: <= 1 makes
     # u* a convex combination
+    # on a bed (None on the plane): the nodal metric V_i (I + c_i c_i^T) of h^{n+1} (n, dim, dim) (m3;
+    # ``momentum`` is then covariant: the metric times the velocity) and the normal force per unit
+    # density phi max(0, (c_L - c_K) . v_Ki) / J_L of the facet crossings at the nodes (m4/s2)
+    metric: np.ndarray | None = None
+    curvature_force: np.ndarray | None = None
 
 
 def facet_fluxes(
@@ -139,10 +157,14 @@ def transport(
     inflow_rate: np.ndarray | None = None,
     inflow_velocity: np.ndarray | None = None,
     reconstruction=None,
+    bed: BedField | None = None,
 ) -> TransportStep:
     """One explicit step of mass and momentum (module docstring). ``reconstruction``: an object
     with ``facet_thickness``, ``nodal_gradient`` and ``face_velocity`` (order 2: a
-    ``dynamics.reconstruction.Reconstruction``), or None (first-order upwind)."""
+    ``dynamics.reconstruction.Reconstruction``), or None (first-order upwind). ``bed``: the
+    field along a bed (``onset.fem.bed_field``; ``bed_transport``; None: the plane)."""
+    if bed is not None:
+        return bed_transport(geom, dual, h, u, dt, is_open, bed, inflow_rate, inflow_velocity, reconstruction)
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(h)
     F = facet_fluxes(geom, h, u, is_open, inflow_rate, h_faces)
     h_new, cell_ratio = _cell_update(geom, h, F, dt)
@@ -187,9 +209,11 @@ def _cell_update(geom: FVGeometry, h: np.ndarray, F: np.ndarray, dt: float):
     return np.where(tiny, 0.0, h_new), float(ratio.max(initial=0.0))
 
 
-def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction):
+def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction, field=None):
     """Rates of momentum (n, dim) and volume (n,) out of every node through the dual faces
-    inside the cells, and the outgoing volume rate (n,) of every node."""
+    inside the cells, and the outgoing volume rate (n,) of every node. ``field`` (a bed's
+    ``BedField``): the momentum carried inside T is the facet's covariant one, p = (I + c_T c_T^T)
+    v_T,up with v_T,up = A_T,up u_up the facet's vertex velocity, and node k of T books A_Tk^T p."""
     n, dim = dual.n_nodes, u.shape[1]
     f = dual.sign * F[dual.opposite]  # (nv, m) outward flux of T through the facet opposite i
     c = 1.0 / (dual.nv * (dual.nv - 1))
@@ -204,19 +228,26 @@ def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction
             u_up = np.where((G > 0)[:, None], u[t[i]], u[t[j]])
         else:
             u_up = reconstruction.face_velocity(u, grad, k, G > 0)
-        Gu = G[:, None] * u_up
+        if field is None:
+            Gu_i = Gu_j = G[:, None] * u_up
+        else:
+            Ai, Aj = field.vertex_blocks[i], field.vertex_blocks[j]
+            p = _covariant(field.facets.grad_b, _apply(np.where((G > 0)[:, None, None], Ai, Aj), u_up))
+            Gu_i = G[:, None] * _apply(Ai, p, transpose=True)
+            Gu_j = G[:, None] * _apply(Aj, p, transpose=True)
         for d in range(dim):
-            mom[:, d] += np.bincount(t[i], weights=Gu[:, d], minlength=n)
-            mom[:, d] -= np.bincount(t[j], weights=Gu[:, d], minlength=n)
+            mom[:, d] += np.bincount(t[i], weights=Gu_i[:, d], minlength=n)
+            mom[:, d] -= np.bincount(t[j], weights=Gu_j[:, d], minlength=n)
         vol += np.bincount(t[i], weights=G, minlength=n) - np.bincount(t[j], weights=G, minlength=n)
         out += np.bincount(t[i], weights=np.maximum(G, 0.0), minlength=n)
         out += np.bincount(t[j], weights=np.maximum(-G, 0.0), minlength=n)
     return mom, vol, out
 
 
-def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in):
+def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.ndarray, u_in, node_grad=None):
     """Boundary facets: a facet's flux is split equally among its nodes; what leaves carries the
-    node's velocity, what enters (an inflow) the prescribed velocity u_in of the node."""
+    node's velocity, what enters (an inflow) the prescribed velocity u_in of the node (covariant
+    in the node's tangent plane, (I + c_i c_i^T) u, with the bed's ``node_grad``)."""
     n, dim = dual.n_nodes, u.shape[1]
     bnd = np.flatnonzero((geom.c1 < 0) & (F != 0))
     mom = np.zeros((n, dim))
@@ -230,6 +261,8 @@ def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.n
     for a in range(geom.nodes.shape[1]):
         nodes = geom.nodes[bnd, a]
         carried = np.where((share > 0)[:, None], u[nodes], u_enter[nodes])
+        if node_grad is not None:
+            carried = _covariant(node_grad[nodes], carried)
         for d in range(dim):
             mom[:, d] += np.bincount(nodes, weights=share * carried[:, d], minlength=n)
         vol += np.bincount(nodes, weights=share, minlength=n)
@@ -239,8 +272,140 @@ def _boundary_exchange(geom: FVGeometry, dual: DualCells, F: np.ndarray, u: np.n
 
 
 def transported_velocity(step: TransportStep, active: np.ndarray) -> np.ndarray:
-    """u* = (V u)* / V^{n+1} on the active nodes with V^{n+1} > 0, 0 elsewhere (m/s)."""
+    """u* = (V u)* / V^{n+1} on the active nodes with V^{n+1} > 0, 0 elsewhere (m/s); on a bed
+    u* = (metric^{n+1})^-1 p* (the covariant momentum p*)."""
     ok = active & (step.volume > 0)
     us = np.zeros_like(step.momentum)
-    us[ok] = step.momentum[ok] / step.volume[ok, None]
+    if step.metric is None:
+        us[ok] = step.momentum[ok] / step.volume[ok, None]
+    else:
+        us[ok] = np.linalg.solve(step.metric[ok], step.momentum[ok][:, :, None])[:, :, 0]
     return us
+
+
+def _apply(A: np.ndarray, u: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """A_k u_k (or A_k^T u_k) for stacks of small matrices A (k, d, d) and vectors u (k, d)."""
+    return ((np.swapaxes(A, 1, 2) if transpose else A) @ u[:, :, None])[:, :, 0]
+
+
+def _covariant(grad_b: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """A u = (M^T M) u = u + c (c . u) row by row (c = grad b of the facet): the covariant
+    components of the bed-tangent velocity M u (m/s)."""
+    return u + grad_b * np.einsum("kd,kd->k", grad_b, u)[:, None]
+
+
+def nodal_metric(field: BedField, H: np.ndarray, lumping: sp.csr_matrix) -> np.ndarray:
+    """(n, dim, dim) V_i (I + c_i c_i^T) with V_i = lumping @ H (m3): the lumped mass over rho of
+    H = J h for the field along the bed (``P1Operators.metric``, per unit density)."""
+    V = lumping @ H
+    return node_blocks(np.arange(len(V)), V, field.node_grad, len(V))
+
+
+def bed_transport(
+    geom: FVGeometry,
+    dual: DualCells,
+    h: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    is_open: np.ndarray,
+    field: BedField,
+    inflow_rate=None,
+    inflow_velocity=None,
+    reconstruction=None,
+) -> TransportStep:
+    """The transport on a bed (docs/bed.md, "Flow on a bed: the scheme"): the plane scheme on the
+    mass per projected area H = J h (so conservative in it, positive, of order 1 or 2 as on the
+    plane) and on the covariant momentum p_i = V_i (I + c_i c_i^T) u_i of the field along the bed
+    (node i's velocity in its tangent plane, turned into each facet T as v_Ti = A_Ti u_i; the
+    bed-tangent speed is the same on all of them). Inside T the momentum moves in T's plane
+    (``_dual_exchange``). A facet crossing from K to L (volume rate phi = |F_e| / (nv - 1) at each
+    of the facet's nodes i) moves the 3D momentum M_K v_Ki into L, whose covariant components
+    there are (I + c_L c_K^T) v_Ki: the component normal to L is taken by the bed, which presses
+    with phi max(0, (c_L - c_K) . v_Ki) / J_L (per unit density, ``curvature_force``; the time
+    loop multiplies by rho) on node i."""
+    J = field.facets.area_factor
+    H = h * J
+    if not np.any(u) and (inflow_rate is None or not np.any(inflow_rate)):
+        return _at_rest(geom, dual, field, h, H)
+    h_faces = None if reconstruction is None else reconstruction.facet_thickness(H)
+    F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces)
+    H_new, cell_ratio = _cell_update(geom, H, F, dt)
+    mom, vol_change, out = _dual_exchange(dual, F, u, reconstruction, field)
+    bmom, bvol, bout, fed = _boundary_exchange(geom, dual, F, u, inflow_velocity, field.node_grad)
+    cmom, normal = _crossings(geom, dual, field, F, u)
+    mom, vol_change, out = mom + bmom + cmom, vol_change + bvol, out + bout
+    out[fed] = 0.0
+    V0 = dual.lumping @ H
+    momentum = np.einsum("nij,nj->ni", nodal_metric(field, H, dual.lumping), u) - dt * mom
+    with np.errstate(divide="ignore", invalid="ignore"):
+        node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
+    bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
+    return TransportStep(
+        h=h + (H_new - H) / J,  # exactly h where nothing flows (H_new / J would round it)
+        momentum=momentum,
+        volume=dual.lumping @ H_new,
+        dual_volume=V0 - dt * vol_change,
+        fluxes=F,
+        outflow=float(bnd_out.sum()),
+        inflow=dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0,
+        boundary_outflow=bnd_out,
+        cell_ratio=cell_ratio,
+        node_ratio=float(node_ratio.max(initial=0.0)),
+        metric=nodal_metric(field, H_new, dual.lumping),
+        curvature_force=normal,
+    )
+
+
+def _at_rest(geom: FVGeometry, dual: DualCells, field: BedField, h: np.ndarray, H: np.ndarray) -> TransportStep:
+    """The transport of a layer at rest with nothing entering: nothing moves (h kept as it is)."""
+    V = dual.lumping @ H
+    nf = len(geom.c0)
+    return TransportStep(
+        h=h.copy(),
+        momentum=np.zeros((dual.n_nodes, field.node_grad.shape[1])),
+        volume=V,
+        dual_volume=V,
+        fluxes=np.zeros(nf),
+        outflow=0.0,
+        inflow=0.0,
+        boundary_outflow=np.zeros(nf),
+        cell_ratio=0.0,
+        node_ratio=0.0,
+        metric=nodal_metric(field, H, dual.lumping),
+        curvature_force=np.zeros(dual.n_nodes),
+    )
+
+
+def _crossings(geom: FVGeometry, dual: DualCells, field: BedField, F: np.ndarray, u: np.ndarray):
+    """The covariant momentum rate out of every node (n, dim) of the facet crossings K -> L
+    (``bed_transport``): node i loses phi A_Ki^T (I + c_K c_K^T) v_Ki (what left K's sub-cell)
+    and gains phi A_Li^T (I + c_L c_K^T) v_Ki, zero on a plane; and the crossings' normal force
+    per unit density at the nodes (n,) (m4/s2, times rho: N)."""
+    n, dim = dual.n_nodes, u.shape[1]
+    nv = dual.nv
+    e = np.flatnonzero((geom.c1 >= 0) & (F != 0))
+    mom = np.zeros((n, dim))
+    normal = np.zeros(n)
+    if len(e) == 0:
+        return mom, normal
+    forward = F[e] > 0
+    K = np.where(forward, geom.c0[e], geom.c1[e])
+    L = np.where(forward, geom.c1[e], geom.c0[e])
+    phi = np.abs(F[e]) / (nv - 1)
+    c = field.facets.grad_b
+    cK, cL, A = c[K], c[L], field.vertex_blocks
+    for a in range(geom.nodes.shape[1]):
+        i = geom.nodes[e, a]
+        loc = dual.facet_local[e, a]  # (k, 2): the node's local vertex in c0, c1
+        AK = A[np.where(forward, loc[:, 0], loc[:, 1]), K]
+        AL = A[np.where(forward, loc[:, 1], loc[:, 0]), L]
+        v = _apply(AK, u[i])  # the facet K's vertex velocity
+        cKv = np.einsum("kd,kd->k", cK, v)
+        lost = _apply(AK, v + cK * cKv[:, None], transpose=True)
+        kept = _apply(AL, v + cL * cKv[:, None], transpose=True)
+        gain = phi[:, None] * (kept - lost)
+        for d in range(dim):
+            mom[:, d] -= np.bincount(i, weights=gain[:, d], minlength=n)
+        press = phi * np.maximum(np.einsum("kd,kd->k", cL - cK, v), 0.0) / field.facets.area_factor[L]
+        normal += np.bincount(i, weights=press, minlength=n)
+    return mom, normal

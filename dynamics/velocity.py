@@ -7,12 +7,15 @@ A solver is data (``[dynamics.velocity] solver = "..."``, ``dynamics.solvers``):
     membrane  n_T (n_strain, m) (N/m): the depth-integrated stress of every cell in the norm
               coordinates of the strain (the dual of e_T: the internal force of the cells is
               S^T (|T| n)); N' = E^T n, (N'_11, N'_22, 2 N'_12), in 2D; N'_11 = n in 1D
-    basal     b_i (dim, n) (N): the basal shear force lumped at the nodes (|b_i| <= F_i)
+    basal     b_i (dim, n) (N): the basal shear force lumped at the nodes (|b_i| <= F_i; on a bed
+              W_i^T times the shear in the node's tangent frame, of size <= F_i + B_i: the friction
+              and the bound of the jumps between facets, ``onset.fem.bed_field``)
 
 with which the step's discrete momentum balance reads, on every free node i,
 
-    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i,
+    M_i (u_i - u*_i) / dt = l_i - (S^T (|T| n))_i - b_i
 
+(on a bed M_i is the nodal metric M_i (I + c_i c_i^T) of the field along the bed),
 and a status (iterations, the error estimate relative to U = g dt, the tolerance). What the
 solver needs from step to step (multipliers, penalties, factorisations) is its ``warm`` state:
 opaque to the time loop, which hands it back on the next step; restart files store

@@ -198,16 +198,37 @@ def rim_cells(mesh: Mesh, thickness) -> np.ndarray:
     return np.flatnonzero((lo <= 0.0) & (hi > 0.0))
 
 
-def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw):
-    """(K, P, G, F) of ``layer_integrals`` for a thickness constant on every cell (P0 values h_T,
-    m), in closed form: K_T = kbar(h_T) |T|, P_T = pbar(h_T) |T|, G[T, i] = rho g sin(theta)
-    h_T |T| / nv, F[T, i] = tf(h_T) |T| / nv (what the quadrature gives to round-off, without its
-    cost: the time loop of the dynamics calls this on every step)."""
+def cell_layer_integrals(mesh: Mesh, h_cells: np.ndarray, law: ShallowLaw, bed: FacetGeometry | None = None):
+    """(K, P, G, G2, F) of ``layer_integrals`` for a thickness constant on every cell (P0 values
+    h_T, m), in closed form: K_T = kbar(h_T) |T|, P_T = pbar(h_T) |T|, G[T, i] = rho g sin(theta)
+    h_T |T| / nv, G2 = 0, F[T, i] = tf(h_T) |T| / nv (what the quadrature gives to round-off,
+    without its cost: the time loop of the dynamics calls this on every step). On a bed every
+    term carries the facet's J_T and g_n,T, and G[T, i] = rho h_T J_T |T| a_T1 / nv, G2 with a_T2
+    (the closed form of ``_cell_integrals``)."""
     h = np.asarray(h_cells, dtype=float)
     area = cell_measures(mesh)
     nv = mesh.t.shape[0]
-    K = law.shallow_yield_limit(h) * area
-    P = law.depth_integrated_pressure(h) * area
-    G = np.repeat((law.driving_force(h) * area / nv)[:, None], nv, axis=1)
-    F = np.repeat((law.basal_friction_threshold(h) * area / nv)[:, None], nv, axis=1)
-    return K, P, G, F
+    if bed is None:
+        K = law.shallow_yield_limit(h) * area
+        P = law.depth_integrated_pressure(h) * area
+        G = np.repeat((law.driving_force(h) * area / nv)[:, None], nv, axis=1)
+        F = np.repeat((law.basal_friction_threshold(h) * area / nv)[:, None], nv, axis=1)
+        return K, P, G, np.zeros_like(G), F
+    cw = _CellWeights.of(mesh, bed)
+    w = (area / nv)[:, None] * np.ones((1, nv))  # vertex rule: exact for P0 data
+    K, P, G, G2, F, _ = _cell_integrals(law, w, np.repeat(h[:, None], nv, axis=1), np.eye(nv), cw)
+    return K, P, G, G2, F
+
+
+def edge_layer_integrals(mesh: Mesh, fac: Facets, h_cells: np.ndarray, law: ShallowLaw, bed: FacetGeometry):
+    """(Ke, Pe) of ``layer_integrals`` on a bed for a thickness constant on every cell (P0 values
+    h_T, m), in closed form: on an edge h is the mean of its cells' (``thickness_at_facets`` of
+    cell values), constant along it, so Ke[e, a] = kbar(h_e; g_n,e) |e|_bed / ne and Pe[e, a] =
+    pbar(h_e; g_n,e) |e|_bed / ne at its ne end points (|e|_bed the length on the bed, g_n,e the
+    mean of its cells'; the vertex rule of ``_facet_integrals``, exact for constant data)."""
+    h = np.asarray(h_cells, dtype=float)
+    c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
+    he = np.where(c1 >= 0, 0.5 * (h[c0] + h[np.maximum(c1, 0)]), h[c0])
+    ne = fac.nodes.shape[1]
+    fw = np.repeat((fac.measure / ne)[:, None], ne, axis=1)
+    return _facet_integrals(law, fw, np.repeat(he[:, None], ne, axis=1), np.eye(ne), _EdgeWeights.of(mesh, fac, bed))

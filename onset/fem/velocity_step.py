@@ -20,6 +20,19 @@ cells (h > dry threshold; hw = h there, 0 elsewhere),
 rest v = 0 is the minimiser iff the P1 factor of the wet layer is >= 1: exact blocking). The
 nodes of the problem (``active``) are the nodes of wet cells and the prescribed ones, not on a
 wall. Every solver (``dynamics.solvers``) reads only this.
+
+On a bed (``P1Operators.field``, ``onset.fem.bed_field``; docs/bed.md, "Flow on a bed: the
+scheme") v is the kinematic bound's field along the bed (V_i = M_i v_i in node i's tangent plane,
+turned into each facet T as v_Ti = A_Ti v_i) and every term is the bound's on the facets:
+
+    inertia    sum_i (v_i - u*_i)^T M_i (I + c_i c_i^T) (v_i - u*_i) / (2 dt)   (M_i |V - V*|^2 / (2 dt))
+    plastic    sum_T 2 K_T ||D_T(C v)||_s,  K_T = kbar(hw_T; g_n,T) J_T |T|
+    friction   sum_i (F_i + B_i + mu_f N_i) |V_i|,  F_i = sum_T tf(hw_T; g_n,T) J_T |T| / nv,
+               B_i the jumps' bound (Ke s_max), N_i the transport's curvature force (N)
+    load       C^T (G, G2) + div(C v)^T P + w_n^T Pe,  G[T, i] = rho hw_T J_T |T| a_T / nv
+    masses     M_i = rho sum_T J_T h_T |T| / nv   (the mass per projected area is J h)
+
+(``BedStepTerms``); the viscous weight carries J_T.
 """
 
 from __future__ import annotations
@@ -33,8 +46,22 @@ import scipy.sparse as sp
 from onset.mesh import Mesh, cell_measures, wall_nodes
 from onset.model import ShallowLaw, ViscosityLaw, Wall
 
-from .layer import cell_layer_integrals
+from .bed import FacetGeometry
+from .bed_field import BedField, bed_field
+from .layer import cell_layer_integrals, edge_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
+
+
+def node_blocks(nodes: np.ndarray, w: np.ndarray, c: np.ndarray, n: int) -> np.ndarray:
+    """(n, dim, dim) sum over the rows k at each node of w_k (I + c_k c_k^T) (c (k, dim))."""
+    dim = c.shape[1]
+    out = np.empty((n, dim, dim))
+    total = np.bincount(nodes, weights=w, minlength=n)
+    for i in range(dim):
+        for j in range(i, dim):
+            out[:, i, j] = np.bincount(nodes, weights=w * c[:, i] * c[:, j], minlength=n) + (total if i == j else 0.0)
+            out[:, j, i] = out[:, i, j]
+    return out
 
 
 @dataclass(frozen=True)
@@ -52,6 +79,36 @@ class P1Operators:
     wall: np.ndarray  # (n,) bool: nodes on a wall (v = 0)
     cell_size: float  # mean cell size l (m)
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
+    bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
+    field: BedField | None = None  # the continuous field along the bed's fixed maps (bed only)
+
+    @cached_property
+    def bed_rows(self) -> sp.csr_matrix:
+        """(dim n, dim n) the block-diagonal map v -> W_i v_i (|W_i v_i| = |V_i|; bed only)."""
+        n, dim = self.n_nodes, self.dim
+        W = self.field.speed
+        rows = np.concatenate([np.arange(n) + a * n for a in range(dim) for _ in range(dim)])
+        cols = np.concatenate([np.arange(n) + b * n for _ in range(dim) for b in range(dim)])
+        vals = np.concatenate([W[:, a, b] for a in range(dim) for b in range(dim)])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(dim * n, dim * n))
+
+    @cached_property
+    def bed_rows_t(self) -> sp.csr_matrix:
+        """The transpose of ``bed_rows`` (bed only)."""
+        return self.bed_rows.T.tocsr()
+
+    def row_values(self, velocity: np.ndarray) -> np.ndarray:
+        """(dim, n) W_i v_i of a nodal velocity (n, dim): V_i's components (bed only)."""
+        return np.einsum("nab,nb->an", self.field.speed, np.asarray(velocity, dtype=float))
+
+    def bed_speed(self, velocity: np.ndarray) -> np.ndarray:
+        """(n,) the speed along the bed |V_i| = |W_i v_i| of a nodal velocity (n, dim) (m/s; bed only)."""
+        return np.linalg.norm(self.row_values(velocity), axis=0)
+
+    def metric(self, weight: np.ndarray) -> np.ndarray:
+        """(n, dim, dim) w_i W_i^T W_i = w_i (I + c_i c_i^T) (bed only): the nodal metric of
+        sum_i w_i |V_i|^2 (the lumped mass matrix of the field along the bed for w = masses)."""
+        return node_blocks(np.arange(self.n_nodes), np.asarray(weight, dtype=float), self.field.node_grad, self.n_nodes)
 
     def strain_block(self, c: int) -> sp.csr_matrix:
         """Row c of E d on every cell, (m, dim n)."""
@@ -74,12 +131,20 @@ class P1Operators:
         return dofs, local, np.einsum("mci,mcj->mij", local, local)
 
 
-def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> P1Operators:
+def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry | None = None) -> P1Operators:
     """The P1 operators of ``onset.fem.p1`` (strain blocks of the constitutive norm map,
-    divergence, lumping) on the nodes of the mesh, and its wall nodes."""
+    divergence, lumping) on the nodes of the mesh, and its wall nodes; on a bed those of the
+    continuous field along the bed (``onset.fem.bed_field``: the facet strain rate and the
+    divergence of the facets' vertex velocities)."""
     dim = mesh.p.shape[0]
     grads = gradient_matrices(mesh)
-    strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+    field = None
+    if bed is None:
+        strain = sp.vstack(strain_blocks(mesh, grads=grads)).tocsr()
+        div = divergence_matrix(mesh, grads=grads)
+    else:
+        field = bed_field(mesh, bed)
+        strain, div = sp.vstack(field.strain).tocsr(), field.divergence
     area = cell_measures(mesh)
     return P1Operators(
         dim=dim,
@@ -88,11 +153,13 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> P1Operators:
         n_strain=strain.shape[0] // mesh.t.shape[1],
         area=area,
         strain=strain,
-        divergence=divergence_matrix(mesh, grads=grads),
+        divergence=div,
         lumping=lumping_matrix(mesh),
         wall=wall_nodes(mesh, walls),
         cell_size=float(np.mean(area) if dim == 1 else np.sqrt(np.mean(area) * 2.0)),
         cell_nodes=mesh.t,
+        bed=bed,
+        field=field,
     )
 
 
@@ -108,6 +175,25 @@ def active_nodes(ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | Non
     if prescribed is not None:
         on_wet = on_wet | np.asarray(prescribed, dtype=bool)
     return on_wet & ~ops.wall
+
+
+@dataclass(frozen=True)
+class BedStepTerms:
+    """What a bed changes in a step (module docstring, "On a bed"), per node."""
+
+    mass_blocks: np.ndarray  # (n, dim, dim) M_i (I + c_i c_i^T) (kg): the inertia's nodal metric
+    gravity_load_x2: np.ndarray  # (n,) the load's x2 component (N)
+    threshold: np.ndarray  # (n,) F_i + B_i + mu_f N_i (N): the nodal friction cone's weight
+    volume: np.ndarray  # (n,) lumping @ hw (m3): ALG2's friction penalty weights
+    weight: np.ndarray  # (n,) M_i (kg): weights of velocity norms
+
+    def rows(self, active: np.ndarray, ops: P1Operators) -> np.ndarray:
+        """The nodes with a friction row: active and on a wet cell."""
+        return np.flatnonzero((self.volume > 0) & active)
+
+    def friction_force(self, ops: P1Operators, row_force: np.ndarray) -> np.ndarray:
+        """(dim, n) W_i^T f_i of row forces f (dim, n) in the nodes' tangent frames (N)."""
+        return np.einsum("nba,bn->an", ops.field.speed, np.asarray(row_force, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -135,6 +221,15 @@ class VelocityStep:
     viscosity: ViscosityLaw
     u_star: np.ndarray = field(default=None)  # (n, dim) the inertia target (m/s), 0 off the active nodes
     prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
+    bed: BedStepTerms | None = None  # the bed's terms (None: the plane)
+
+    def inertia_force(self) -> np.ndarray:
+        """M u* / dt as (dim n,) component-major (N): diag(M) on the plane, the nodal metric
+        blocks on a bed."""
+        us = self.u_star
+        if self.bed is None:
+            return (self.mass[:, None] * us / self.dt).T.ravel()
+        return (np.einsum("nij,nj->ni", self.bed.mass_blocks, us) / self.dt).T.ravel()
 
     @property
     def velocity_scale(self) -> float:
@@ -159,20 +254,32 @@ def velocity_step(
     dry_threshold: float,
     prescribed: np.ndarray | None = None,
     prescribed_velocity: np.ndarray | None = None,
+    curvature_force: np.ndarray | None = None,
 ) -> VelocityStep:
     """The step on thickness h (m, per cell) over dt (s), from rest (u* = 0; ``with_target``).
     prescribed (n,) bool: nodes with a given velocity v_D = prescribed_velocity (n, dim) (inflow;
-    walls take precedence)."""
+    walls take precedence). curvature_force (n,) N, on a bed only: the normal force of the
+    transport's normal impulses at the nodes (``dynamics.transport``), whose Coulomb friction
+    mu_f N_i adds to the node's friction weight."""
     h = np.asarray(h, dtype=float)
     wet = h > dry_threshold
     hw = wet_thickness(h, dry_threshold)
-    K, P, G, F = cell_layer_integrals(mesh, hw, law)
-    G, F = nodal_sum(mesh, G), nodal_sum(mesh, F)
+    K, P, G, G2, F = cell_layer_integrals(mesh, hw, law, ops.bed)
     presc = np.zeros(ops.n_nodes, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
     active = active_nodes(ops, wet, presc)
     visc = np.zeros(ops.n_cells)
+    J = 1.0 if ops.bed is None else ops.bed.area_factor
     if viscosity.kind == "constant":
-        visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area, 0.0)
+        visc = np.where(wet, 4.0 * law.shallow_viscosity(hw) * ops.area * J, 0.0)
+    bed = None
+    if ops.bed is None:
+        mass = law.density * (ops.lumping @ np.maximum(h, 0.0))
+        G, F = nodal_sum(mesh, G), nodal_sum(mesh, F)
+        load = load_vector(G, P, ops.divergence, ops.dim)
+    else:
+        mass = law.density * (ops.lumping @ (np.maximum(h, 0.0) * ops.bed.area_factor))
+        bed, load = _bed_terms(ops, mesh, law, hw, mass, P, G, G2, F, curvature_force)
+        G, F = load_x1(ops, G, G2), bed.threshold
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -183,15 +290,51 @@ def velocity_step(
         wet=wet,
         active=active,
         prescribed=presc & active,
-        mass=law.density * (ops.lumping @ np.maximum(h, 0.0)),
+        mass=mass,
         volume=ops.lumping @ hw,
         gravity_load=G,
         pressure=P,
-        load=load_vector(G, P, ops.divergence, ops.dim),
+        load=load,
         plastic=2.0 * K,
         friction=F,
         viscous=visc,
         viscosity=viscosity,
         u_star=np.zeros((ops.n_nodes, ops.dim)),
         prescribed_velocity=None if prescribed_velocity is None else np.asarray(prescribed_velocity, dtype=float),
+        bed=bed,
     )
+
+
+def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, hw, mass, P, G, G2, F, curvature_force):
+    """(``BedStepTerms``, the load (dim n,)) of the field along the bed (``onset.fem.bed_field``):
+    the load C^T (G, G2) + div^T P + w_n^T Pe, the friction cone's weight F_i + B_i (+ mu_f N_i,
+    the transport's curvature force), Ke and Pe of the jumps from ``edge_layer_integrals`` of hw."""
+    fd = ops.field
+    load = _local_load(ops, G, G2) + ops.divergence.T @ P
+    Ke, Pe = edge_layer_integrals(mesh, fd.mesh_facets, hw, law, ops.bed)
+    load += fd.normal_jump.T @ Pe[fd.jump_edge, fd.jump_end]
+    bound = np.bincount(fd.jump_node, weights=Ke[fd.jump_edge, fd.jump_end] * fd.jump_bound, minlength=ops.n_nodes)
+    threshold = nodal_sum(mesh, F) + bound
+    volume = ops.lumping @ hw
+    if curvature_force is not None:
+        threshold = threshold + np.where(volume > 0, law.basal_friction * np.maximum(curvature_force, 0.0), 0.0)
+    x2 = _local_load(ops, np.zeros_like(G), G2)[ops.n_nodes :] if ops.dim == 2 else np.zeros(ops.n_nodes)
+    terms = BedStepTerms(
+        mass_blocks=ops.metric(mass),
+        gravity_load_x2=x2,
+        threshold=threshold,
+        volume=volume,
+        weight=mass,
+    )
+    return terms, load
+
+
+def _local_load(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
+    """C^T of the facets' vertex loads (G, G2) (m, nv) each: the nodal load (dim n,) (N)."""
+    comps = [G, G2][: ops.dim]
+    return ops.field.local.T @ np.concatenate([c.ravel() for c in comps])
+
+
+def load_x1(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
+    """The x1 component (n,) of the gravity load on a bed (N)."""
+    return _local_load(ops, G, G2)[: ops.n_nodes]
