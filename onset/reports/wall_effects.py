@@ -21,6 +21,8 @@ from onset.mesh.walls import wall_facet_lists
 CHEAP_METHODS = ("p1", "p1-discontinuous", "static", "bracket", "sheet")
 MAX_LEAVE_ONE_OUT = 4  # at most this many extra solves, one per touching wall
 
+SAME_FACTOR = 1e-6  # relative: two solves of the same problem agree to this; a smaller change is no change
+
 
 @dataclass(frozen=True)
 class WallContact:
@@ -82,6 +84,11 @@ class WallComparison:
         w, wo = self.factor_with, self.factor_without
         if not self.solved:
             out.append(f"without the walls: {wo:.6g}, the same ({self.note})")
+        elif math.isfinite(w) and math.isfinite(wo) and wo > 0 and abs(w - wo) <= SAME_FACTOR * wo:
+            out.append(
+                f"without the walls (same method and mesh): {wo:.6g}, {self.verdict_without}; the walls do not "
+                f"change the factor (the two solves agree to {SAME_FACTOR:.0e}, the solvers' accuracy)"
+            )
         elif math.isfinite(w) and math.isfinite(wo) and wo > 0:
             change = 100 * (w - wo) / wo
             out.append(
