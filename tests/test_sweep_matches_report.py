@@ -157,3 +157,21 @@ def test_point_ids_from_the_base_fingerprint_equal_the_full_conversion(tmp_path)
     for p in sw.points:
         assert p.point_id == reference_id(sw.point_problem(p))
     assert len({p.point_id for p in sw.points}) == 12
+
+
+DRY_WALL = """
+[[walls]]
+segment = [[5.4, 0.2], [5.6, 2.8]]
+"""
+
+
+def test_a_p1_sweep_leaves_a_dry_wall_out_of_the_mesh_as_the_report_does(tmp_path):
+    """A wall on dry ground (a dome of radius 1.2 m about x1 = 1.5 m here) is left out of the report's mesh; a sweep
+    kept it, so its mesh and factor differed from the report's (538 against 540 cells on a site)."""
+    dome = 'kind = "dome"\ncenter = [1.5, 1.5]\nradius = 1.2\nheight = 0.5'
+    base = LAYER.replace('kind = "expression"\nexpression = "0.4 + 0.1 * x + 0.05 * abs(y - 1.5)"', dome)
+    base += DRY_WALL
+    rows = sweep_rows(tmp_path, base, "p1", kappas=KAPPAS[:1])
+    rep = report(tmp_path, base, KAPPAS[0], "--method", "p1")
+    assert "dry ground" in json.dumps(rep)
+    same(rows.iloc[0], rep, rel=1e-8)

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from onset.bounds.kinematic import OPERATORS
 from onset.conic import SolverError
 from onset.fem import discretise
-from onset.mesh import build_mesh
 from onset.methods import SafetyFactor, safety_factor
 from onset.methods.basal_cap import basal_cap_note
 from onset.methods.kinematic import kinematic_result
@@ -59,15 +58,17 @@ _LOCAL = _Local()
 
 
 def mesh_key(problem: Problem):
-    """What a mesh depends on: the domain, the walls and the folder of a mesh file."""
-    return (problem.domain, problem.walls, problem.source if problem.domain.shape == "mesh" else None)
+    """What a mesh depends on: the domain, the walls, the folder of a mesh file, and the thickness
+    (the walls on dry ground are left out of the mesh, as ``onset.safety_factor`` does)."""
+    source = problem.source if problem.domain.shape == "mesh" else None
+    return (problem.domain, problem.walls, source, repr(problem.thickness), repr(problem.bed))
 
 
 def cached_mesh(problem: Problem):
     key = mesh_key(problem)
     meshes = _LOCAL.meshes
     if key not in meshes:
-        meshes[key] = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
+        meshes[key] = discretise(problem, skip_dry_walls=True).mesh
         while len(meshes) > MESHES_KEPT:
             meshes.popitem(last=False)
     meshes.move_to_end(key)
@@ -79,10 +80,10 @@ def _kinematic(task: PointTask, mesh) -> tuple[SafetyFactor, bool]:
     ``onset.safety_factor`` gives for it (``kinematic_result``, ``basal_cap_note``)."""
     problem, method = task.problem, task.method
     t0 = time.perf_counter()
-    disc = discretise(problem, mesh)
+    disc = discretise(problem, mesh, skip_dry_walls=True)
     cache = _LOCAL.programs[task.parametric]
     settings = task.options.get("solver_settings")
-    res, compiled = solve_with_cache(cache, (method, mesh_key(problem)), disc, method, problem.walls, settings)
+    res, compiled = solve_with_cache(cache, (method, mesh_key(problem)), disc, method, disc.walls, settings)
     result = basal_cap_note(problem, kinematic_result(disc, res, method, time.perf_counter() - t0))
     return result, compiled
 
