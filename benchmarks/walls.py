@@ -11,6 +11,9 @@ corners), a 10-vertex polygon domain, Bingham kappa0 = 2 kPa, rho = 1900 kg/m3, 
   dry       a wall on bare ground below the deposit (left out of the discrete problems)
   crossing  two walls crossing inside the deposit
   boundary  a wall from the domain's boundary into the deposit
+  NAME+full the case NAME with the report's solve without the walls as a whole bracket on the final
+            mesh (as before it was the upper bound alone where that proves flow): the ratio of the two
+            rows is what that change saves
 
 Each case runs ``onset report`` in-process (default bracket: adaptive, 1 % target gap), including
 the report's solve without the walls. Prints per case: seconds and the ratio to ``plain``, levels,
@@ -147,6 +150,8 @@ class Timer:
 
             br.OPERATORS[k] = op
         self.wrap(prog, "certify_with_reason", "certification")
+        content = importlib.import_module("onset.reports.content")
+        self.wrap(content, "compare_without_walls", "without walls")
         self.wrap(ss, "lattice_violation", "certification")
         real_once = conic.solve_once
 
@@ -169,20 +174,29 @@ PHASES = (
     "compile p1",
     "solver p1",
     "certification",
+    "without walls",
 )
 
 
 def run_case(folder: Path, name: str, mesh_size: float, levels: bool, target: str | None = None) -> dict:
+    import onset.reports.content as content
     from onset.cli import main
 
     timer = Timer()
     timer.install()
-    out = folder / f"out-{name}"
+    base, full = name.removesuffix("+full"), name.endswith("+full")
+    upper_first = content._upper_first
+    if full:  # the solve without walls as a whole bracket (the report before the upper-bound-only solve)
+        content._upper_first = lambda bracket, disc, opts: bracket
+    out = folder / f"out-{name.replace('+', '-')}"
     buf = io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(io.StringIO()):
         extra = ["--target-gap", target] if target else []
-        code = main(["report", str(write_problem(folder, name, mesh_size)), "--out", str(out), *extra])
+        try:
+            code = main(["report", str(write_problem(folder, base, mesh_size)), "--out", str(out), *extra])
+        finally:
+            content._upper_first = upper_first
     secs = time.perf_counter() - t0
     import json
 
@@ -204,6 +218,9 @@ def run_case(folder: Path, name: str, mesh_size: float, levels: bool, target: st
         phases=per,
         history=det.get("history", []),
         failure=det.get("failure"),
+        without=(rep.get("walls") or {}).get("factor_without"),
+        verdict_without=(rep.get("walls") or {}).get("verdict_without"),
+        method_without=(rep.get("walls") or {}).get("method_without"),
         timer=timer.t,
     )
     if levels:
@@ -244,6 +261,9 @@ def main(argv=None) -> int:
     print(f"{'case':10s} " + " ".join(f"{p[:14]:>14s}" for p in PHASES))
     for r in rows:
         print(f"{r['name']:10s} " + " ".join(f"{r['phases'].get(p, 0.0):14.2f}" for p in PHASES))
+    for r in rows:
+        if r["without"] is not None:
+            print(f"{r['name']}: without the walls {r['without']:.9g} ({r['method_without']}), {r['verdict_without']}")
     for r in rows:
         if r["failure"]:
             print(f"{r['name']}: {r['failure']}")

@@ -110,6 +110,28 @@ def test_2d_wall_across_the_layer_holds_the_upslope_part():
     assert not c.limits.sliding_is_upper  # the wall holds the layer: sliding is no upper bound
 
 
+@pytest.mark.parametrize("basal", [0.2, 0.5])
+def test_bracket_without_walls_is_its_upper_bound_and_keeps_a_proved_verdict(basal):
+    """A bracket's comparison without walls prints the bracket's number (its upper bound) and verdict.
+    basal 0.2: without the wall the layer slides (mu_f / tan(theta) = 0.55 < 1): the p1 bound alone
+    gives the number of the whole bracket on the same mesh and its verdict "flows". basal 0.5: the
+    sliding factor 1.37 >= 1, so only the certified lower bound can say "at rest": the whole bracket
+    is solved."""
+    p = make_problem("rectangle", basal=basal, yield_stress=2e4, mesh_size=1.0, walls=[Wall((6.0, 0.0), (6.0, 5.0))])
+    r = safety_factor(p, "bracket", static_degree=1)
+    c = report_content(r, p, options={"static_degree": 1}, compare_cap=False)
+    variant = dataclasses.replace(p, walls=())
+    full = safety_factor(
+        variant, "bracket", static_degree=1, discretisation=dataclasses.replace(r.discretisation, problem=variant)
+    )
+    sliding = ShallowLaw.from_problem(p).sliding_factor()
+    assert c.walls.solved and c.walls.factor_without == pytest.approx(full.safety_factor, rel=1e-9)
+    assert c.walls.factor_without == pytest.approx(sliding, rel=1e-6)
+    assert c.walls.verdict_without == full.verdict == ("flows" if sliding < 1 else "at rest")
+    assert c.walls.method_without == ("p1" if sliding < 1 else "bracket")
+    assert ("upper bound" in c.walls.lines()[-1]) == (sliding < 1)
+
+
 def test_a_wall_on_dry_ground_changes_nothing():
     """No material beside the wall: no second solve, and indeed the same factor without it."""
     h = Thickness("expression", expression="heaviside(7 - x)")

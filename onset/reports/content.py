@@ -157,6 +157,24 @@ def same_method_rerun(result: SafetyFactor, options: dict | None = None) -> Call
             return safety_factor(variant, method, **opts)
         return safety_factor(variant, method, discretisation=dataclasses.replace(disc, problem=variant), **opts)
 
+    if method == "bracket" and disc is not None:
+        return _upper_first(rerun, disc, opts)
+    return rerun
+
+
+def _upper_first(bracket: Callable[[Problem], SafetyFactor], disc, opts: dict) -> Callable[[Problem], SafetyFactor]:
+    """The solve without walls for a bracket: what the comparison prints is the factor (the
+    bracket's number is its upper bound) and the verdict. The upper bound alone (the bracket's
+    kinematic method on the same mesh: the very same discrete problem, about a third of the cost)
+    gives both when it proves flow (upper < 1) or there is no load; otherwise the whole bracket is
+    solved, so that a verdict "at rest" without the walls is still proved by a certified lower bound."""
+    upper = opts.get("upper_method") or "p1"
+    settings = {"solver_settings": opts["solver_settings"]} if opts.get("solver_settings") else {}
+
+    def rerun(variant: Problem) -> SafetyFactor:
+        kin = safety_factor(variant, upper, discretisation=dataclasses.replace(disc, problem=variant), **settings)
+        return kin if (kin.flows or kin.no_load) else bracket(variant)
+
     return rerun
 
 

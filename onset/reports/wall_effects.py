@@ -4,7 +4,9 @@ factor with and without it (a second solve, same method and mesh).
 A wall on dry ground changes nothing: the velocity of dry ground costs nothing and does no work,
 so removing a wall that no material touches leaves the factor as it is, and no second solve is
 made. Otherwise the problem is solved again without its walls (and, when several walls touch the
-material and the method is cheap, once without each of them).
+material and the method is cheap, once without each of them). For a bracket that solve is its
+upper bound alone where that proves flow (``onset.reports.content.same_method_rerun``): the printed
+number and verdict are those of the whole bracket.
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ class WallComparison:
     verdict_without: str | None
     solved: bool  # a second solve was made (False: no wall touches the material, or it failed)
     note: str = ""
+    method_with: str = ""  # the result's method
+    method_without: str = ""  # the method of the solve without walls ("" = the same)
 
     def lines(self) -> list[str]:
         out = [c.describe() for c in self.contacts]
@@ -85,12 +89,18 @@ class WallComparison:
         elif math.isfinite(w) and math.isfinite(wo) and wo > 0:
             change = 100 * (w - wo) / wo
             out.append(
-                f"without the walls (same method and mesh): {wo:.6g}, {self.verdict_without}; "
+                f"without the walls ({self.basis()}): {wo:.6g}, {self.verdict_without}; "
                 f"the walls change the factor by {change:+.3g} %"
             )
         else:
-            out.append(f"without the walls (same method and mesh): {wo:.6g}, {self.verdict_without}")
+            out.append(f"without the walls ({self.basis()}): {wo:.6g}, {self.verdict_without}")
         return out
+
+    def basis(self) -> str:
+        """How the factor without the walls was computed, in words."""
+        if not self.method_without or self.method_without == self.method_with:
+            return "same method and mesh"
+        return f"same mesh; its {self.method_without} upper bound, the {self.method_with}'s number"
 
     def to_dict(self) -> dict:
         return {
@@ -99,6 +109,7 @@ class WallComparison:
             "verdict_without": self.verdict_without,
             "solved": self.solved,
             "note": self.note,
+            "method_without": self.method_without or self.method_with,
             "walls": [
                 {**dataclasses.asdict(c), "factor_without": _finite(c.factor_without), "description": c.describe()}
                 for c in self.contacts
@@ -185,7 +196,9 @@ def compare_without_walls(
     touching = [c for c in contacts if c.touches]
     if len(touching) >= 2 and len(touching) <= MAX_LEAVE_ONE_OUT and method in CHEAP_METHODS:
         contacts = tuple(_without_one(problem, c, rerun) if c.touches else c for c in contacts)
-    return WallComparison(contacts, f, free.safety_factor, free.verdict, True)
+    return WallComparison(
+        contacts, f, free.safety_factor, free.verdict, True, method_with=result.method, method_without=free.method
+    )
 
 
 def _without_one(problem, contact: WallContact, rerun) -> WallContact:
