@@ -7,7 +7,9 @@ On the rough surveyed lobe of ``benchmarks/rough_site.py`` (written into --out a
 ``safety_factor(problem, "bracket", refine="adaptive", target_gap=--target)`` for each case and
 prints every level: cells, the static and the P1 solve's CPU seconds, the static solve's attempts
 (a retry after a failed or unaccepted first attempt), the bounds and the gap; then each case's total
-CPU seconds and the ratio capped / plain (CPU seconds: the machine may be shared).
+CPU seconds and the ratio capped / plain (CPU seconds: the machine may be shared). A case NAME-rows
+is NAME with the friction rows of the static program scaled as before unit rows (divided by tf
+alone), the baseline of that change, measured in the same run.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ sys.path.insert(0, HERE)
 import rough_site  # noqa: E402
 
 import onset.bounds.bracket as bracket  # noqa: E402
+import onset.bounds.static.polynomial as polynomial  # noqa: E402
 from onset import load_problem, safety_factor  # noqa: E402
 
 LOG: list[dict] = []
@@ -46,11 +49,17 @@ def _timed(name, fn):
     return wrapped
 
 
-def run_case(path: Path, target: float):
+def run_case(path: Path, target: float, unit_rows: bool = True):
     """(result, per-level rows, CPU seconds) of the adaptive bracket of one problem file."""
     LOG.clear()
+    real = polynomial.degenerate_to_equalities
+    if not unit_rows:
+        polynomial.degenerate_to_equalities = lambda *a, **k: real(*a, **{**k, "unit_rows": False})
     t0 = time.process_time()
-    r = safety_factor(load_problem(path), "bracket", refine="adaptive", target_gap=target)
+    try:
+        r = safety_factor(load_problem(path), "bracket", refine="adaptive", target_gap=target)
+    finally:
+        polynomial.degenerate_to_equalities = real
     total = time.process_time() - t0
     static = [x for x in LOG if x["side"] == "static"]
     kin = [x for x in LOG if x["side"] == "p1"]
@@ -71,7 +80,10 @@ def main(argv=None) -> int:
     bracket.solve_kinematic = _timed("p1", bracket.solve_kinematic)
     totals = {}
     for case in a.cases.split(","):
-        r, rows, total = run_case(files[case if a.kind == "raster" else f"{case}_points"], a.target)
+        name = case.removesuffix("-rows")
+        r, rows, total = run_case(
+            files[name if a.kind == "raster" else f"{name}_points"], a.target, not case.endswith("-rows")
+        )
         totals[case] = total
         print(f"{case}: mesh {a.mesh} m, {r.lower:.6f} <= lambda <= {r.upper:.6f}, {total:.1f} s CPU")
         print(f"  {'cells':>7} {'static s':>9} {'tries':>5} {'p1 s':>6} {'lower':>9} {'upper':>9} {'gap %':>6}")
@@ -81,8 +93,9 @@ def main(argv=None) -> int:
                 f"{h['lower']:9.5f} {h['upper']:9.5f} {100 * h['gap']:6.2f}",
                 flush=True,
             )
-    if "plain" in totals and "capped" in totals:
-        print(f"capped / plain CPU: {totals['capped'] / totals['plain']:.2f}")
+    for suffix in ("", "-rows"):
+        if f"plain{suffix}" in totals and f"capped{suffix}" in totals:
+            print(f"capped{suffix} / plain{suffix} CPU: {totals[f'capped{suffix}'] / totals[f'plain{suffix}']:.2f}")
     return 0
 
 
