@@ -8,8 +8,8 @@ On the rough surveyed lobe of ``benchmarks/rough_site.py`` (written into --out a
 prints every level: cells, the static and the P1 solve's CPU seconds, the static solve's attempts
 (a retry after a failed or unaccepted first attempt), the bounds and the gap; then each case's total
 CPU seconds and the ratio capped / plain (CPU seconds: the machine may be shared). A case NAME-rows
-is NAME with the friction rows of the static program scaled as before unit rows (divided by tf
-alone), the baseline of that change, measured in the same run.
+is NAME with the friction rows of the static program divided by the largest tf alone (as before
+they were divided by the driving force's scale too), the baseline of that change, in the same run.
 """
 
 from __future__ import annotations
@@ -49,12 +49,16 @@ def _timed(name, fn):
     return wrapped
 
 
-def run_case(path: Path, target: float, unit_rows: bool = True):
+def run_case(path: Path, target: float, driving_scale: bool = True):
     """(result, per-level rows, CPU seconds) of the adaptive bracket of one problem file."""
     LOG.clear()
     real = polynomial.degenerate_to_equalities
-    if not unit_rows:
-        polynomial.degenerate_to_equalities = lambda *a, **k: real(*a, **{**k, "unit_rows": False})
+    if not driving_scale:
+
+        def real_friction_floor(rows, scale, row_floor, *a, **k):  # the friction rows divided by tf_max alone
+            return real(rows, scale, 1.0 if rows.kind == "friction" else row_floor, *a, **k)
+
+        polynomial.degenerate_to_equalities = real_friction_floor
     t0 = time.process_time()
     try:
         r = safety_factor(load_problem(path), "bracket", refine="adaptive", target_gap=target)

@@ -1,55 +1,61 @@
-"""The static program's friction rows divided to unit coefficients (``rows.degenerate_to_equalities``
-with ``unit_rows``): the same conditions, so the same certified bound, with every row's coefficients
-of norm at most one (with the basal strength cap they reached 190 and Clarabel failed)."""
+"""The static program's friction rows divided by the driving force's scale as well as by the largest
+tf (``polynomial.friction_constraints``): the same conditions, so the same certified bound, and no
+lambda coefficient above one (with the basal strength cap, rows divided by tf = kappa0 alone had
+lambda coefficients up to 9 and div S coefficients up to 190 on the rough site, where Clarabel's
+first attempt failed)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 from conftest import make_problem
 
 from onset import Thickness, safety_factor
-from onset.bounds.static import polynomial
-from onset.bounds.static.rows import ConeRows, degenerate_to_equalities
+from onset.bounds.static import polynomial, solve
 from onset.methods.basal_cap import with_strength_cap
 
-
-def _rows(rng, n=60, nz=40, k=2):
-    mats = tuple(sp.random(n, nz, density=0.2, random_state=rng, format="csr") * 1e4 for _ in range(k))
-    lam = tuple(rng.normal(size=n) * 50.0 for _ in range(k))
-    rhs = rng.uniform(0.0, 2000.0, n)
-    rhs[:5] = 0.0  # degenerate rows: equalities either way
-    return ConeRows("friction", mats, lam, rhs, np.arange(n))
+RAMP = Thickness("expression", expression="0.5 + 0.1*x")  # 0.5 m to 1.5 m, beyond h* = 0.434 m
 
 
-def test_unit_rows_keep_every_condition_and_bound_the_coefficients():
-    rng = np.random.default_rng(3)
-    rows = _rows(rng)
-    plain = degenerate_to_equalities(rows, 2000.0, 1.0)
-    unit = degenerate_to_equalities(rows, 2000.0, 1.0, unit_rows=True)
-    (cp_,), (cu,) = plain.cones, unit.cones
-    assert len(cu) == len(cp_) == 55 and len(unit.equalities) == len(plain.equalities)
-    assert np.max(cu.coefficient_norms()) <= 1.0 + 1e-12 < np.max(cp_.coefficient_norms())
-    for _ in range(20):  # |A z + l lambda| <= r holds in one scaling exactly where it holds in the other
-        z, lam = rng.normal(size=40) * 3.0, rng.normal()
-        ratio_p = cp_.left(z, lam) / cp_.rhs
-        ratio_u = cu.left(z, lam) / cu.rhs
-        np.testing.assert_allclose(ratio_u, ratio_p, rtol=1e-12)
-        ratio_o = rows.select(rows.rhs > 0).left(z, lam) / rows.rhs[rows.rhs > 0]
-        np.testing.assert_allclose(ratio_u, ratio_o, rtol=1e-12)
+def _tf_only(monkeypatch):
+    """The friction rows divided by the largest tf alone (as before)."""
+    real = polynomial.degenerate_to_equalities
+
+    def tf_only(rows, scale, row_floor, *a, **k):
+        return real(rows, scale, 1.0 if rows.kind == "friction" else row_floor, *a, **k)
+
+    monkeypatch.setattr(polynomial, "degenerate_to_equalities", tf_only)
+
+
+def _programs(monkeypatch):
+    seen = []
+    real = solve.solve_program
+
+    def keep(prog, *a, **k):
+        seen.append(prog)
+        return real(prog, *a, **k)
+
+    monkeypatch.setattr(solve, "solve_program", keep)
+    return seen
 
 
 @pytest.mark.parametrize("capped", [False, True])
-def test_unit_friction_rows_give_the_same_certified_bound(monkeypatch, capped):
-    """A ramp h = 0.5 + 0.1 x1 (the cap is active beyond h* = 0.434 m): the certified static bound
-    with unit friction rows equals the one with the rows divided by tf alone (the same program, two
-    scalings) to the solver's accuracy."""
-    p = make_problem(shape="rectangle", mesh_size=1.0, thickness=Thickness("expression", expression="0.5 + 0.1*x"))
+def test_friction_rows_scaled_by_the_drive_give_the_same_certified_bound(monkeypatch, capped):
+    """Two scalings of the same program: the same certified bound to the solver's accuracy, and the
+    driving-scale rows have lambda coefficients of at most one (the tf-only ones above one when capped:
+    f(1.5 m) / kappa0 = 2.5)."""
+    p = make_problem(shape="rectangle", mesh_size=1.0, thickness=RAMP)
     p = with_strength_cap(p) if capped else p
-    unit = safety_factor(p, "static", static_degree=2)
-    real = polynomial.degenerate_to_equalities
-    monkeypatch.setattr(polynomial, "degenerate_to_equalities", lambda *a, **k: real(*a, **{**k, "unit_rows": False}))
+    progs = _programs(monkeypatch)
+    new = safety_factor(p, "static", static_degree=2)
+    _tf_only(monkeypatch)
     old = safety_factor(p, "static", static_degree=2)
-    assert unit.status.certified and old.status.certified
-    assert unit.lower == pytest.approx(old.lower, rel=1e-5)
+    assert new.status.certified and old.status.certified
+    assert new.lower == pytest.approx(old.lower, rel=1e-5)
+
+    def lam_max(prog):
+        fr = [c for c in prog.cones if c.kind == "friction"]
+        return max(float(np.max(np.abs(np.stack(c.lam)))) for c in fr)
+
+    assert lam_max(progs[0]) <= 1.0 + 1e-12
+    assert (lam_max(progs[1]) > 2.0) == capped

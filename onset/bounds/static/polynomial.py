@@ -164,10 +164,11 @@ def friction_constraints(
     fscale = max(float(np.max(law.basal_friction_threshold(hhi, gn_cells), initial=0.0)), 1e-300)
     wet = hhi[pts.cells] > 0
     free = stress_free[pts.cells] if stress_free is not None else np.zeros(len(pts.h), dtype=bool)
-    # unit rows: divided by tf alone, the rows' div S coefficients are sigma0 / (tf h_cell); with the
-    # basal strength cap, tf stays at kappa0 where h is large while sigma0 ~ pbar(h_max) grows, and
-    # Clarabel's first attempt failed from about 2800 cells (notes/issue-19-speed.md)
-    out = degenerate_to_equalities(rows, fscale, row_floor, keep_zero=wet & ~free, eq_scale=sigma0, unit_rows=True)
+    # divided by tf_max alone, the rows' coefficients are sigma0 / (tf_max h_cell) and f(h) / tf_max;
+    # with the basal strength cap tf_max is kappa0 while sigma0 ~ pbar(h_max) and f grow with h, and
+    # Clarabel's first attempt failed from about 2800 cells: divide by the driving force's scale too
+    dscale = max(float(np.max(drive, initial=0.0)), fscale) / fscale
+    out = degenerate_to_equalities(rows, fscale, row_floor * dscale, keep_zero=wet & ~free, eq_scale=sigma0)
     capped = wet & free & (rows.rhs <= ZERO_RHS * fscale) & (drive > 0)
     if capped.any():
         out += Constraints(lam_cap=float(np.min(rows.rhs[capped] / drive[capped])))

@@ -73,11 +73,6 @@ class ConeRows:
         """(n, k): the vectors inside the norm."""
         return np.stack([M @ z + c * lam for M, c in zip(self.mats, self.lam)], axis=1)
 
-    def coefficient_norms(self) -> np.ndarray:
-        """(n,): the Euclidean norm of each row's coefficients (of z, lambda and s together)."""
-        sq = sum(np.asarray(M.multiply(M).sum(axis=1)).ravel() + c**2 for M, c in zip(self.mats, self.lam))
-        return np.sqrt(sq + (0.0 if self.slope is None else self.slope**2))
-
     def left(self, z: np.ndarray, lam: float) -> np.ndarray:
         """|arguments| + s lambda (n,)."""
         v = np.linalg.norm(self.arguments(z, lam), axis=1)
@@ -103,21 +98,13 @@ class Constraints:
 
 
 def degenerate_to_equalities(
-    rows: ConeRows,
-    scale: float,
-    row_floor: float,
-    keep_zero=None,
-    eq_scale: float | None = None,
-    unit_rows: bool = False,
+    rows: ConeRows, scale: float, row_floor: float, keep_zero=None, eq_scale: float | None = None
 ) -> Constraints:
     """Split cone rows by their radius: rows with r > ZERO_RHS x scale stay cones, divided by
-    max(r, row_floor x scale) so that the solver sees numbers near one (with ``unit_rows``: by
-    max(r, row_floor x scale, |(A_k, l_k)| of the row), so that no row's coefficients exceed one
-    either); the others become the equalities "argument = 0" (a stricter condition) where
-    ``keep_zero`` (default: all) holds, and are dropped elsewhere (the caller knows they hold: a
-    dry cell). A zero-radius row with s > 0 also caps lambda at r / s. The equalities are divided
-    by ``eq_scale`` (default ``scale``). Dividing a cone row by a positive number leaves its
-    condition as it is: every choice here is the same program."""
+    max(r, row_floor x scale) so that the solver sees numbers near one; the others become the
+    equalities "argument = 0" (a stricter condition) where ``keep_zero`` (default: all) holds, and
+    are dropped elsewhere (the caller knows they hold: a dry cell). A zero-radius row with s > 0
+    also caps lambda at r / s. The equalities are divided by ``eq_scale`` (default ``scale``)."""
     pos = rows.rhs > ZERO_RHS * scale
     zero = ~pos if keep_zero is None else ~pos & keep_zero
     eqs, cap = (), math.inf
@@ -130,8 +117,5 @@ def degenerate_to_equalities(
     cones = ()
     if pos.any():
         kept = rows.select(pos)
-        divisor = np.maximum(kept.rhs, row_floor * scale)
-        if unit_rows:
-            divisor = np.maximum(divisor, kept.coefficient_norms())
-        cones = (kept.scaled(1.0 / divisor),)
+        cones = (kept.scaled(1.0 / np.maximum(kept.rhs, row_floor * scale)),)
     return Constraints(cones=cones, equalities=eqs, lam_cap=cap)
