@@ -41,9 +41,9 @@ def _programs(monkeypatch):
 
 @pytest.mark.parametrize("capped", [False, True])
 def test_friction_rows_scaled_by_the_drive_give_the_same_certified_bound(monkeypatch, capped):
-    """Two scalings of the same program: the same certified bound to the solver's accuracy, and the
-    driving-scale rows have lambda coefficients of at most one (the tf-only ones above one when capped:
-    f(1.5 m) / kappa0 = 2.5)."""
+    """Two scalings of the same program: the same certified bound to the solver's accuracy; the rows
+    divided by tf alone have lambda coefficients above DRIVE_RESCALE when capped (f(1.5 m) / kappa0 =
+    2.5), then rescaled to at most one; without the cap (0.73) they are left as they were."""
     p = make_problem(shape="rectangle", mesh_size=1.0, thickness=RAMP)
     p = with_strength_cap(p) if capped else p
     progs = _programs(monkeypatch)
@@ -57,5 +57,7 @@ def test_friction_rows_scaled_by_the_drive_give_the_same_certified_bound(monkeyp
         fr = [c for c in prog.cones if c.kind == "friction"]
         return max(float(np.max(np.abs(np.stack(c.lam)))) for c in fr)
 
-    assert lam_max(progs[0]) <= 1.0 + 1e-12
-    assert (lam_max(progs[1]) > 2.0) == capped
+    assert lam_max(progs[0]) <= (1.0 if capped else polynomial.DRIVE_RESCALE) + 1e-12
+    assert (lam_max(progs[1]) > polynomial.DRIVE_RESCALE) == capped  # rescaled where it was out of scale
+    if not capped:  # left as it was: the same program
+        assert lam_max(progs[0]) == lam_max(progs[1])

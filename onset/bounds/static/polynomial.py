@@ -164,15 +164,29 @@ def friction_constraints(
     fscale = max(float(np.max(law.basal_friction_threshold(hhi, gn_cells), initial=0.0)), 1e-300)
     wet = hhi[pts.cells] > 0
     free = stress_free[pts.cells] if stress_free is not None else np.zeros(len(pts.h), dtype=bool)
-    # divided by tf_max alone, the rows' coefficients are sigma0 / (tf_max h_cell) and f(h) / tf_max;
-    # with the basal strength cap tf_max is kappa0 while sigma0 ~ pbar(h_max) and f grow with h, and
-    # Clarabel's first attempt failed from about 2800 cells: divide by the driving force's scale too
-    dscale = max(float(np.max(drive, initial=0.0)), fscale) / fscale
-    out = degenerate_to_equalities(rows, fscale, row_floor * dscale, keep_zero=wet & ~free, eq_scale=sigma0)
+    out = degenerate_to_equalities(
+        rows, fscale, row_floor * drive_scale(drive, fscale), keep_zero=wet & ~free, eq_scale=sigma0
+    )
     capped = wet & free & (rows.rhs <= ZERO_RHS * fscale) & (drive > 0)
     if capped.any():
         out += Constraints(lam_cap=float(np.min(rows.rhs[capped] / drive[capped])))
     return out
+
+
+# friction rows whose lambda coefficients f(h) / tf_max exceed this are divided by max f(h) instead
+DRIVE_RESCALE = 2.0
+
+
+def drive_scale(drive: np.ndarray, fscale: float) -> float:
+    """The factor (>= 1) by which the friction rows are divided beyond tf_max: max f(h) / tf_max where
+    that exceeds DRIVE_RESCALE, else 1. Divided by tf_max alone, the rows' coefficients are
+    sigma0 / (tf_max h_cell) and f(h) / tf_max; with the basal strength cap tf_max is kappa0 while
+    sigma0 ~ pbar(h_max) and f grow with h (8x the yield rows' on the rough site), and Clarabel's
+    first attempt failed from about 2800 cells. Without the cap f / tf = tan(theta) / mu_f stays near
+    one and the rows are left as they were (a 1.27x rescale cost the plain rough site two retries at
+    one level: the rows are left alone where they are not out of scale)."""
+    ratio = float(np.max(drive, initial=0.0)) / fscale
+    return ratio if ratio > DRIVE_RESCALE else 1.0
 
 
 def stress_free_cells(layout: Layout, pinned: np.ndarray) -> np.ndarray:
