@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses as dc
+import math
 import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
+import skfem  # noqa: E402
 
-from onset import Base, Domain, Material, Problem, Slope, Thickness  # noqa: E402
+from onset import Base, Domain, Material, Problem, Slope, Thickness, Wall  # noqa: E402
+from onset.fem import discretise  # noqa: E402
+from onset.model.bed import Bed  # noqa: E402
+from onset.model.thickness import ThicknessFunction  # noqa: E402
 
 
 def make_problem(
@@ -101,3 +107,47 @@ def write_lobe(path, seed=3):
     header = f"ncols {nx}\nnrows {ny}\nxllcorner {x0}\nyllcorner {y0}\ncellsize 1.0\nNODATA_value -9999\n"
     path.write_text(header + "\n".join(rows) + "\n")
     return path
+
+
+# a plane given as a bed (shared by the bed tests) ----------------------------------------------
+
+
+def affine(theta: float, phi: float) -> np.ndarray:
+    """Plane coordinates -> horizontal: x1 -> cos(theta) x1 along the fall line, rotated by phi."""
+    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
+    return np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(theta)), 1.0])
+
+
+def mapped_thickness(h: ThicknessFunction, A: np.ndarray) -> ThicknessFunction:
+    """h o A^-1 with its proved cell ranges (an affine map keeps cells convex and their vertices)."""
+    Ai = np.linalg.inv(A)
+
+    def func(x, y):
+        q = np.einsum("ij,j...->i...", Ai, np.stack(np.broadcast_arrays(x, y)))
+        return h.func(q[0], q[1])
+
+    def wrap(g):
+        return None if g is None else (lambda verts, *rest: g(verts @ Ai.T, *rest))
+
+    return ThicknessFunction(
+        func,
+        h.description,
+        wrap(h.cell_range),
+        wrap(h.remainder_range),
+        wrap(h.quadratic_remainder_range),
+        wrap(h.positive_part_of),
+    )
+
+
+def tilted_plane_as_bed(problem, theta: float = 25.0, phi: float = 30.0):
+    """(plane discretisation, the same layer on the plane given as a bed over the horizontal: the
+    plane of angle theta with its fall line at phi (deg) to the mesh, the mesh and thickness mapped by
+    ``affine``)."""
+    disc = discretise(problem)
+    A = affine(theta, phi)
+    t = math.tan(math.radians(theta))
+    b = f"{-t * math.cos(math.radians(phi))!r} * x + {-t * math.sin(math.radians(phi))!r} * y"
+    walls = tuple(Wall(tuple(A @ np.array(w.start)), tuple(A @ np.array(w.end))) for w in problem.walls)
+    bed_problem = dc.replace(problem, slope=Slope(0.0, problem.slope.gravity), bed=Bed(expression=b), walls=walls)
+    mesh = skfem.MeshTri(A @ disc.mesh.p, disc.mesh.t)
+    return disc, discretise(bed_problem, mesh, mapped_thickness(disc.thickness, A))

@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 import skfem
+from conftest import affine
 
 from dynamics.simulate import initial_state, setup_flow, simulate
 from onset import Slope, safety_factor
@@ -24,12 +25,6 @@ from onset.model import MeshThickness, parse_problem
 from onset.model.bed import Bed
 
 ALPHA, PHI = 30.0, 35.0  # the plane's angle and its fall line's direction in the horizontal (deg)
-
-
-def _affine(alpha: float, phi: float) -> np.ndarray:
-    """Slope coordinates -> horizontal: x1 -> cos(alpha) x1 along the fall line, rotated by phi."""
-    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
-    return np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(alpha)), 1.0])
 
 
 def _dam_break(order: int, t_end: float = 0.3, mesh_size: float = 0.5):
@@ -58,7 +53,7 @@ def _dam_break(order: int, t_end: float = 0.3, mesh_size: float = 0.5):
 
 def _as_bed(problem, phi: float):
     """(plane mesh, the same problem on the plane given as a bed over the horizontal, its mesh, A)."""
-    A = _affine(ALPHA, phi)
+    A = affine(ALPHA, phi)
     mesh = build_mesh(problem.domain, (), resolve=problem.resolve)
     t = math.tan(math.radians(ALPHA))
     c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))

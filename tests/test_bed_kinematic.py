@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 import skfem
-from conftest import make_problem
+from conftest import make_problem, tilted_plane_as_bed
 
 from onset import Slope, Thickness, Wall, safety_factor
 from onset.bounds.kinematic import OPERATORS, bed_jump_weights, solve_kinematic
@@ -18,48 +18,8 @@ from onset.fem import discretise
 from onset.fem.bed_operators import bed_continuous_blocks, local_block_map
 from onset.mesh import structured_interval
 from onset.model.bed import Bed
-from onset.model.thickness import ThicknessFunction
 
 THETA, PHI = 25.0, 30.0  # the plane's angle, and its fall line's direction in the horizontal (deg)
-
-
-def _affine(theta: float, phi: float) -> np.ndarray:
-    """Plane coordinates -> horizontal: x1 -> cos(theta) x1 along the fall line, rotated by phi."""
-    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
-    return np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(theta)), 1.0])
-
-
-def _mapped_thickness(h: ThicknessFunction, A: np.ndarray) -> ThicknessFunction:
-    """h o A^-1 with its proved cell ranges (an affine map keeps cells convex and their vertices)."""
-    Ai = np.linalg.inv(A)
-
-    def func(x, y):
-        q = np.einsum("ij,j...->i...", Ai, np.stack(np.broadcast_arrays(x, y)))
-        return h.func(q[0], q[1])
-
-    def wrap(g):
-        return None if g is None else (lambda verts, *rest: g(verts @ Ai.T, *rest))
-
-    return ThicknessFunction(
-        func,
-        h.description,
-        wrap(h.cell_range),
-        wrap(h.remainder_range),
-        wrap(h.quadratic_remainder_range),
-        wrap(h.positive_part_of),
-    )
-
-
-def _tilted_plane_as_bed(problem):
-    """(plane discretisation, the same layer on the plane given as a bed over the horizontal)."""
-    disc = discretise(problem)
-    A = _affine(THETA, PHI)
-    t = math.tan(math.radians(THETA))
-    b = f"{-t * math.cos(math.radians(PHI))!r} * x + {-t * math.sin(math.radians(PHI))!r} * y"
-    walls = tuple(Wall(tuple(A @ np.array(w.start)), tuple(A @ np.array(w.end))) for w in problem.walls)
-    bed_problem = dc.replace(problem, slope=Slope(0.0, problem.slope.gravity), bed=Bed(expression=b), walls=walls)
-    mesh = skfem.MeshTri(A @ disc.mesh.p, disc.mesh.t)
-    return disc, discretise(bed_problem, mesh, _mapped_thickness(disc.thickness, A))
 
 
 DOME = Thickness("dome", center=(6.0, 4.0), radius=4.0, height=1.2)
@@ -73,7 +33,7 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_factors(method, law, mu):
         "rectangle", angle=THETA, basal=0.35, yield_stress=500.0, mu=mu, law=law, length=12.0, width=8.0,
         mesh_size=0.6, thickness=DOME, walls=WALL,
     )  # fmt: skip
-    plane, bed = _tilted_plane_as_bed(p)
+    plane, bed = tilted_plane_as_bed(p, THETA, PHI)
     assert bed.layer.bed is not None and not np.all(bed.layer.bed.grad_b == 0)
     f0 = solve_kinematic(OPERATORS[method](plane.mesh, plane.layer, plane.walls)).factor
     f1 = solve_kinematic(OPERATORS[method](bed.mesh, bed.layer, bed.walls)).factor

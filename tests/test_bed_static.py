@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 import skfem
-from conftest import make_problem
+from conftest import make_problem, tilted_plane_as_bed
 
-from onset import Slope, Thickness, Wall, safety_factor
+from onset import Thickness, Wall, safety_factor
 from onset.bounds.bracket import bed_gap_indicator
 from onset.bounds.kinematic import OPERATORS, solve_kinematic
 from onset.bounds.static import solve_static
@@ -26,49 +26,9 @@ from onset.fem import discretise
 from onset.fem.bed import facet_geometry
 from onset.mesh import mesh_facets
 from onset.model.bed import Bed
-from onset.model.thickness import ThicknessFunction
 
 THETA, PHI = 25.0, 30.0  # the plane's angle, and its fall line's direction in the horizontal (deg)
 FIELDS = [(1, "none"), (2, "none"), (2, "pressure")]
-
-
-def _affine(theta: float, phi: float) -> np.ndarray:
-    """Plane coordinates -> horizontal: x1 -> cos(theta) x1 along the fall line, rotated by phi."""
-    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
-    return np.array([[c, -s], [s, c]]) @ np.diag([math.cos(math.radians(theta)), 1.0])
-
-
-def _mapped_thickness(h: ThicknessFunction, A: np.ndarray) -> ThicknessFunction:
-    """h o A^-1 with its proved cell ranges (an affine map keeps cells convex and their vertices)."""
-    Ai = np.linalg.inv(A)
-
-    def func(x, y):
-        q = np.einsum("ij,j...->i...", Ai, np.stack(np.broadcast_arrays(x, y)))
-        return h.func(q[0], q[1])
-
-    def wrap(g):
-        return None if g is None else (lambda verts, *rest: g(verts @ Ai.T, *rest))
-
-    return ThicknessFunction(
-        func,
-        h.description,
-        wrap(h.cell_range),
-        wrap(h.remainder_range),
-        wrap(h.quadratic_remainder_range),
-        wrap(h.positive_part_of),
-    )
-
-
-def _tilted_plane_as_bed(problem):
-    """(plane discretisation, the same layer on the plane given as a bed over the horizontal)."""
-    disc = discretise(problem)
-    A = _affine(THETA, PHI)
-    t = math.tan(math.radians(THETA))
-    b = f"{-t * math.cos(math.radians(PHI))!r} * x + {-t * math.sin(math.radians(PHI))!r} * y"
-    walls = tuple(Wall(tuple(A @ np.array(w.start)), tuple(A @ np.array(w.end))) for w in problem.walls)
-    bed_problem = dc.replace(problem, slope=Slope(0.0, problem.slope.gravity), bed=Bed(expression=b), walls=walls)
-    mesh = skfem.MeshTri(A @ disc.mesh.p, disc.mesh.t)
-    return disc, discretise(bed_problem, mesh, _mapped_thickness(disc.thickness, A))
 
 
 def _static(disc, degree, weight, walls=None):
@@ -96,7 +56,7 @@ def test_a_tilted_plane_given_as_a_bed_gives_the_plane_static_bound(degree, weig
         "rectangle", angle=THETA, basal=0.35, yield_stress=500.0, mu=mu, law=law, length=12.0, width=8.0,
         mesh_size=1.2, thickness=DOME, walls=WALL,
     )  # fmt: skip
-    plane, bed = _tilted_plane_as_bed(p)
+    plane, bed = tilted_plane_as_bed(p, THETA, PHI)
     assert bed.layer.bed is not None and not np.all(bed.layer.bed.grad_b == 0)
     f0, f1 = _static(plane, degree, weight), _static(bed, degree, weight)
     optimal = all(f.status.outcome is Outcome.OPTIMAL for f in (f0, f1))
@@ -114,7 +74,7 @@ def test_the_gap_split_on_a_plane_given_as_a_bed_adds_up():
         "rectangle", angle=THETA, basal=0.35, yield_stress=500.0, length=12.0, width=8.0, mesh_size=1.2,
         thickness=DOME, walls=WALL,
     )  # fmt: skip
-    _, bed = _tilted_plane_as_bed(p)
+    _, bed = tilted_plane_as_bed(p, THETA, PHI)
     kin = solve_kinematic(OPERATORS["p1"](bed.mesh, bed.layer, bed.walls))
     st = _static(bed, 2, "pressure")
     assert kin.factor - st.factor > 1e-3
