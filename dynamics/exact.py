@@ -20,6 +20,20 @@ import math
 import numpy as np
 
 
+def _reference_run(t_end: float, order: int, dry_threshold: float = 1e-6) -> dict:
+    """The ``[dynamics]`` table of a run compared with an exact solution: to ``t_end`` (s) at
+    ``order``, one output at the end, no stop at arrest, the velocity step solved to 1e-6."""
+    return {
+        "t_end": t_end,
+        "cfl": 0.45,
+        "output_interval": t_end,
+        "dry_threshold": dry_threshold,
+        "order": order,
+        "stop_at_arrest": False,
+        "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
+    }
+
+
 def dam_break(x, t: float, h0: float, x_dam: float, gravity_normal: float, acceleration: float = 0.0):
     """(h, u) of the dam break at positions x (m) and time t > 0 (s); acceleration m (m/s2)."""
     x = np.asarray(x, dtype=float)
@@ -70,15 +84,7 @@ def dam_break_problem(mesh_size: float, angle: float = 0.0, friction: float = 0.
             "domain": {"shape": "interval", "length": dam + 14.0 * max(1.0, t_end), "mesh_size": mesh_size},
             "thickness": {"kind": "expression", "expression": f"heaviside({dam} - x)"},
             "walls": [{"position": 0.0}],
-            "dynamics": {
-                "t_end": t_end,
-                "cfl": 0.45,
-                "output_interval": t_end,
-                "dry_threshold": 1e-6,
-                "order": order,
-                "stop_at_arrest": False,
-                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
-            },
+            "dynamics": _reference_run(t_end, order),
         }
     )
 
@@ -304,15 +310,7 @@ def _bowl_problem(mesh_size: float, radius: float, half_x: float, half_y: float,
                 "mesh_size": mesh_size,
             },
             "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + (x**2 + y**2) / {radius * radius!r})"},
-            "dynamics": {
-                "t_end": t_end,
-                "cfl": 0.45,
-                "output_interval": t_end,
-                "dry_threshold": 1e-6,
-                "order": order,
-                "stop_at_arrest": False,
-                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
-            },
+            "dynamics": _reference_run(t_end, order),
         }
     )
     return dataclasses.replace(problem, bed=Bed(expression=f"(x**2 + y**2) / {2.0 * radius!r}"))
@@ -384,15 +382,7 @@ def thacker_channel_problem(
             "base": {"friction": 0.0},
             "domain": {"shape": "interval", "length": -2.0 * shift, "mesh_size": mesh_size},
             "thickness": {"kind": "expression", "expression": f"{H} / sqrt(1 + {X}**2 / {radius * radius!r})"},
-            "dynamics": {
-                "t_end": t_end,
-                "cfl": 0.45,
-                "output_interval": t_end,
-                "dry_threshold": 1e-8,
-                "order": order,
-                "stop_at_arrest": False,
-                "alg2": {"tolerance": 1e-6, "max_iterations": 2000},
-            },
+            "dynamics": _reference_run(t_end, order, dry_threshold=1e-8),
         }
     )
     return dataclasses.replace(problem, bed=Bed(expression=f"{X}**2 / {2.0 * radius!r}"))
