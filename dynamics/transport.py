@@ -175,21 +175,30 @@ def transport(
     V0 = dual.lumping @ h
     volume = dual.lumping @ h_new
     momentum = V0[:, None] * u - dt * mom
-    with np.errstate(divide="ignore", invalid="ignore"):
-        node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
-    bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
     return TransportStep(
         h=h_new,
         momentum=momentum,
         volume=volume,
         dual_volume=V0 - dt * vol_change,
         fluxes=F,
-        outflow=float(bnd_out.sum()),
-        inflow=dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0,
-        boundary_outflow=bnd_out,
         cell_ratio=cell_ratio,
-        node_ratio=float(node_ratio.max(initial=0.0)),
+        **_exchanges(F, out, V0, dt, is_open, inflow_rate),
     )
+
+
+def _exchanges(F: np.ndarray, out: np.ndarray, V0: np.ndarray, dt: float, is_open: np.ndarray, inflow_rate) -> dict:
+    """The step's boundary volumes and its node ratio (``TransportStep`` fields ``outflow``,
+    ``inflow``, ``boundary_outflow``, ``node_ratio``) from the fluxes F, the nodes' outgoing rates
+    ``out`` and volumes V0: the same on the plane and on a bed."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
+    bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
+    return {
+        "outflow": float(bnd_out.sum()),
+        "inflow": dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0,
+        "boundary_outflow": bnd_out,
+        "node_ratio": float(node_ratio.max(initial=0.0)),
+    }
 
 
 def _cell_update(geom: FVGeometry, h: np.ndarray, F: np.ndarray, dt: float):
@@ -337,22 +346,16 @@ def bed_transport(
     out[fed] = 0.0
     V0 = dual.lumping @ H
     momentum = np.einsum("nij,nj->ni", nodal_metric(field, H, dual.lumping), u) - dt * mom
-    with np.errstate(divide="ignore", invalid="ignore"):
-        node_ratio = np.where(out > 0, dt * out / np.maximum(V0, 1e-300), 0.0)
-    bnd_out = np.where(is_open & (F > 0), dt * F, 0.0)
     return TransportStep(
         h=h + (H_new - H) / J,  # exactly h where nothing flows (H_new / J would round it)
         momentum=momentum,
         volume=dual.lumping @ H_new,
         dual_volume=V0 - dt * vol_change,
         fluxes=F,
-        outflow=float(bnd_out.sum()),
-        inflow=dt * float(np.sum(inflow_rate)) if inflow_rate is not None else 0.0,
-        boundary_outflow=bnd_out,
         cell_ratio=cell_ratio,
-        node_ratio=float(node_ratio.max(initial=0.0)),
         metric=nodal_metric(field, H_new, dual.lumping),
         curvature_force=normal,
+        **_exchanges(F, out, V0, dt, is_open, inflow_rate),
     )
 
 
