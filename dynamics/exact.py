@@ -121,6 +121,81 @@ def dam_break_errors(result, front_level: float = 1e-3, rear_level: float = 0.99
     }
 
 
+def block_dam_break_problem(
+    mesh_size: float,
+    angle: float = 30.0,
+    friction: float = 0.55,
+    t_end: float = 1.0,
+    order: int = 2,
+    half_width: float | None = None,
+    dry_threshold: float = 1e-4,
+):
+    """2D Coulomb dam break of a block h0 = 1 m wide in y, with free lateral edges, on a plane
+    of ``angle`` (deg) with friction ``friction`` < tan(angle): the block fills
+    [up, dam] x [-b, b] of the rectangle [0, dam + ahead] x [-b, b] (every edge open), with
+    c0 = sqrt(g cos(theta)), T = ``t_end`` and
+
+        up = 0.1 c0 T,  dam = up + 0.6 c0 T,  ahead = 2.3 c0 T + m T^2 / 2,  b = 1.2 c0 T / 2.915
+
+    (rounded up to whole multiples of ``mesh_size``, so that a row of nodes lies on y = 0 and
+    one on x = dam). Along y = 0, away from the lateral edges, the fan of the front is
+    Mangeney's (``dam_break``) near the thin front: the upslope end's rarefaction does not catch
+    it by T, and the lateral edges move its 1 cm level by a fraction of a cell (0.19 cell on the
+    0.6 m mesh at T = 1 s when b doubles; tests/test_thin_front.py). The 10 cm level feels the
+    lateral edges more: take b several times larger for it. Returns (problem, x of the dam (m))."""
+    from onset.model import parse_problem
+
+    g_normal = 9.81 * math.cos(math.radians(angle))
+    c0 = math.sqrt(g_normal)
+    acc = g_normal * (math.tan(math.radians(angle)) - friction)
+    cells = lambda length: mesh_size * math.ceil(length / mesh_size - 1e-9)  # noqa: E731
+    up = cells(0.1 * c0 * t_end)
+    dam = up + cells(0.6 * c0 * t_end)
+    length = dam + cells(2.3 * c0 * t_end + 0.5 * acc * t_end**2)
+    b = cells(1.2 * c0 * t_end / 2.915 if half_width is None else half_width)
+    return parse_problem(
+        {
+            "slope": {"angle": angle},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": friction},
+            "domain": {
+                "shape": "rectangle",
+                "origin": [0.0, -b],
+                "length": length,
+                "width": 2 * b,
+                "mesh_size": mesh_size,
+            },
+            "thickness": {"kind": "expression", "expression": f"heaviside(x - {up!r}) * heaviside({dam!r} - x)"},
+            "dynamics": _reference_run(t_end, order, dry_threshold),
+        }
+    ), dam
+
+
+def centre_line_fronts(result, dam: float, levels=(1e-2, 1e-1)) -> dict:
+    """Positions minus the exact ones (m) of the levels h = ``levels`` (m) on the centre line
+    y = 0 of a run of ``block_dam_break_problem`` (or along a 1D run of ``dam_break_problem``,
+    dam = ``dam_position``) at its final time: the furthest downslope crossing of the P1
+    interpolant of the cell thickness (``dynamics.front``: the project's front) along the row of
+    nodes on y = 0, against Mangeney's fan (``dam_break``, h0 = 1 m). Keys "front_<level>";
+    "cell" is the largest node spacing on the line (m)."""
+    from .front import front_geometry, nodal_thickness
+
+    setup, st = result.setup, result.state
+    law, mesh = setup.law, setup.mesh
+    g_normal = law.normal_gravity
+    acc = g_normal * (math.tan(law.angle_radians) - setup.problem.base.friction)
+    on = np.arange(mesh.p.shape[1]) if mesh.p.shape[0] == 1 else np.flatnonzero(np.abs(mesh.p[1]) < 1e-9)
+    on = on[np.argsort(mesh.p[0, on])]
+    x = mesh.p[0, on]
+    h = nodal_thickness(front_geometry(mesh), st.h)[on]
+    fine = np.linspace(x[0], x[-1], 200 * len(x) + 1)
+    he, _ = dam_break(fine, st.t, 1.0, dam, g_normal, acc)
+    out = {"cell": float(np.max(np.diff(x)))}
+    for level in levels:
+        out[f"front_{level:g}"] = level_position(x, h, level, "front") - level_position(fine, he, level, "front")
+    return out
+
+
 # --- Flow on a bed (docs/bed.md, "Flow on a bed: reference solutions") ---------------------------
 #
 # Thacker (1981), in the classical shallow-water variables: the vertical depth H (m) over the bed
