@@ -4,9 +4,10 @@ free lateral edges (``dynamics.exact.block_dam_break_problem``): the 1 cm level 
 front (the P1 interpolant of the cell thickness, ``dynamics.front``) against the exact fan.
 
 The lag of that level is made in the first steps after the dam opens, while the fan is narrower
-than a few cells (docs/dynamics_scheme.md, "The thin front"); it then decreases as the mesh is
-refined, slowly while the mesh size is above about a tenth of the distance the front travels
-and at about order 1.5 below. The 2D front on the centre line is the 1D one."""
+than a few cells (docs/dynamics_scheme.md, "The thin front of a dam break"); it decreases as the
+mesh is refined, slowly while the mesh size is above about a hundredth of the distance the front
+travels (6 m here), at rates 1.4 to 1.7 below, and settles at about two cells. The 2D front on
+the centre line is the 1D one."""
 
 from __future__ import annotations
 
