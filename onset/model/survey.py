@@ -53,6 +53,7 @@ class GridData:
     cell: tuple[float, float]
     crs: str | None = None
     units: str = ""  # the band's unit type as the file states it ("m", "ft", ...; "" when it says none)
+    resolution: float = 0.0  # half the spacing of the stored number type at the largest |value| (m for a DEM)
 
     @property
     def footprint(self) -> tuple[float, float, float, float]:
@@ -100,6 +101,7 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int, a
             data = ds.read(band, masked=True)
             crs = ds.crs.to_string() if ds.crs else None
             units = (ds.units[band - 1] or "") if ds.units else ""
+            dtype = np.dtype(ds.dtypes[band - 1])
     except RasterioError as exc:
         raise ProblemError(f"{key}: cannot read {path} as a raster ({exc})") from None
     if tr.b != 0 or tr.d != 0 or tr.a <= 0 or tr.e >= 0:
@@ -112,10 +114,31 @@ def _read_grid_cached(path: str, _mtime: int, _size: int, key: str, band: int, a
     dx, dy = tr.a, -tr.e
     x = tr.c + dx * (np.arange(nx) + 0.5)
     y = tr.f - dy * (np.arange(ny) + 0.5)
-    grid = GridData(file=path, x=x, y=y[::-1].copy(), values=values, cell=(dx, dy), crs=crs, units=units)
+    grid = GridData(
+        file=path,
+        x=x,
+        y=y[::-1].copy(),
+        values=values,
+        cell=(dx, dy),
+        crs=crs,
+        units=units,
+        resolution=storage_resolution(dtype, values),
+    )
     for a in (grid.x, grid.y, grid.values):
         a.setflags(write=False)
     return grid
+
+
+def storage_resolution(dtype: np.dtype, values: np.ndarray) -> float:
+    """The quantisation of a raster's stored values: half the gap between neighbouring numbers of
+    its type at the largest |value| (a float32 elevation of 500 m is stored to 3.1e-5 m, an integer
+    to 0.5 of its unit; float64 to 5.7e-14 m). Every stored value is within this of the number the
+    file's writer meant."""
+    finite = values[np.isfinite(values)]
+    top = float(np.max(np.abs(finite), initial=0.0))
+    if np.issubdtype(dtype, np.floating):
+        return 0.5 * float(np.spacing(dtype.type(top)))
+    return 0.5
 
 
 def check_raster_size(width: int, height: int, path, key: str) -> None:

@@ -169,7 +169,7 @@ def bed_limits(problem, disc=None, held_by_walls: bool | None = None) -> ClosedF
     steep = int(np.argmax(angles))
     capped = bool(law.basal_strength_cap)
     return ClosedFormLimits(
-        sliding=_ratio(tab.friction, drive),
+        sliding=_ratio(tab.friction, drive) if tab.translation is None else tab.translation,
         sliding_is_upper=kind == "along-bed" and not held,
         edge_collapse=edge,
         edge_at=at,
