@@ -76,15 +76,15 @@ def report_content(
 
 
 def map_location(problem: Problem, region: MovingRegion | None) -> str:
-    """On a site (a problem with a map frame): the centre of the moving region's extent in map
-    coordinates, "centred at E ..., N ... on the map (CRS)"; "" otherwise."""
+    """On a site (a problem with a map frame): the centre of the moving region's extent (of its
+    largest patch when it has several) in map coordinates, "centred at E ..., N ... on the map (CRS)"; "" otherwise."""
     frame = problem.site
     if frame is None or region is None or region.x2 is None:
         return ""
-    centre = np.array([0.5 * (region.x1[0] + region.x1[1]), 0.5 * (region.x2[0] + region.x2[1])])
-    east, north = frame.to_map(centre)
+    east, north = frame.to_map(np.array(region.centre))
     crs = f" ({frame.crs})" if frame.crs else ""
-    return f"centred at E {east:.1f} m, N {north:.1f} m on the map{crs}"
+    which = "the largest patch " if region.patches > 1 else ""
+    return f"{which}centred at E {east:.1f} m, N {north:.1f} m on the map{crs}"
 
 
 def _region(result: SafetyFactor, problem: Problem) -> tuple[MovingRegion | None, str]:

@@ -85,7 +85,7 @@ def mechanism_vectors(result: SafetyFactor, problem: Problem, content=None) -> d
         "direction_azimuth_deg": [np.nan if az is None else az],
         "kind": [region.kind],
     }
-    x = (0.5 * (region.x1[0] + region.x1[1]), 0.5 * (region.x2[0] + region.x2[1]))
+    x = region.centre
     layers = [
         OutLayer("moving_region", (poly,), fields),
         OutLayer("centre", (shapely.Point(*x),), {"east_m": [centre["east_m"]], "north_m": [centre["north_m"]]}),
@@ -98,6 +98,5 @@ def map_centre(problem: Problem, region) -> dict | None:
     frame = problem.site
     if frame is None or region is None or region.x2 is None:
         return None
-    centre = np.array([0.5 * (region.x1[0] + region.x1[1]), 0.5 * (region.x2[0] + region.x2[1])])
-    east, north = frame.to_map(centre)
+    east, north = frame.to_map(np.array(region.centre))
     return {"east_m": float(east), "north_m": float(north), "crs": frame.crs}

@@ -19,7 +19,11 @@ is never part of the answer. From the region:
 along the bed and h is normal to it)
 
 (f_T the moving fraction of cell T), its extent in x1 and x2, the direction of the
-volume-weighted mean velocity and a name ("toe failure", "whole-layer sliding", ...).
+volume-weighted mean velocity and a name ("toe failure", "whole-layer sliding", ...). In 2D the
+moving cells fall into patches (cells joined through a common edge, as the polygons of
+``mechanism.gpkg`` join); a region of several disjoint patches is named "separate failures" with
+their count and the largest patch's place (its volume-weighted centre) and volume, since its extent
+then describes the spread of the patches rather than one failure.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from onset.mesh import cell_vertices
+from onset.mesh.geometry import mesh_facets
 
 MOVING_THRESHOLD = 0.1  # a point moves at >= 10 % of the fastest material point
 MATERIAL_FRACTION = 1e-3  # cells thinner than this fraction of the thickest are not material
@@ -57,7 +62,18 @@ class MovingRegion:
     at_head: bool
     sides: tuple[str, ...] = ()  # "x2 = min" / "x2 = max" sides reached (2D)
     exact: bool = False  # an exact block of the interval formula, not a discrete field
+    patches: int = 1  # disjoint moving patches (2D; cells joined through an edge)
+    largest_at: tuple[float, ...] | None = None  # the largest patch's volume-weighted centre (m; patches > 1)
+    largest_volume: float | None = None  # its volume (m3; patches > 1)
     cell_fraction: np.ndarray | None = field(default=None, repr=False, compare=False)  # moving share per cell
+
+    @property
+    def centre(self) -> tuple[float, ...]:
+        """The region's place (m): its extent's centre, or the largest patch's centre when there are several."""
+        if self.largest_at is not None:
+            return self.largest_at
+        mid = [0.5 * (self.x1[0] + self.x1[1])]
+        return tuple(mid if self.x2 is None else [*mid, 0.5 * (self.x2[0] + self.x2[1])])
 
     @property
     def fraction(self) -> float:
@@ -81,6 +97,9 @@ class MovingRegion:
             "at_head": self.at_head,
             "sides": list(self.sides),
             "exact": self.exact,
+            "patches": self.patches,
+            "largest_at": None if self.largest_at is None else list(self.largest_at),
+            "largest_volume": self.largest_volume,
             "description": describe_region(self),
         }
 
@@ -162,6 +181,8 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
     whole = weight.sum() >= WHOLE_LAYER * volume_cells.sum()
     fast = np.where(material, superlevel_fraction(s, RIGID), 0.0) @ volume_cells
     rigid = bool(fast >= WHOLE_LAYER * volume_cells.sum())
+    parts = _patches(mesh, moving, weight) if dim == 2 and not whole else {}
+    kind = "separate failures" if parts else _kind(whole, rigid, geometry)
     return MovingRegion(
         dim=dim,
         threshold=threshold,
@@ -173,10 +194,34 @@ def moving_region(disc, mechanism, threshold: float = MOVING_THRESHOLD) -> Movin
         if dim == 2
         else (0.0 if mean_v[0] > 0 else 180.0),
         coherence=float(np.linalg.norm(mean_v) / mean_speed) if mean_speed > 0 else 0.0,
-        kind=_kind(whole, rigid, geometry),
+        kind=kind,
         cell_fraction=frac,
         **geometry,
+        **parts,
     )
+
+
+def _patches(mesh, moving: np.ndarray, weight: np.ndarray) -> dict:
+    """{patches, largest_at, largest_volume} when the moving cells form more than one patch
+    (cells joined through a common edge), else {}. ``weight``: each cell's moving volume (m3)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    fac = mesh_facets(mesh)
+    a, b = fac.cells[:, 0], fac.cells[:, 1]
+    link = (b >= 0) & moving[a] & moving[np.maximum(b, 0)]
+    m = len(moving)
+    graph = sp.coo_matrix((np.ones(int(link.sum())), (a[link], b[link])), shape=(m, m))
+    _, label = connected_components(graph, directed=False)
+    cells = np.flatnonzero(moving)
+    ids, lab = np.unique(label[cells], return_inverse=True)
+    if len(ids) < 2:
+        return {}
+    vol = np.bincount(lab, weights=weight[cells])
+    big = cells[lab == int(np.argmax(vol))]
+    centres = mesh.p[:, mesh.t[:, big]].mean(axis=1)  # (dim, k)
+    at = centres @ weight[big] / weight[big].sum() if weight[big].sum() > 0 else centres.mean(axis=1)
+    return {"patches": len(ids), "largest_at": tuple(float(c) for c in at), "largest_volume": float(vol.max())}
 
 
 def _along_bed(layer, vel: np.ndarray) -> np.ndarray:
@@ -311,6 +356,12 @@ def describe_region(region: MovingRegion) -> str:
         return (
             f"edge collapse at the {end} free end, x1 = {_num(r.x1[0])} m: a block of zero width "
             f"(the free edge bulges out under its own pressure; no volume is released at onset)"
+        )
+    if r.patches > 1:
+        at = ", ".join(_num(c) for c in r.largest_at)
+        where = (
+            f"{r.patches} disjoint patches, the largest ({_num(r.largest_volume)} {unit}) at (x1, x2) = ({at}) m; "
+            f"together {where}"
         )
     text = (
         f"{r.kind}, {where}, {_num(r.volume)} {unit} released ({100 * r.fraction:.3g} % of the layer), "
