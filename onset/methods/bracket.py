@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from onset.bounds.bracket import BracketRun, bracket_factor, relative_gap
 from onset.bounds.static import StaticResult, default_weight, solve_static_with_fallback
@@ -155,6 +155,7 @@ def bracket_safety_factor(
         static_weight=options.weight(disc),
         on_step=options.on_step,
     )
+    run = _other_field(run, options)
     st, kin = run.static, run.kinematic
     if kin.no_load != st.no_load:
         raise SolverError(
@@ -188,6 +189,40 @@ def bracket_safety_factor(
         stress=st.stress,
         warnings=warnings,
     )
+
+
+def _other_field(run: BracketRun, options: BracketOptions) -> BracketRun:
+    """Without refinement and with the automatic field, a bracket that does not decide
+    (lower < 1 <= upper) gets the other static field on the same mesh too (S = pbar(h) Q after a
+    polynomial S, or the reverse), and keeps the larger lower bound: both certify the same
+    lambda_c. The automatic choice is not the better one everywhere (a dome in a bowl: 0.233 with
+    the polynomial S, 2.12 with pbar(h) Q on 404 cells, degree 1). A uniform layer has one field."""
+    disc, st = run.discretisation, run.static
+    lower, upper = run.best_bounds
+    h = disc.layer.h_nodes
+    uniform = h.size == 0 or float(h.max() - h.min()) <= 1e-12 * float(h.max())
+    if options.refine is not None or options.static_weight != "auto" or uniform or not lower < 1.0 <= upper:
+        return run
+    first = st.stress.weight if st.stress is not None else options.weight(disc)
+    try:
+        other = solve_static_with_fallback(
+            disc.mesh,
+            disc.thickness,
+            disc.law,
+            disc.walls,
+            options.solver_settings,
+            degree=options.degree(disc.mesh.p.shape[0]),
+            weight="none" if first == "pressure" else "pressure",
+            bed=disc.layer.bed,
+        )
+    except SolverError:
+        return run
+    if other.no_load or not other.factor > st.factor:
+        return run
+    last = run.history[-1]
+    gap = None if last.upper is None else relative_gap(other.factor, last.upper)
+    step = replace(last, lower=other.factor, gap=gap, static_solved=True)
+    return replace(run, static=other, history=(*run.history[:-1], step))
 
 
 def _static(problem, options, **kw):

@@ -121,6 +121,22 @@ def verdict_line(result: SafetyFactor) -> str:
     return f"not decided: {lo} <= lambda <= {up} (a certified bracket on one side of 1 decides it)"
 
 
+def undecided_hint(result: SafetyFactor) -> str | None:
+    """For a bracket left undecided on the file's mesh (``--refine none``): what may decide it."""
+    det = result.details or {}
+    if result.method != "bracket" or "refine" not in det or det["refine"] is not None:
+        return None
+    if result.no_load or result.flows or result.at_rest:
+        return None
+    text = (
+        "the bracket is of the file's mesh: --refine adaptive refines where the bounds differ (with a "
+        "quadratic stress per cell) and may decide it"
+    )
+    if (det.get("static") or {}).get("degree") == 1:
+        text += "; --static-degree 2 keeps the mesh and may raise the lower bound"
+    return text
+
+
 def _item(label: str, lines: list[str]) -> list[str]:
     """'label         : first line' and the others indented under it."""
     pad = " " * (LABEL + 2)
@@ -149,6 +165,9 @@ def summary_lines(result: SafetyFactor, content: ReportContent | None = None) ->
         lo = "-" if result.lower is None else f"{result.lower:.6g}"
         up = "-" if result.upper is None else f"{result.upper:.6g}"
         lines.append(f"bounds        : {lo} <= lambda <= {up}")
+    hint = undecided_hint(result)
+    if hint:
+        lines.append(f"next step     : {hint}")
     if content is not None:
         lines += _content_lines(content, result)
     lines += [f"warning       : {w}" for w in result.warnings]
