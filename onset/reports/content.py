@@ -9,6 +9,7 @@ and report.json.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ from onset.model import Problem
 from .capped_base import CappedFactor, capped_companion
 from .dvds_pieces import PieceSummary, piece_summaries
 from .limits import ClosedFormLimits, closed_form_limits
-from .mechanism_summary import MovingRegion, describe_region, moving_block, moving_region
+from .mechanism_summary import MovingRegion, at_mesh_scale, describe_region, moving_block, moving_region
 from .wall_effects import WallComparison, WallContact, compare_without_walls, mesh_contacts, sheet_contacts
 
 REFINE_OPTIONS = ("refine", "target_gap", "max_cells")  # the comparison solves the final mesh once
@@ -216,12 +217,31 @@ def mechanism_words(c: ReportContent) -> str:
     if c.region is None:
         return c.region_note
     reached = [str(x.index) for x in c.contacts if x.reached]
-    text = describe_region(c.region)
+    edge = _edge_collapse_words(c)
+    text = describe_region(c.region, scale_note=not edge) + edge
     if c.map_location:
         text += f"; {c.map_location}"
     if reached:
         text += f"; it reaches wall{'s' if len(reached) > 1 else ''} {', '.join(reached)}"
     return text
+
+
+def _edge_collapse_words(c: ReportContent) -> str:
+    """When a region at the mesh's scale sits on the weakest free edge: it is that edge's collapse."""
+    L, r = c.limits, c.region
+    if L is None or L.edge_at is None or not math.isfinite(L.edge_collapse) or not at_mesh_scale(r):
+        return ""
+    box = [r.x1] if r.x2 is None else [r.x1, r.x2]
+    pad = [max(hi - lo, 1e-9 * (1.0 + abs(hi))) for lo, hi in box]
+    if not all(lo - d <= x <= hi + d for (lo, hi), d, x in zip(box, pad, L.edge_at)):
+        return ""
+    where = ", ".join(f"{x:.4g}" for x in L.edge_at)
+    name = "x1" if r.x2 is None else "(x1, x2)"
+    return (
+        f"; the mesh's form of the collapse of the free edge at {name} = {where} m (h = {L.edge_thickness:.4g} m): "
+        f"a block of zero width in the continuum, releasing no volume at onset; closed form {L.edge_collapse:.6g} "
+        "(limits)"
+    )
 
 
 def _bed_stretch(problem: Problem):

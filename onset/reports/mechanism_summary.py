@@ -41,6 +41,7 @@ MATERIAL_FRACTION = 1e-3  # cells thinner than this fraction of the thickest are
 WHOLE_LAYER = 0.99  # a region holding >= 99 % of the volume is the whole layer
 RIGID = 0.95  # ... and slides when 99 % of the volume moves at >= 95 % of the top speed
 SMALL_REGION_CELLS = 4  # a region of at most this many cells is at the scale of the mesh
+TINY_FRACTION = 1e-6  # ... and so is one releasing less than this share of the layer (refined cells)
 
 
 @dataclass(frozen=True)
@@ -343,7 +344,7 @@ def _num(x: float) -> str:
     return f"{x:.3g}"
 
 
-def describe_region(region: MovingRegion) -> str:
+def describe_region(region: MovingRegion, scale_note: bool = True) -> str:
     """One line, e.g. 'toe failure, x1 = 31-39 m, x2 = 0-12 m, 120 m^3 released (8 % of the
     layer), moving downslope (+3 deg)'."""
     r = region
@@ -367,9 +368,16 @@ def describe_region(region: MovingRegion) -> str:
         f"{r.kind}, {where}, {_num(r.volume)} {unit} released ({100 * r.fraction:.3g} % of the layer), "
         f"moving {direction_words(r)}"
     )
-    if not r.exact and r.n_cells <= SMALL_REGION_CELLS and r.kind != "whole-layer sliding":
+    if scale_note and at_mesh_scale(r):
+        few = f"only {r.n_cells} cell(s) move" if r.n_cells <= SMALL_REGION_CELLS else f"{r.n_cells} small cells move"
         text += (
-            f"; only {r.n_cells} cell(s) move: the mechanism is at the scale of the mesh (a collapse "
-            "narrower than a cell, such as an edge collapse, has zero width in the continuum)"
+            f"; {few}: the mechanism is at the scale of the mesh (a collapse narrower than a cell, such as an "
+            "edge collapse, has zero width in the continuum)"
         )
     return text
+
+
+def at_mesh_scale(r: MovingRegion) -> bool:
+    """A discrete region of a few cells, or of a vanishing share of the layer (refined cells)."""
+    small = r.n_cells <= SMALL_REGION_CELLS or r.fraction < TINY_FRACTION
+    return not r.exact and small and r.kind != "whole-layer sliding"
