@@ -615,6 +615,7 @@ def summary_dict(result: SimulationResult) -> dict:
         "wall_seconds": st.wall_seconds,
         "final_safety_factor": (None if f is None else (f if math.isfinite(f) else "inf")),
         "min_thickness": float(st.h.min()),
+        "dim": int(setup.mesh.p.shape[0]),
         "n_cells": int(setup.ops.n_cells),
         "n_nodes": int(setup.ops.n_nodes),
         "order": int(setup.settings.order),

@@ -118,19 +118,16 @@ def print_summary(s: dict, out: Path) -> None:
         f"steps         : {s['steps']} (velocity solver iterations {s['alg2_iterations_total']}, "
         f"{s['alg2_iterations_per_step']:.1f} per step)"
     )
-    fs = s["final_safety_factor"]
-    if why == "drained":
-        print("final factor  : - (no wet cell left)")
-    else:
-        print(f"final factor  : {fs if isinstance(fs, str) or fs is None else f'{fs:.4g}'}")
-    print_runout(s["front"], s.get("runout"))
+    print(final_factor_line(s))
+    dim = s.get("dim", 2)
+    print_runout(s["front"], s.get("runout"), dim)
     e = s["envelopes"]
     print(
         f"envelopes     : max thickness {e['max_thickness_m']:.4g} m, max speed {e['max_speed_m_s']:.4g} m/s, "
         f"max dynamic pressure {e['max_dynamic_pressure_Pa'] / 1e3:.4g} kPa"
     )
     for w in s.get("walls", {}).get("per_wall", []):
-        print(f"wall {w['wall']:<9}: " + describe_wall(w))
+        print(f"wall {w['wall']:<9}: " + describe_wall(w, dim))
     line = outflow_line(s["outflow"])
     if line:
         print(line)
@@ -140,6 +137,21 @@ def print_summary(s: dict, out: Path) -> None:
     )
     print(f"wall time     : {s['wall_seconds']:.3g} s")
     print(f"output        : {out}/summary.json, {out}/flow.pvd")
+
+
+def final_factor_line(s: dict) -> str:
+    """The last state's factor, and what it is: p1 on the run's own mesh and cell values (an upper
+    bound of that layer's factor; ``onset report --state`` brackets it and refines)."""
+    fs = s["final_safety_factor"]
+    if s["stop_reason"] == "drained":
+        return "final factor  : - (no wet cell left)"
+    if fs is None:
+        return "final factor  : - (not computed)"
+    value = fs if isinstance(fs, str) else f"{fs:.4g}"
+    return (
+        f"final factor  : {value} (p1 on the run's mesh and last cell values, an upper bound; "
+        "onset report --state brackets the deposit, refining the mesh)"
+    )
 
 
 def outflow_line(o: dict) -> str | None:
@@ -161,13 +173,14 @@ def outflow_line(o: dict) -> str | None:
     )
 
 
-def print_runout(fr: dict, rn: dict | None) -> None:
-    """The run-out line: the travel distance from the release and the point (map coordinates on a site)."""
+def print_runout(fr: dict, rn: dict | None, dim: int = 2) -> None:
+    """The run-out line: the travel distance from the release and the point (map coordinates on a
+    site; x1 alone on an interval)."""
     level = f"front: contour h = {fr['front_thickness_m'] * 100:g} cm"
     if rn is None:
         print(f"runout        : - (no flow region; {level})")
         return
-    where = f"x1 = {rn['x1_m']:.4g} m, x2 = {rn['x2_m']:.4g} m"
+    where = f"x1 = {rn['x1_m']:.4g} m" + (f", x2 = {rn['x2_m']:.4g} m" if dim == 2 else "")
     if "east_m" in rn:
         crs = f" {rn['crs']}" if rn.get("crs") else ""
         where = f"E {rn['east_m']:.1f} m, N {rn['north_m']:.1f} m{crs} ({where})"
@@ -179,11 +192,19 @@ def print_runout(fr: dict, rn: dict | None) -> None:
         print(f"runout        : {travel} from the release{adv}, at {where} ({level})")
 
 
-def describe_wall(w: dict) -> str:
-    """One line of design values of a wall, or "not reached"."""
+def describe_wall(w: dict, dim: int = 2) -> str:
+    """One line of design values of a wall, or "not reached". On an interval the wall is a point of
+    a layer of unit width: every force is per metre of width, and the force along the wall is the
+    force itself (no second maximum)."""
     if not w.get("reached", "peak_normal_N" in w):
         return "not reached by the flow"
     d = w.get("design") or {}
+    if dim == 1:
+        return (
+            f"peak normal force {w['peak_normal_N'] / 1e3:.4g} kN per m of width at t = "
+            f"{w['peak_normal_time_s']:.4g} s, impulse {w['impulse_normal_Ns'] / 1e3:.4g} kN s per m, "
+            f"final {w['final_normal_N'] / 1e3:.4g} kN per m"
+        )
     text = f"peak normal force {w['peak_normal_N'] / 1e3:.4g} kN at t = {w['peak_normal_time_s']:.4g} s"
     if d.get("max_force_per_metre_N_m") is not None:
         text += (
