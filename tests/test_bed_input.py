@@ -232,12 +232,57 @@ def test_a_cliff_is_refused_with_its_place(tmp_path):
     assert abs(e - (WEST + 90.0)) < 10.0  # the facet named sits on the step (mesh size 8 m)
 
 
-def test_vertical_depths_are_refused_on_a_bed(dem):
+def _depth_problem(tmp_path, depth, **thickness):
+    """The DEM plane with a raster of vertical depths d(E, N) (m) on the DEM's grid."""
+    E, N = centres()
+    write_tif(tmp_path / "bed.tif", plane(E, N))
+    write_tif(tmp_path / "d.tif", depth(E, N))
+    data = problem_data(max_slope=45)
+    data["thickness"] = {"kind": "raster", "file": "d.tif", "measured": "vertical", **thickness}
+    return parse_problem(data, source=str(tmp_path))
+
+
+def test_vertical_depths_on_a_bed_are_turned_normal_to_it(tmp_path):
+    """h = d cos(alpha): on the DEM plane cos(alpha) = 1 / sqrt(1 + |grad z|^2), by hand; and the
+    plane model of the same plane (slope.angle alpha, x1 along the fall line) gives the same h at
+    the same map points (its conversion h = d cos(theta))."""
+    from onset.model.thickness import problem_thickness
+
+    def depth(E, N):
+        return 1.0 + 0.004 * (E - WEST) - 0.002 * (N - NORTH)  # linear: bilinear is exact
+
+    p = _depth_problem(tmp_path, depth)
+    x = np.stack(np.meshgrid(np.linspace(0, 100, 11), np.linspace(-20, 20, 5)), axis=-1).reshape(-1, 2)
+    E, N = p.site.to_map(x).T
+    cos_alpha = 1.0 / math.sqrt(1.0 + GRAD[0] ** 2 + GRAD[1] ** 2)
+    h_bed = problem_thickness(p)(x)
+    np.testing.assert_allclose(h_bed, cos_alpha * depth(E, N), rtol=1e-9)
+    fall = math.degrees(math.atan2(-GRAD[0], -GRAD[1]))  # azimuth of the steepest descent
+    flat = {k: v for k, v in problem_data().items() if k != "bed"}
+    flat["site"] = {"azimuth": fall, "origin": list(ORIGIN)}
+    flat["slope"] = {"angle": math.degrees(math.acos(cos_alpha))}
+    flat["thickness"] = {"kind": "raster", "file": "d.tif", "measured": "vertical", "outside": "zero"}
+    flat["domain"] = {**flat["domain"], "length": 50.0, "width": 20.0}  # inside the raster in its frame
+    q = parse_problem(flat, source=str(tmp_path))
+    xq = q.site.to_slope(np.column_stack([E, N]))  # the same map points in the plane's frame
+    np.testing.assert_allclose(problem_thickness(q)(xq), h_bed, rtol=1e-9)
+
+
+def test_a_uniform_vertical_depth_gives_the_factor_of_its_normal_thickness(tmp_path):
+    """d = 1.2 m vertically on the DEM plane: the factor of h = 1.2 cos(alpha) m normal to it."""
     from dataclasses import replace
 
-    p = parse_problem(problem_data(), source=str(dem.parent))
-    with pytest.raises(ProblemError, match="^thickness.measured"):
-        replace(p, thickness=replace(p.thickness, kind="raster", file="h.asc", measured="vertical"))
+    import onset
+
+    p = _depth_problem(tmp_path, lambda E, N: np.full_like(E, 1.2))
+    cos_alpha = 1.0 / math.sqrt(1.0 + GRAD[0] ** 2 + GRAD[1] ** 2)
+    normal = replace(p, thickness=onset.Thickness("uniform", value=1.2 * cos_alpha))
+    f_vertical = onset.safety_factor(p, "p1").safety_factor
+    f_normal = onset.safety_factor(normal, "p1").safety_factor
+    assert f_vertical == pytest.approx(f_normal, rel=1e-7)
+    assert onset.safety_factor(
+        replace(normal, thickness=onset.Thickness("uniform", value=1.2)), "p1"
+    ).safety_factor != pytest.approx(f_vertical, rel=1e-3)  # the conversion matters at this size
 
 
 def test_cli_bad_bed_exit_2_nothing_written(tmp_path, dem, capsys):

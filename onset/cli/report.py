@@ -123,12 +123,12 @@ def check_wall_heights(problem) -> None:
     import numpy as np
 
     from onset.model import ProblemError
-    from onset.model.thickness import ThicknessFunction, thickness_from_spec
+    from onset.model.thickness import ThicknessFunction, problem_thickness
 
     walls = [w for w in problem.walls if w.height is not None]
     if not walls:
         return
-    h = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+    h = problem_thickness(problem)
     if not isinstance(h, ThicknessFunction):
         return  # values on a mesh: checked nowhere before the mesh exists
     step = max(problem.domain.mesh_size, 1e-9) / 4

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from onset.mesh import Mesh, build_mesh
-from onset.model import Problem, ShallowLaw, thickness_from_spec
+from onset.model import Problem, ShallowLaw, problem_thickness
 
 from .bed import problem_facets
 from .dry_walls import dry_walls
@@ -41,7 +41,7 @@ def discretise(
     on the mesh are left out of it and of the discrete problems (``onset.fem.dry_walls``: they
     provably cannot change the factor), so that the mesh is the one of the same site without them."""
     if thickness is None:
-        thickness = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+        thickness = problem_thickness(problem)
     skipped: tuple[int, ...] = ()
     if mesh is None:
         mesh, skipped = _mesh(problem, thickness, skip_dry_walls)

@@ -26,7 +26,7 @@ from onset.bounds.sheet_bed import bed_pieces, problem_bed_profile, problem_shee
 from onset.fem.bed import problem_facets
 from onset.fem.thickness import cell_thickness_range, sheet_thickness
 from onset.mesh import build_mesh
-from onset.model import Problem, ProblemError, ShallowLaw, thickness_from_spec
+from onset.model import Problem, ProblemError, ShallowLaw, problem_thickness
 
 from .result import SafetyFactor
 
@@ -47,7 +47,7 @@ def layer_max_thickness(problem: Problem, result: SafetyFactor | None = None, th
         h = sheet_thickness(problem, thickness)
         return float(np.max(h(dom.origin[0] + np.linspace(0.0, dom.length, 4001))))
     mesh = build_mesh(dom, problem.walls, resolve=problem.resolve)
-    th = thickness or thickness_from_spec(problem.thickness, dom.dim, resolve=problem.resolve)
+    th = thickness or problem_thickness(problem)
     return float(np.max(cell_thickness_range(mesh, th)[1], initial=0.0))
 
 
@@ -91,7 +91,7 @@ def bed_cap_facet(problem: Problem, law: ShallowLaw, result: SafetyFactor | None
         h_max = np.array([float(np.max(h(np.linspace(p.start, p.end, 2001)))) for p in pieces])
     else:
         mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
-        th = thickness or thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+        th = thickness or problem_thickness(problem)
         g_n, h_max = problem_facets(problem, mesh).normal_gravity, cell_thickness_range(mesh, th)[1]
     hstar = law.strength_cap_thickness() * law.normal_gravity / g_n
     with np.errstate(divide="ignore", invalid="ignore"):

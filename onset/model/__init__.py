@@ -5,7 +5,7 @@ from .constitutive import ShallowLaw, drucker_prager_coefficient, shallow_strain
 from .errors import ProblemError
 from .problem import Base, Domain, Material, Problem, Slope, Thickness, ViscosityLaw, Wall
 from .settings import DynamicsSettings, Inflow, VelocitySettings
-from .thickness import MeshThickness, ThicknessFunction, thickness_from_spec
+from .thickness import MeshThickness, ThicknessFunction, problem_thickness, thickness_from_spec
 from .toml import load_problem, parse_problem
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "Inflow",
     "MeshThickness",
     "ThicknessFunction",
+    "problem_thickness",
     "thickness_from_spec",
     "load_problem",
     "parse_problem",

@@ -23,6 +23,7 @@ from .expression import compile_expression
 from .validate import check_range
 
 DEFAULT_MAX_SLOPE = 70.0  # deg: steeper facets are cliffs, outside a shallow model
+SLOPE_STEP = 0.01  # half step of the central differences of the bed's slope at a point, per domain.mesh_size
 
 
 @dataclass(frozen=True)
@@ -83,12 +84,39 @@ def bed_heights(bed: Bed, x: np.ndarray, y: np.ndarray | None = None, resolve=No
     return dem_heights(bed.file, x, y, resolve, site)
 
 
-def check_bed_frame(bed: Bed | None, angle_degrees: float, site, measured: str = "normal") -> None:
+def bed_normal_cosine(problem, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+    """cos(alpha) at points (x, y) (m) of the mesh plane: alpha the angle between the bed's normal
+    and the vertical (the gravity), so that a depth d measured vertically is the thickness
+    h = d cos(alpha) normal to the bed. With gravity g (sin theta, 0, -cos theta) in the reference
+    frame and the bed's normal (-c1, -c2, 1) / J (c = grad b, J = sqrt(1 + |c|^2)):
+
+        cos(alpha) = (cos theta + c1 sin theta) / J       (= g_n / g, the facet formula)
+
+    c is the bed's own slope at the point (the DEM's bilinear surface or the expression), by
+    central differences of half step SLOPE_STEP * domain.mesh_size (a hundredth of a cell: relief
+    finer than that is finer than the mesh's facets too, and map coordinates of 1e5-1e6 m round
+    the DEM's bilinear weights to ~1e-10 m, which a step of 1e-3 m would turn into 1e-8 of slope):
+    exact on a plane, the mean of the two sides across a DEM pixel's edge. b = 0 gives cos(theta),
+    the plane model's conversion."""
+    x = np.asarray(x, dtype=float)
+    y = np.zeros_like(x) if y is None else np.asarray(y, dtype=float)
+    bed, d = problem.bed, SLOPE_STEP * problem.domain.mesh_size
+
+    def b(px, py):
+        return bed_heights(bed, px, py, resolve=problem.resolve, site=problem.site)
+
+    c1 = (b(x + d, y) - b(x - d, y)) / (2 * d)
+    c2 = (b(x, y + d) - b(x, y - d)) / (2 * d)
+    theta = problem.slope.angle_radians
+    return (np.cos(theta) + c1 * np.sin(theta)) / np.sqrt(1.0 + c1 * c1 + c2 * c2)
+
+
+def check_bed_frame(bed: Bed | None, angle_degrees: float, site) -> None:
     """The reference-plane rule of a problem with a bed (docs/bed.md): a DEM (``file``) needs a
     site and the horizontal as reference plane (slope.angle = 0; the mesh is the site's horizontal
     frame); an expression on a site too (its map outputs place the mesh plane on the map); a
-    plane fitted by slope.dem is not a bed; a survey depth measured vertically is refused (h is
-    normal to the bed)."""
+    plane fitted by slope.dem is not a bed. (A survey depth measured vertically is turned normal
+    to the bed: ``bed_normal_cosine``.)"""
     if bed is None:
         return
     if site is not None and site.plane_fit is not None:
@@ -101,5 +129,3 @@ def check_bed_frame(bed: Bed | None, angle_degrees: float, site, measured: str =
             f"slope.angle: must be 0 with {key} on a [site] (the mesh is the site's horizontal frame and the bed "
             f"gives the slope), got {angle_degrees:g} deg"
         )
-    if measured == "vertical":
-        raise ProblemError("thickness.measured: 'vertical' is not supported on a [bed] (give h normal to the bed)")

@@ -365,7 +365,7 @@ class Problem:
             raise ProblemError("thickness.coordinates: a local survey is placed on the map by a [site]")
         if th.measured == "vertical" and site is None:
             raise ProblemError("thickness.measured: 'vertical' needs a [site] (depths measured vertically on a map)")
-        check_bed_frame(self.bed, self.slope.angle_degrees, site, th.measured)
+        check_bed_frame(self.bed, self.slope.angle_degrees, site)
 
     def with_(self, **changes) -> Problem:
         """This problem with some fields changed: ``problem.with_(material__yield_stress=400.0,

@@ -166,6 +166,28 @@ def thickness_from_spec(spec: Thickness, dim: int = 2, resolve=None):
     raise ProblemError(f"thickness.kind: {spec.kind!r}")
 
 
+def problem_thickness(problem, dim: int | None = None):
+    """``thickness_from_spec`` of a problem's [thickness]; over a [bed], depths measured vertically
+    (``thickness.measured = "vertical"``) are turned into the thickness normal to the bed,
+    h = d cos(alpha(x)) with alpha the bed's inclination to the horizontal at the point
+    (``onset.model.bed.bed_normal_cosine``). The factor varies with x, so the result has no proved
+    ranges and is sampled as an expression is."""
+    th = thickness_from_spec(problem.thickness, problem.domain.dim if dim is None else dim, resolve=problem.resolve)
+    if problem.bed is None or problem.thickness.measured != "vertical" or not isinstance(th, ThicknessFunction):
+        return th
+    from .bed import bed_normal_cosine
+
+    def func(x, y):
+        return bed_normal_cosine(problem, x, y) * th.func(x, y)
+
+    return ThicknessFunction(
+        func,
+        f"{th.description} (vertical depths x cos of the bed's slope)",
+        interpolates_data=th.interpolates_data,
+        discontinuous=th.discontinuous,
+    )
+
+
 def read_thickness_file(path) -> np.ndarray:
     """The values of a thickness file (m): one number per line (text), a 1D ``.npy`` array, or the
     thickness per cell of a flow's state or snapshot (``onset.model.flow_state``).
