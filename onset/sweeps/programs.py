@@ -15,6 +15,20 @@ I2e) and their load in the span of two (the gravity part from I1phi, the pressur
 I2, I2e); scaling the thickness (thickness.value, thickness.height) only scales I1 and I2.
 ``BasisKinematicProgram`` compiles the program once with those few coefficients as
 parameters; every point of the same structure then costs a solve.
+
+On a bed (``disc.layer.bed``: facet T with area factor J_T, normal gravity g_n,T = g gamma_T and
+load coefficients a_T = g alpha_T, gamma and alpha fixed by the bed's geometry) the same holds
+with the facets' weights inside the unit integrals: the unit law on the facets of unit gravity
+(g_n = gamma, a = alpha) gives I1 -> J I1, I2 -> gamma J I2, G -> alpha J I1phi, I1e -> I1e |e|_bed,
+I2e -> gamma_e I2e |e|_bed. The weights of p1 on a bed are those of the plane, but its nodal friction
+cones also carry the bound of the jumps between facets, B(Ke) (``bed_jump_weights``, linear in Ke):
+
+    friction weight = mu_f rho g (gamma J I1phi)_i + kappa0 B(I1e)_i + mu rho g B(gamma_e I2e)_i
+
+three vectors, so the bed's basis has three members (cohesion, pressure, doubled cohesion), whose
+friction weights F + B(I1e), F + B(gamma_e I2e), F + 2 B(I1e) span them, and whose loads (gravity
+alone, pressure alone, both) span rho g (gravity + pressure). The reference plane's angle enters
+gamma and alpha: a sweep that changes it on a bed leaves the basis (the point is compiled anew).
 """
 
 from __future__ import annotations
@@ -44,12 +58,9 @@ PROGRAMS_PER_MESH = 4  # row structures kept per mesh (e.g. with and without bas
 def operator_basis(disc, method: str, walls, ops: KinematicOperators) -> OperatorBasis | None:
     """The basis (module docstring) of the operators ``ops`` of ``disc``, or None when the
     unit-law operators do not have the rows of ``ops`` (then the point is solved on its own)."""
-    unit = layer_integrals(disc.mesh, disc.thickness, UNIT_LAW)
-    zero = np.zeros_like
-    gravity = replace(unit, G=unit.F, P=zero(unit.P), Pe=zero(unit.Pe))
-    pressure = replace(unit, K=unit.P, Ke=unit.Pe, G=zero(unit.G))
+    bed = disc.layer.bed
     build = OPERATORS[method]
-    members = (build(disc.mesh, gravity, walls), build(disc.mesh, pressure, walls))
+    members = [build(disc.mesh, m, walls) for m in (_members(disc) if bed is None else _bed_members(disc, bed))]
     weights = []
     for g, (mats, w) in enumerate(_groups(ops)):
         if w.size == 0:  # e.g. no basal friction at this point: the group has no rows
@@ -60,6 +71,27 @@ def operator_basis(disc, method: str, walls, ops: KinematicOperators) -> Operato
             return None
     loads = np.column_stack([m.load for m in members])
     return OperatorBasis(ops=ops, weights=tuple(weights), loads=loads)
+
+
+def _members(disc) -> tuple:
+    """The plane's two unit layers: gravity (K = I1, F, G = I1phi) and pressure (K = I2, P, Pe)."""
+    unit = layer_integrals(disc.mesh, disc.thickness, UNIT_LAW)
+    zero = np.zeros_like
+    gravity = replace(unit, G=unit.F, P=zero(unit.P), Pe=zero(unit.Pe))
+    pressure = replace(unit, K=unit.P, Ke=unit.Pe, G=zero(unit.G))
+    return gravity, pressure
+
+
+def _bed_members(disc, bed) -> tuple:
+    """The bed's three unit layers (module docstring), on the facets of unit gravity."""
+    g = disc.law.gravity
+    unit_bed = replace(bed, normal_gravity=bed.normal_gravity / g, load_gravity=bed.load_gravity / g)
+    unit = layer_integrals(disc.mesh, disc.thickness, UNIT_LAW, bed=unit_bed)
+    zero = np.zeros_like
+    cohesion = replace(unit, P=zero(unit.P), Pe=zero(unit.Pe))
+    pressure = replace(unit, K=unit.P, Ke=unit.Pe, G=zero(unit.G), G2=None if unit.G2 is None else zero(unit.G2))
+    doubled = replace(unit, K=2.0 * unit.K, Ke=2.0 * unit.Ke)
+    return cohesion, pressure, doubled
 
 
 def _groups(ops: KinematicOperators):
