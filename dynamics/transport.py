@@ -241,7 +241,8 @@ def _dual_exchange(dual: DualCells, F: np.ndarray, u: np.ndarray, reconstruction
             Gu_i = Gu_j = G[:, None] * u_up
         else:
             Ai, Aj = field.vertex_blocks[i], field.vertex_blocks[j]
-            p = _covariant(field.facets.grad_b, _apply(np.where((G > 0)[:, None, None], Ai, Aj), u_up))
+            v = np.where((G > 0)[:, None], _apply(Ai, u_up), _apply(Aj, u_up))  # the upwind vertex's A u_up
+            p = _covariant(field.facets.grad_b, v)
             Gu_i = G[:, None] * _apply(Ai, p, transpose=True)
             Gu_j = G[:, None] * _apply(Aj, p, transpose=True)
         for d in range(dim):
@@ -293,8 +294,9 @@ def transported_velocity(step: TransportStep, active: np.ndarray) -> np.ndarray:
 
 
 def _apply(A: np.ndarray, u: np.ndarray, transpose: bool = False) -> np.ndarray:
-    """A_k u_k (or A_k^T u_k) for stacks of small matrices A (k, d, d) and vectors u (k, d)."""
-    return ((np.swapaxes(A, 1, 2) if transpose else A) @ u[:, :, None])[:, :, 0]
+    """A_k u_k (or A_k^T u_k) for stacks of small matrices A (k, d, d) and vectors u (k, d)
+    (einsum: a matmul of stacked 2 x 2 blocks costs 4x more)."""
+    return np.einsum("kji,kj->ki" if transpose else "kij,kj->ki", A, u)
 
 
 def _covariant(grad_b: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -40,6 +40,7 @@ class BedField:
     facets: FacetGeometry
     node_grad: np.ndarray  # (n, dim) c_i
     local: sp.csr_matrix  # C (dim m nv, dim n): v -> the facets' vertex velocities v_Ti, local dof T nv + i
+    local_transpose: sp.csr_matrix  # C^T (dim n, dim m nv): the facets' vertex loads -> nodal loads (every step)
     local_blocks: np.ndarray  # (m nv, dim, dim) A_Ti
     vertex_blocks: np.ndarray  # (nv, m, dim, dim) the same by local vertex: A_Ti = vertex_blocks[i, T]
     speed: np.ndarray  # (n, dim, dim) W_i: |V_i| = |W_i v_i|
@@ -68,6 +69,7 @@ def bed_field(mesh: Mesh, bed: FacetGeometry) -> BedField:
         facets=bed,
         node_grad=node_gradients(mesh, bed),
         local=C,
+        local_transpose=C.T.tocsr(),
         local_blocks=A,
         vertex_blocks=np.ascontiguousarray(A.reshape(m, nv, dim, dim).transpose(1, 0, 2, 3)),
         speed=W[first],

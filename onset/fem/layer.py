@@ -153,6 +153,10 @@ def _cell_integrals(law: ShallowLaw, w, hq, lam, cw: _CellWeights):
     return K, P, mass * cw.a[:, :1], mass * cw.a[:, 1:2], F, hw_proj
 
 
+EDGE_WEIGHTS_KEPT = 4  # edge weights of the last meshes and beds (the dynamics asks every step)
+_EDGE_WEIGHTS: dict = {}
+
+
 @dataclass(frozen=True)
 class _EdgeWeights:
     """Per edge: length factor |dX/ds| on the bed (None: 1) and g_n (mean of its cells; None: the law's)."""
@@ -164,6 +168,18 @@ class _EdgeWeights:
     def of(cls, mesh: Mesh, fac: Facets, bed: FacetGeometry | None) -> _EdgeWeights:
         if bed is None:
             return cls(None, None)
+        key = (id(mesh), id(fac), id(bed))
+        hit = _EDGE_WEIGHTS.get(key)
+        if hit is not None and hit[0] is mesh and hit[1] is fac and hit[2] is bed:  # the same objects
+            return hit[3]
+        weights = cls._of_bed(mesh, fac, bed)
+        _EDGE_WEIGHTS[key] = (mesh, fac, bed, weights)  # kept alive with them: an id is not reused meanwhile
+        while len(_EDGE_WEIGHTS) > EDGE_WEIGHTS_KEPT:
+            del _EDGE_WEIGHTS[next(iter(_EDGE_WEIGHTS))]
+        return weights
+
+    @classmethod
+    def _of_bed(cls, mesh: Mesh, fac: Facets, bed: FacetGeometry) -> _EdgeWeights:
         c0, c1 = fac.cells[:, 0], fac.cells[:, 1]
         g_n = np.where(
             c1 >= 0, 0.5 * (bed.normal_gravity[c0] + bed.normal_gravity[np.maximum(c1, 0)]), bed.normal_gravity[c0]

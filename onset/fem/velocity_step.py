@@ -332,7 +332,7 @@ def _bed_terms(ops: P1Operators, mesh: Mesh, law: ShallowLaw, hw, mass, P, G, G2
 def _local_load(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
     """C^T of the facets' vertex loads (G, G2) (m, nv) each: the nodal load (dim n,) (N)."""
     comps = [G, G2][: ops.dim]
-    return ops.field.local.T @ np.concatenate([c.ravel() for c in comps])
+    return ops.field.local_transpose @ np.concatenate([c.ravel() for c in comps])
 
 
 def load_x1(ops: P1Operators, G: np.ndarray, G2: np.ndarray) -> np.ndarray:
