@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .bed_quadrature import BedSplitQuadrature
 from .geometry import Family, interval_pieces, plan_domain, split_pieces
 from .quadrature import PieceMotion, SplitGeometryError, SplitQuadrature
-from .rigid import RigidResult, RigidSolver
+from .rigid import DirectRigidSolver, RigidResult, RigidSolver
 
 
 @dataclass(frozen=True)
@@ -51,9 +52,14 @@ class SplitEvaluator:
         if self.dim == 2 and family.name == "points":
             raise ValueError("split family 'points' is for intervals")
         self.domain = None if self.dim == 1 else plan_domain(disc.problem, disc.mesh)
-        self.quad = SplitQuadrature(disc, self.domain, friction_cells=None if self.dim == 1 else friction_cells)
-        dofs = 1 if self.dim == 1 else (2 if self.translation_only else 3)
+        self.on_bed = disc.layer.bed is not None
+        if self.on_bed:  # each piece's field lifted to the facets (dvds.bed_quadrature)
+            self.quad = BedSplitQuadrature(disc, self.domain)
+        else:
+            self.quad = SplitQuadrature(disc, self.domain, friction_cells=None if self.dim == 1 else friction_cells)
+        dofs = 1 if self.dim == 1 else (2 if self.translation_only else 3) * (2 if self.on_bed else 1)
         ncomp = 1 if self.dim == 1 else 2
+        ncomp_jump = 3 if self.on_bed and self.dim == 2 else ncomp  # cut cones and the pieces' strain rates
         n_nodes = disc.mesh.p.shape[1]
         # row capacities: padded rows are cones too, so start tight; the solver grows them
         # (one recompilation, x1.5) when a split needs more
@@ -70,7 +76,10 @@ class SplitEvaluator:
             if self.dim == 1
             else 16 * family.max_pieces + 16 * len(disc.problem.walls) + 32
         )
-        self.solver = RigidSolver(family.max_pieces, dofs, ncomp, ncomp, rf, rj, solver_options)
+        if self.on_bed and self.dim == 2:
+            self.solver = DirectRigidSolver(family.max_pieces, dofs, solver_options)
+        else:
+            self.solver = RigidSolver(family.max_pieces, dofs, ncomp, ncomp_jump, rf, rj, solver_options)
         self.evaluations = 0
         self.failures = 0
         self.seconds = 0.0
@@ -99,13 +108,22 @@ class SplitEvaluator:
             self.failures += 1
         motion = None
         if res.z is not None:
-            motion = PieceMotion(pieces, centroids, self.quad.ell, res.z, system.dofs)
+            motion = PieceMotion(pieces, centroids, self.quad.ell, res.z, system.dofs, *_bed_motion(system, res.z))
         self.seconds += time.perf_counter() - t0
         f = res.factor if math.isfinite(res.factor) else math.inf
         return Evaluation(f, p, pieces, motion, res)
 
     def __call__(self, params) -> float:
         return self.evaluate(params).factor
+
+
+def _bed_motion(system, z):
+    """On a bed: (the projected nodal velocities (K, n, 2) of each piece's field, the rigid motions
+    (A, Omega) (K, dofs) of the pieces); (None, None) on a plane."""
+    if system.node_maps is None:
+        return None, None
+    zk = z.reshape(system.n_pieces, system.dofs)
+    return np.einsum("knaz,z->kna", system.node_maps, z), np.einsum("kab,kb->ka", system.motion_basis, zk)
 
 
 @dataclass(frozen=True)

@@ -155,15 +155,10 @@ def dvds_safety_factor(
     grid (``dvds.quadrature.FrictionGrid``, a looser rigorous bound and a smaller SOCP); the best
     split is re-evaluated with one row per mesh vertex. None: always one row per mesh vertex.
     The factor is j / L of the best split's rigid motion: an upper bound whatever the accuracy of
-    its SOCP (the status says whether it converged; a warning when it did not). A problem with a
-    ``[bed]`` is refused (a ProblemError naming ``bed``): a piece of a curved bed has no rigid motion
-    along it.
+    its SOCP (the status says whether it converged; a warning when it did not). On a ``[bed]`` each
+    piece carries a rigid motion in space lifted to the facets (``dvds.bed_quadrature``; 1D: one speed
+    along the bed), with every term of its dissipation counted; no coarse friction grid there.
     """
-    if problem.bed is not None:
-        raise ProblemError(
-            "bed: DVDS moves rigid pieces on one plane and is not available on a bed; "
-            "use --method p1, p1-discontinuous or bracket"
-        )
     options = options or DvdsOptions()
     t0 = time.perf_counter()
     disc = discretisation or discretise(problem, mesh, thickness)
@@ -198,6 +193,10 @@ def _pieces_json(ev, dim):
     for k, q in enumerate(ev.pieces):
         zk = m.z[k * m.dofs : (k + 1) * m.dofs]
         item = {"centroid": m.centroids[k].tolist(), "motion": zk.tolist()}
+        if m.bed_motion is not None:  # the rigid motion in space (A, Omega); the plan-view a, w for the pictures
+            A, W = m.bed_motion[k][:3], (m.bed_motion[k][3:] if m.dofs == 6 else np.zeros(3))
+            item["motion_in_space"] = m.bed_motion[k].tolist()
+            item["motion"] = [float(A[0]), float(A[1])] + ([float(W[2])] if m.dofs == 6 else [])
         if dim == 1:
             item["interval"] = list(q)
         else:
@@ -235,8 +234,9 @@ def _mechanism(disc, ev) -> OnsetMechanism:
     v = np.zeros((len(P), dim))
     for k in range(len(ev.pieces)):
         sel = owner == k
-        if np.any(sel):
-            v[sel] = ev.motion.velocity(k, P[sel])
+        if np.any(sel):  # on a bed, the nodal (projected) velocity of the piece's lifted field
+            nodal = ev.motion.node_velocity
+            v[sel] = ev.motion.velocity(k, P[sel]) if nodal is None else nodal[k][sel]
     speed = np.linalg.norm(v, axis=1)
     fr = np.sum(disc.layer.F * speed[disc.mesh.t.T], axis=1)
     m = disc.mesh.t.shape[1]

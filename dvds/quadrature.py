@@ -66,6 +66,8 @@ class PieceMotion:
     ell: float  # length scale (m)
     z: np.ndarray  # (K * dofs,)
     dofs: int
+    node_velocity: np.ndarray | None = None  # on a bed: (K, n, 2) projected nodal velocity of each piece's field
+    bed_motion: np.ndarray | None = None  # on a bed: (K, 6 or 3) each piece's rigid motion (A, Omega) in space
 
     def velocity(self, k: int, x: np.ndarray) -> np.ndarray:
         """Velocity of piece k at points x (n, dim)."""
@@ -351,18 +353,26 @@ class SplitQuadrature:
         n[flip] *= -1
         return n
 
-    def _cut_rows(self, pieces):
-        """Jump rows: points (R, 2), normals n (from piece k to l), k, l (-1: wall), Ke, Pe."""
+    def cut_segments(self, pieces):
+        """The straight segments of the cuts between pieces and of the walls inside pieces: (S (s, 2, 2),
+        unit normals n from piece k to piece l (or to the wall), k, l (-1: a wall)); None without any."""
         isegs, iks, ils = self._interface_segments(pieces)
         wsegs, wks, wsides = self._wall_segments(pieces)
         if not isegs and not wsegs:
-            z2, zi = np.zeros((0, 2)), np.zeros(0, dtype=int)
-            return z2, z2, zi, zi, np.zeros(0), np.zeros(0)
+            return None
         S = np.concatenate(isegs + wsegs)
         k = np.concatenate(iks + wks)
         l = np.concatenate(ils + [np.full(len(s), -1) for s in wsegs])
         side = np.concatenate([np.zeros(len(s)) for s in isegs] + wsides)
-        n = self._oriented_normals(pieces, S, k, l, side)
+        return S, self._oriented_normals(pieces, S, k, l, side), k, l
+
+    def _cut_rows(self, pieces):
+        """Jump rows: points (R, 2), normals n (from piece k to l), k, l (-1: wall), Ke, Pe."""
+        cuts = self.cut_segments(pieces)
+        if cuts is None:
+            z2, zi = np.zeros((0, 2)), np.zeros(0, dtype=int)
+            return z2, z2, zi, zi, np.zeros(0), np.zeros(0)
+        S, n, k, l = cuts
         pts, row_seg, Kr, Pr = self._segment_weights(S)
         return pts, n[row_seg], k[row_seg], l[row_seg], Kr, Pr
 
@@ -406,15 +416,36 @@ class SplitQuadrature:
         self.gauss_x, self.gauss_w = X[0], W / W.sum()
 
     def _interval_integral(self, a: float, b: float, fn) -> float:
-        """int_a^b fn(h(x)) dx, Gauss on the mesh cells clipped to [a, b]."""
+        """int_a^b fn(h(x), cell) dx, Gauss on the mesh cells clipped to [a, b] (cell: the mesh cell
+        of each quadrature point, for coefficients that depend on it)."""
         x = self.nodes_1d
         lo = np.maximum(x[:-1], a)
         hi = np.minimum(x[1:], b)
         ok = hi > lo
         lo, hi = lo[ok], hi[ok]
         qp = lo[:, None] + (hi - lo)[:, None] * self.gauss_x[None, :]
-        h = self.thickness_at(qp[..., None], self.interval_cells[ok][:, None])
-        return float(np.sum((hi - lo)[:, None] * self.gauss_w[None, :] * fn(h)))
+        cells = np.broadcast_to(self.interval_cells[ok][:, None], qp.shape)
+        h = self.thickness_at(qp[..., None], cells)
+        return float(np.sum((hi - lo)[:, None] * self.gauss_w[None, :] * fn(h, cells)))
+
+    def _cells_at_point(self, x: float) -> np.ndarray:
+        """The cell that contains x; on a node, the cells that meet there (one or two)."""
+        xs = self.nodes_1d
+        i = int(np.searchsorted(xs, x))  # xs[i - 1] < x <= xs[i]
+        near = [k for k in (i - 1, i) if 0 <= k < len(xs) and abs(xs[k] - x) <= self.tol]
+        if near:  # a node: the intervals on both of its sides
+            return self.interval_cells[[k for k in (near[0] - 1, near[0]) if 0 <= k < len(xs) - 1]]
+        return self.interval_cells[[min(max(i - 1, 0), len(xs) - 2)]]
+
+    def _point_coefficients(self, x: float, h: float) -> tuple[float, float]:
+        """(kbar, pbar) of the layer at a cut point x of thickness h (N/m)."""
+        return float(self.law.shallow_yield_limit(h)), float(self.law.depth_integrated_pressure(h))
+
+    def _interval_densities(self):
+        """(friction, load) densities per unit mesh length as functions of (h, cell): on the plane
+        tf(h) and f(h) = rho g sin(theta) h."""
+        law = self.law
+        return (lambda h, c: law.basal_friction_threshold(h)), (lambda h, c: law.driving_force(h))
 
     def _h_point(self, x: float) -> float:
         """h at a cut point: the value of the cell that contains x; on a node, the mean of the
@@ -422,23 +453,16 @@ class SplitQuadrature:
         if self.mesh_thickness is None:
             return float(self.thickness(np.array([[x]]))[0])
         loc, vals = self.mesh_thickness
-        xs = self.nodes_1d
         if loc == "node":
-            return float(np.interp(x, xs, vals[self.node_order]))
-        i = int(np.searchsorted(xs, x))  # xs[i - 1] < x <= xs[i]
-        near = [k for k in (i - 1, i) if 0 <= k < len(xs) and abs(xs[k] - x) <= self.tol]
-        if near:  # a node: the intervals on both of its sides
-            cells = self.interval_cells[[k for k in (near[0] - 1, near[0]) if 0 <= k < len(xs) - 1]]
-        else:
-            cells = self.interval_cells[[min(max(i - 1, 0), len(xs) - 2)]]
-        return float(vals[cells].mean())
+            return float(np.interp(x, self.nodes_1d, vals[self.node_order]))
+        return float(vals[self._cells_at_point(x)].mean())
 
     def _system_1d(self, intervals):
         K = len(intervals)
         nz = K
-        law = self.law
-        Ff = np.array([self._interval_integral(a, b, law.basal_friction_threshold) for a, b in intervals])
-        Gf = np.array([self._interval_integral(a, b, law.driving_force) for a, b in intervals])
+        friction_density, load_density = self._interval_densities()
+        Ff = np.array([self._interval_integral(a, b, friction_density) for a, b in intervals])
+        Gf = np.array([self._interval_integral(a, b, load_density) for a, b in intervals])
         friction = np.zeros((1, K, nz))
         friction[0, np.arange(K), np.arange(K)] = Ff
         load = Gf.copy()
@@ -450,8 +474,7 @@ class SplitQuadrature:
 
         def add(x, coef, weight):
             nonlocal load, gross
-            h = self._h_point(x)
-            kb, pb = float(law.shallow_yield_limit(h)), float(law.depth_integrated_pressure(h))
+            kb, pb = self._point_coefficients(x, self._h_point(x))
             rows.append(coef)
             wts.append(weight * 2 * kb)
             load = load + pb * coef * (weight if weight == 1 else 0.0)

@@ -55,6 +55,8 @@ class SplitSystem:
     gross: float
     n_pieces: int
     dofs: int
+    node_maps: np.ndarray | None = None  # on a bed: (K, n, 2, nz) z -> projected nodal velocity of each piece
+    motion_basis: np.ndarray | None = None  # on a bed: (K, dofs, dofs) the rigid motion (A, Omega) of z_k
 
     @property
     def nz(self) -> int:
@@ -147,6 +149,7 @@ class RigidSolver:
         for A in (system.friction, system.jump):
             if A.shape[1]:
                 colmax = np.maximum(colmax, np.abs(A).max(axis=(0, 1)))
+        idle = colmax == 0  # a motion that moves nothing (a piece's null direction on a bed)
         s = np.where(colmax > 0, colmax, 1.0)
         s = s / s.max()
         load[: system.nz] = system.load / s
@@ -154,6 +157,7 @@ class RigidSolver:
         # unused dofs (pieces beyond system.n_pieces): a unit row keeps them at zero
         unused = np.zeros(nz)
         unused[system.nz :] = 1.0
+        unused[: system.nz][idle] = 1.0
         for c in range(self.n_comp):
             M = np.zeros((self.rf + nz, nz))
             M[:rf, : system.nz] = system.friction[c] / (s * scale)
@@ -181,3 +185,135 @@ class RigidSolver:
         z = z / L
         fr, jp = dissipation(system, z)
         return RigidResult(fr + jp, z, False, status, fr, jp)
+
+
+class DirectRigidSolver:
+    """``RigidSolver``'s problem handed to Clarabel directly, built anew for every split (a bed's
+    splits have a strain cone per cell and a friction cone per node and piece: compiling them once
+    into cvxpy parameters costs seconds, assembling them costs milliseconds).
+
+    In the scaled unknowns y (z_j = y_j / s_j, the rows divided by the largest load entry):
+    min sum_r t_r subject to (t_r, X_r y) in a second-order cone for every row group and
+    c . y = 1; a motion that moves nothing (a zero column) gets a unit cone that keeps it at zero.
+    """
+
+    def __init__(self, n_pieces: int, dofs: int, solver_options: dict | None = None):
+        self.n_pieces, self.dofs = int(n_pieces), int(dofs)
+        self.solver_options = dict(solver_options or {})
+        self.rebuilds = 0
+        self.solves = 0
+        self.solve_seconds = 0.0
+
+    def solve(self, system: SplitSystem) -> RigidResult:
+        """lambda(split), as ``RigidSolver.solve``."""
+        if system.n_pieces > self.n_pieces or system.dofs != self.dofs:
+            raise ValueError(
+                f"split with {system.n_pieces} pieces x {system.dofs} dofs does not fit "
+                f"a solver built for {self.n_pieces} x {self.dofs}"
+            )
+        if float(np.abs(system.load).max()) <= 1e-12 * max(system.gross, 1e-300):
+            return RigidResult(math.inf, None, True, None)
+        t0 = time.perf_counter()
+        groups = [g for g in (system.friction, system.jump) if g.shape[1]]
+        colmax = np.abs(system.load)
+        for G in groups:
+            colmax = np.maximum(colmax, np.abs(G).max(axis=(0, 1)))
+        s = np.where(colmax > 0, colmax, 1.0)
+        s = s / s.max()
+        scale = float(np.abs(system.load / s).max())
+        idle = np.flatnonzero(colmax == 0)
+        if len(idle):
+            unit = np.zeros((1, len(idle), system.nz))
+            unit[0, np.arange(len(idle)), idle] = scale * s[idle]
+            groups.append(unit)
+        A, b, cones = _clarabel_data(system.load / (s * scale), [G / (s * scale) for G in groups])
+        status, y = _clarabel_solve(A, b, cones, system.nz, self.solver_options, t0)
+        self.solves += 1
+        self.solve_seconds += time.perf_counter() - t0
+        if y is None:
+            return RigidResult(math.nan, None, False, status)
+        z = y / s
+        L = float(system.load @ z)
+        if not L > 0:
+            return RigidResult(math.nan, None, False, status)
+        z = z / L
+        fr, jp = dissipation(system, z)
+        return RigidResult(fr + jp, z, False, status, fr, jp)
+
+
+def _clarabel_data(c: np.ndarray, groups: list):
+    """(A, b, cones) of min sum t s.t. c . y = 1, (t_r, G[:, r] y) in SOC, unknowns (y, t)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    nz = len(c)
+    rows, cols, vals = [np.zeros(nz, dtype=int)], [np.arange(nz)], [c]
+    b = [np.ones(1)]
+    cones = [clarabel.ZeroConeT(1)]
+    row, tcol = 1, nz
+    for G in groups:
+        ncomp, R, _ = G.shape
+        d = ncomp + 1
+        base = row + d * np.arange(R)
+        rows.append(base)
+        cols.append(tcol + np.arange(R))
+        vals.append(-np.ones(R))
+        for k in range(ncomp):
+            r, j = np.nonzero(G[k])
+            rows.append(base[r] + 1 + k)
+            cols.append(j)
+            vals.append(-G[k][r, j])
+        b.append(np.zeros(d * R))
+        cones += [clarabel.SecondOrderConeT(d)] * R
+        row += d * R
+        tcol += R
+    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, tcol))
+    return A, np.concatenate(b), cones
+
+
+_CLARABEL_OUTCOMES = {
+    "Solved": Outcome.OPTIMAL,
+    "AlmostSolved": Outcome.INACCURATE,
+    "InsufficientProgress": Outcome.INACCURATE,
+    "MaxIterations": Outcome.STOPPED,
+    "MaxTime": Outcome.STOPPED,
+}
+
+
+def _clarabel_solve(A, b, cones, nz: int, options: dict, t0: float):
+    """(SolveStatus, y or None) of one Clarabel solve of ``_clarabel_data``'s problem."""
+    import clarabel
+    import scipy.sparse as sp
+
+    from onset.conic import CLARABEL_DEFAULTS, SolveStatus
+
+    n = A.shape[1]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    opts = {**CLARABEL_DEFAULTS, **{k: v for k, v in options.items() if k != "solver"}}
+    for key, value in opts.items():
+        setattr(settings, key, value)
+    q = np.concatenate([np.zeros(nz), np.ones(n - nz)])
+    try:
+        sol = clarabel.DefaultSolver(sp.csc_matrix((n, n)), q, A, b, cones, settings).solve()
+        raw = str(sol.status).split(".")[-1]
+        outcome = _CLARABEL_OUTCOMES.get(raw, Outcome.FAILED)
+    except Exception as exc:  # noqa: BLE001 - a solver failure is an outcome, not a crash
+        sol, raw, outcome = None, f"error: {exc}", Outcome.FAILED
+    ok = outcome in (Outcome.OPTIMAL, Outcome.INACCURATE) and sol is not None
+    status = SolveStatus(
+        solver="CLARABEL",
+        outcome=outcome,
+        solver_status=raw,
+        iterations=None if sol is None else int(sol.iterations),
+        primal_objective=None if sol is None else float(sol.obj_val),
+        dual_objective=None,
+        compile_seconds=0.0,
+        solve_seconds=0.0 if sol is None else float(sol.solve_time),
+        total_seconds=time.perf_counter() - t0,
+        settings=opts,
+        certified=ok,
+        converged=outcome is Outcome.OPTIMAL,
+    )
+    y = np.asarray(sol.x, dtype=float)[:nz] if ok else None
+    return status, y
