@@ -57,7 +57,9 @@ class SplitEvaluator:
             self.quad = BedSplitQuadrature(disc, self.domain)
         else:
             self.quad = SplitQuadrature(disc, self.domain, friction_cells=None if self.dim == 1 else friction_cells)
-        dofs = 1 if self.dim == 1 else (2 if self.translation_only else 3) * (2 if self.on_bed else 1)
+        dofs = 1 if self.dim == 1 else (2 if self.translation_only else 3)
+        if self.on_bed and self.dim == 2:  # a piece's motion in space: a translation and a rotation
+            dofs = 3 if self.translation_only else 6
         ncomp = 1 if self.dim == 1 else 2
         ncomp_jump = 3 if self.on_bed and self.dim == 2 else ncomp  # cut cones and the pieces' strain rates
         n_nodes = disc.mesh.p.shape[1]

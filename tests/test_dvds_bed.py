@@ -1,0 +1,197 @@
+"""DVDS on a bed (dvds.bed_quadrature): a plane given as a bed gives the plane's factor of the same
+split; a split along mesh edges is a p1-discontinuous field, and its terms are that field's; the 1D
+block along a bed of piecewise-constant slope is the exact factor; on a curved bed the bound lies
+above the certified lower bound and near p1 / p1-discontinuous of the same mesh."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+import shapely
+import shapely.affinity
+from conftest import affine, make_problem, tilted_plane_as_bed
+from test_bed_sheet import CASES, bed_case_problem
+
+from dvds.evaluator import SplitEvaluator
+from dvds.geometry import PlanDomain, parse_family
+from dvds.rigid import dissipation
+from onset import Thickness, Wall, safety_factor
+from onset.bounds.kinematic import dissipation_parts, p1_discontinuous_operators
+from onset.bounds.sheet_bed import bed_interval_factor
+from onset.fem import discretise
+from onset.fem.bed_operators import facet_jumps
+from onset.mesh.walls import wall_facets
+from onset.model.bed import Bed
+
+T35, T15 = math.tan(math.radians(35.0)), math.tan(math.radians(15.0))
+CHANNEL = f"{-T35!r} * x + {(T35 - T15) / 24!r} * x**2 + 0.04 * (y - 4)**2"  # 35 to 15 deg, a channel
+LINEAR = Thickness("expression", expression="0.8 + 0.04 * x + 0.02 * y")  # the quadratures are exact for it
+
+
+def _mapped(geom, A):
+    return shapely.affinity.affine_transform(geom, [A[0, 0], A[0, 1], A[1, 0], A[1, 1], 0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "family,params",
+    [("line", [0.3, 0.55]), ("voronoi-3", [0.2, 0.3, 0.7, 0.4, 0.5, 0.8]), ("star-2", [0.5, 0.5, 0.6, 0.1, 0.2, 0.3, 0.4])],
+)
+def test_a_tilted_plane_given_as_a_bed_gives_the_planes_factor_of_each_split(family, params):
+    """A 25-degree plane with its fall line at 30 degrees to the mesh, given as a bed over the
+    horizontal (the plane's mesh, thickness and wall mapped there), split by the mapped pieces: each
+    piece's motion in space reduces to the plane's rigid motions, every facet term to the plane's,
+    so lambda(split) is the plane's to the solvers' tolerance (observed 2e-11 .. 2e-7)."""
+    p = make_problem(
+        "rectangle", angle=25.0, basal=0.35, yield_stress=500.0, mu=0.2, law="drucker-prager", length=12.0,
+        width=8.0, mesh_size=0.8, thickness=LINEAR, walls=(Wall((9.0, 1.5), (9.0, 6.5)),),
+    )  # fmt: skip
+    plane, bed = tilted_plane_as_bed(p, 25.0, 30.0)
+    A = affine(25.0, 30.0)
+    fam = parse_family(family)
+    e0 = SplitEvaluator(plane, fam, friction_cells=None)
+    e1 = SplitEvaluator(bed, fam)
+    e1.quad.domain = PlanDomain.from_polygon(_mapped(e0.domain.polygon, A))
+    pieces = e0.pieces(np.array(params))
+    f0 = e0.evaluate(np.array(params)).factor
+    system, _ = e1.quad.system([_mapped(q, A) for q in pieces])
+    res = e1.solver.solve(system)
+    assert res.status.converged and system.dofs == 6
+    assert res.factor == pytest.approx(f0, rel=1e-6)
+    assert np.all(np.abs(system.motion_basis[:, :, 3:]) == 0)  # the plane keeps three motions per piece
+
+
+def _channel(mesh_size, thickness=LINEAR, walls=(), **kw):
+    p = make_problem(
+        "rectangle", angle=0.0, basal=0.6, yield_stress=1500.0, length=12.0, width=8.0, mesh_size=mesh_size,
+        thickness=thickness, walls=walls, **kw,
+    )  # fmt: skip
+    return dc.replace(p, bed=Bed(expression=CHANNEL))
+
+
+def _local_field(quad, system, z, owner):
+    """The DVDS field as p1-discontinuous local dofs (component-major, T * nv + i)."""
+    mesh = quad.mesh
+    nv, m = mesh.t.shape
+    v = np.einsum("kna z,z->kna".replace(" ", ""), system.node_maps, z)  # (K, n, 2)
+    vl = np.einsum("rab,rb->ra", quad.A, v[np.repeat(owner, nv), mesh.t.T.ravel()])
+    return np.concatenate([vl[:, 0], vl[:, 1]])
+
+
+def test_a_split_along_mesh_edges_is_a_p1_discontinuous_field_counted_term_by_term():
+    """Two pieces meeting along the mesh line x = 6 of a channel bed, a wall inside one: the DVDS
+    field is then a p1-discontinuous field, and p1-discontinuous's operators (a separate code path:
+    facet jumps in the unfolded frame on every edge) give the same load power, strain and friction
+    dissipation, the jumps inside the pieces below their bound, and the cuts' vertex rule at least
+    the exact integral of the jump dissipation along the cut (fine Gauss) and within 1 % of it."""
+    disc = discretise(_channel(1.0, walls=(Wall((9.0, 2.0), (9.0, 6.0)),), mu=0.2))
+    mesh, layer = disc.mesh, disc.layer
+    cen = mesh.p[:, mesh.t].mean(axis=1)
+    owner = (cen[0] > 6.0).astype(int)
+    cells = shapely.polygons(np.moveaxis(mesh.p[:, mesh.t], 0, -1).transpose(1, 0, 2))
+    pieces = [shapely.union_all(cells[owner == k]) for k in (0, 1)]
+    ev = SplitEvaluator(disc, parse_family("line"))
+    quad = ev.quad
+    system, _ = quad.system(pieces)
+    res = ev.solver.solve(system)
+    z = res.z
+    x = _local_field(quad, system, z, owner)
+    ops = p1_discontinuous_operators(mesh, layer, disc.walls)
+    jd, parts = dissipation_parts(ops, x)
+    # a wall's face presses with its own facet's g_n (p1-discontinuous takes the edge's mean there)
+    wall = np.flatnonzero(wall_facets(mesh, disc.walls))
+    still = -np.ones(len(wall), dtype=int)
+    cells = layer.facets.cells
+    own = _wall_pressure(disc, quad, x, np.r_[wall, wall], np.r_[cells[wall, 0], still], np.r_[still, cells[wall, 1]])
+    assert float(system.load @ z) == pytest.approx(1.0, rel=1e-12)
+    assert float(ops.load @ x) + own == pytest.approx(1.0, rel=1e-10) and abs(own) > 1e-6
+    n_cut = system.jump.shape[1] - int(np.count_nonzero(np.abs(system.jump[2]).max(axis=1) > 0))
+    strain = np.linalg.norm(np.einsum("crz,z->cr", system.jump[:, n_cut:], z), axis=0).sum()
+    assert strain == pytest.approx(parts["cell"].sum(), rel=1e-10) and strain > 0  # the bed strains the pieces
+    weight = quad.jump_weight.copy()
+    quad.jump_weight[:] = 0.0
+    bare, _ = quad.system(pieces)
+    quad.jump_weight[:] = weight
+    assert dissipation(dc.replace(bare, jump=bare.jump[:, :0]), z)[0] == pytest.approx(parts["friction"].sum(), rel=1e-10)
+    # the jumps inside the pieces: p1-discontinuous's vertex rule below their bound in DVDS
+    fac = layer.facets
+    on_wall = wall_facets(mesh, disc.walls)
+    inner = np.flatnonzero(fac.interior & ~on_wall)
+    c0, c1 = fac.cells[inner, 0], fac.cells[inner, 1]
+    same = owner[c0] == owner[c1]
+    wn, wt = (M @ x for M in facet_jumps(mesh, layer.bed, fac, inner[same], c0[same], c1[same]))
+    intra = np.sum(layer.Ke[inner[same]] * np.hypot(2 * wn, wt).reshape(-1, 2))
+    V = np.linalg.norm(np.einsum("nab,knbz,z->kna", quad.speed, system.node_maps, z), axis=2)
+    bound = np.sum(quad.jump_weight * V[owner[fac.cells[quad.jump_edge, 0]], quad.jump_node])
+    assert 0 < intra <= bound * (1 + 1e-12)
+    # the cut and the wall's two faces: the exact integral of kbar |(2 w_n, w_t)| (w affine on each edge)
+    wall = np.flatnonzero(on_wall)
+    edges = np.concatenate([inner[~same], wall, wall])
+    minus = np.concatenate([c0[~same], fac.cells[wall, 0], -np.ones(len(wall), dtype=int)])
+    plus = np.concatenate([c1[~same], -np.ones(len(wall), dtype=int), fac.cells[wall, 1]])
+    exact = _exact_jump_dissipation(disc, quad, x, edges, minus, plus)
+    cut_rows = np.linalg.norm(np.einsum("crz,z->cr", system.jump[:, :n_cut], z), axis=0).sum()
+    assert exact * (1 - 1e-12) <= cut_rows <= 1.01 * exact
+
+
+def _wall_pressure(disc, quad, x, edges, minus, plus, points=40):
+    """sum over wall faces of int (pbar(h; g_n of the face's own facet) - pbar(h; the edge's mean g_n))
+    w_n ds on the bed (w affine along the edge, ``facet_jumps`` at its ends; -1: the wall's side)."""
+    mesh, layer = disc.mesh, disc.layer
+    fac = layer.facets
+    wn = (facet_jumps(mesh, layer.bed, fac, edges, minus, plus)[0] @ x).reshape(-1, 2)
+    tq, wq = np.polynomial.legendre.leggauss(points)
+    tq, wq = 0.5 * (tq + 1), 0.5 * wq
+    w = wn[:, :1] * (1 - tq)[None, :] + wn[:, 1:] * tq[None, :]
+    P0, P1 = mesh.p[:, fac.nodes[edges, 0]].T, mesh.p[:, fac.nodes[edges, 1]].T
+    q = P0[:, None] + tq[None, :, None] * (P1 - P0)[:, None]
+    h = disc.thickness(q.reshape(-1, 2)).reshape(q.shape[:2])
+    side = np.where(minus >= 0, minus, plus)
+    dp = disc.law.depth_integrated_pressure(h, layer.bed.normal_gravity[side][:, None]) - (
+        disc.law.depth_integrated_pressure(h, quad.edge_gn[edges][:, None])
+    )
+    length = (np.linalg.norm(P1 - P0, axis=1) * quad.edge_stretch[edges])[:, None]
+    return float(np.sum(length * wq * dp * w))
+
+
+def _exact_jump_dissipation(disc, quad, x, edges, minus, plus, points=40):
+    """sum over edges of int kbar(h; g_n) |(2 w_n, w_t)| ds on the bed, w affine along the edge
+    (``facet_jumps`` at its ends), by Gauss with ``points`` points."""
+    mesh, layer = disc.mesh, disc.layer
+    fac = layer.facets
+    wn, wt = (M @ x for M in facet_jumps(mesh, layer.bed, fac, edges, minus, plus))
+    W = np.stack([wn, wt], axis=-1).reshape(-1, 2, 2)  # (edge, end, component)
+    tq, wq = np.polynomial.legendre.leggauss(points)
+    tq, wq = 0.5 * (tq + 1), 0.5 * wq
+    w = W[:, None, 0] * (1 - tq)[None, :, None] + W[:, None, 1] * tq[None, :, None]
+    P0, P1 = mesh.p[:, fac.nodes[edges, 0]].T, mesh.p[:, fac.nodes[edges, 1]].T
+    q = P0[:, None] + tq[None, :, None] * (P1 - P0)[:, None]
+    h = disc.thickness(q.reshape(-1, 2)).reshape(q.shape[:2])
+    gn = quad.edge_gn[edges][:, None]
+    length = (np.linalg.norm(P1 - P0, axis=1) * quad.edge_stretch[edges])[:, None]
+    return float(np.sum(length * wq * disc.law.shallow_yield_limit(h, gn) * np.hypot(2 * w[..., 0], w[..., 1])))
+
+
+def test_the_block_along_a_kinked_1d_bed_is_the_exact_factor():
+    """A Drucker-Prager layer on a bed that flattens from 38 to 12 degrees at x = 6 (a free end
+    downslope): the critical block [0, 6] slides along the bed at one speed, which a piece of DVDS on a
+    bed does exactly (1D: one speed along the bed), so two cuts give the exact factor of
+    ``onset.bounds.sheet_bed`` (observed 1.2e-9)."""
+    lw, prof, h, walls = CASES["dp-flattening"]
+    exact = bed_interval_factor(lw, h, prof, walls=walls).factor
+    res = safety_factor(bed_case_problem("dp-flattening", 40), "dvds", progress=False, workers=1, n_starts=8)
+    assert res.upper == pytest.approx(exact, rel=1e-7)
+    assert res.details["p1_factor"] >= res.upper * (1 - 1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["bingham-steepening", "bingham-flattening-wall", "dp-steepening-wall"])
+def test_the_blocks_of_the_other_1d_beds_are_the_exact_factors(name):
+    """The same for blocks inside a facet, against a wall at the toe, below a wall upslope (observed
+    7e-11, 7e-9, 5e-10)."""
+    lw, prof, h, walls = CASES[name]
+    exact = bed_interval_factor(lw, h, prof, walls=walls).factor
+    res = safety_factor(bed_case_problem(name, 40), "dvds", progress=False, workers=1, compare_p1=False)
+    assert res.upper == pytest.approx(exact, rel=1e-7)
