@@ -47,7 +47,7 @@ from onset.fem.p1 import divergence_matrix
 from onset.fem.quadrature import QUADRATURE_ORDER
 from onset.mesh.walls import wall_facets
 
-from .quadrature import SplitQuadrature, _segments
+from .quadrature import SplitQuadrature
 from .rigid import SplitSystem
 
 ROUNDOFF = 1e-11  # a coefficient this small against the terms it sums is round-off of a zero
@@ -173,11 +173,7 @@ class BedSplitQuadrature(SplitQuadrature):
         that do not move the piece's nodes, left out)."""
         K = len(centroids)
         n, nz = self.mesh.p.shape[1], K * dofs
-        cell = self._locate(centroids)
-        lam = self._barycentric(centroids, cell)
-        Xk = np.concatenate(
-            [centroids, np.sum(self.bed.heights[self.mesh.t[:, cell].T] * lam, axis=1)[:, None]], axis=1
-        )
+        Xk = self.reference_points(centroids)
         out = np.zeros((K, n, 2, nz))
         bases = np.zeros((K, dofs, dofs))
         for k in range(K):  # a few pieces
@@ -194,6 +190,14 @@ class BedSplitQuadrature(SplitQuadrature):
             bases[k, :, :r] = Vt[:r].T
             out[k, :, :, k * dofs : k * dofs + r] = v @ Vt[:r].T
         return out, bases
+
+    def reference_points(self, centroids: np.ndarray) -> np.ndarray:
+        """X_k = (x_k, b(x_k)) (K, 3): the pieces' centroids on the bed, the points their rotations
+        are about (m)."""
+        cell = self._locate(centroids)
+        lam = self._barycentric(centroids, cell)
+        b = np.sum(self.bed.heights[self.mesh.t[:, cell].T] * lam, axis=1)
+        return np.concatenate([centroids, b[:, None]], axis=1)
 
     def _field(self, maps, k, T, x):
         """u_kT(x) (R, 2, nz) for pieces k, cells T at points x (R, 2), extended affinely off T."""
@@ -422,20 +426,21 @@ class BedSplitQuadrature(SplitQuadrature):
         """int over (edge e inside the piece) of pbar(h; g_n,e) phi_a ds on the bed (the hat of end a)."""
         fac = self.layer.facets
         P0, P1 = self.mesh.p[:, fac.nodes[e, 0]].T, self.mesh.p[:, fac.nodes[e, 1]].T
-        lines = shapely.linestrings(np.stack([P0, P1], axis=1))
-        geo = shapely.intersection(lines, piece)
-        segs, idx = [], []
-        for i, g in enumerate(geo):  # the edges a cut crosses: a few per cut
-            sg = _segments(g)
-            if len(sg):
-                mid = 0.5 * (sg[:, 0] + sg[:, 1])
-                sg = sg[shapely.contains_xy(piece, mid[:, 0], mid[:, 1])]  # not along the piece's boundary
-                segs.append(sg)
-                idx.append(np.full(len(sg), i))
+        geo = shapely.intersection(shapely.linestrings(np.stack([P0, P1], axis=1)), piece)
+        geo = shapely.difference(geo, piece.boundary)  # the parts along a cut are the cut's
+        parts, owner = shapely.get_parts(geo, return_index=True)
+        line = (shapely.get_type_id(parts) == 1) & ~shapely.is_empty(parts)  # linear parts (not touching points)
+        parts, owner = parts[line], owner[line]
         out = np.zeros(len(e))
-        if not segs or not sum(len(s) for s in segs):
+        if not len(parts):
             return out
-        sg, i = np.concatenate(segs), np.concatenate(idx)
+        xy, at = shapely.get_coordinates(parts, return_index=True)
+        first = np.searchsorted(at, np.arange(len(parts)))
+        last = np.searchsorted(at, np.arange(len(parts)), side="right") - 1
+        a0, a1 = xy[first], xy[last]  # a part of a straight edge is a straight segment
+        mid = 0.5 * (a0 + a1)
+        inside = shapely.contains_xy(piece, mid[:, 0], mid[:, 1])  # not along the piece's boundary
+        i, sg = owner[inside], np.stack([a0[inside], a1[inside]], axis=1)
         d = P1[i] - P0[i]
         L2 = np.sum(d * d, axis=1)
         t0 = np.sum((sg[:, 0] - P0[i]) * d, axis=1) / L2

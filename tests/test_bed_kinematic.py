@@ -179,14 +179,6 @@ def test_p1_on_a_curved_bed_converges_with_p1_discontinuous():
     assert f[2] - richardson > 5 * abs(richardson - richardson_d)  # the agreement is not the meshes'
 
 
-def test_dvds_refuses_a_bed_naming_it():
-    from onset.model import ProblemError
-
-    p = dc.replace(make_problem(), bed=Bed(expression="0.1 * x**2"))
-    with pytest.raises(ProblemError, match=r"^bed: DVDS"):
-        safety_factor(p, "dvds")
-
-
 def test_p1_along_the_bed_is_a_discontinuous_field_whose_jumps_it_overestimates():
     """P1's field C v is a p1-discontinuous field: the same load power, and p1's dissipation (the
     jumps bounded at the nodes) at least the discontinuous one's (the jumps counted exactly) but

@@ -37,7 +37,11 @@ def _mapped(geom, A):
 
 @pytest.mark.parametrize(
     "family,params",
-    [("line", [0.3, 0.55]), ("voronoi-3", [0.2, 0.3, 0.7, 0.4, 0.5, 0.8]), ("star-2", [0.5, 0.5, 0.6, 0.1, 0.2, 0.3, 0.4])],
+    [
+        ("line", [0.3, 0.55]),
+        ("voronoi-3", [0.2, 0.3, 0.7, 0.4, 0.5, 0.8]),
+        ("star-2", [0.5, 0.5, 0.6, 0.1, 0.2, 0.3, 0.4]),
+    ],
 )
 def test_a_tilted_plane_given_as_a_bed_gives_the_planes_factor_of_each_split(family, params):
     """A 25-degree plane with its fall line at 30 degrees to the mesh, given as a bed over the
@@ -114,7 +118,9 @@ def test_a_split_along_mesh_edges_is_a_p1_discontinuous_field_counted_term_by_te
     quad.jump_weight[:] = 0.0
     bare, _ = quad.system(pieces)
     quad.jump_weight[:] = weight
-    assert dissipation(dc.replace(bare, jump=bare.jump[:, :0]), z)[0] == pytest.approx(parts["friction"].sum(), rel=1e-10)
+    assert dissipation(dc.replace(bare, jump=bare.jump[:, :0]), z)[0] == pytest.approx(
+        parts["friction"].sum(), rel=1e-10
+    )
     # the jumps inside the pieces: p1-discontinuous's vertex rule below their bound in DVDS
     fac = layer.facets
     on_wall = wall_facets(mesh, disc.walls)
@@ -195,3 +201,34 @@ def test_the_blocks_of_the_other_1d_beds_are_the_exact_factors(name):
     exact = bed_interval_factor(lw, h, prof, walls=walls).factor
     res = safety_factor(bed_case_problem(name, 40), "dvds", progress=False, workers=1, compare_p1=False)
     assert res.upper == pytest.approx(exact, rel=1e-7)
+
+
+@pytest.mark.parametrize(
+    "family,params", [("star-2", [0.45, 0.5, 0.55, 0.1, 0.2, 0.3, 0.1]), ("voronoi-3", [0.2, 0.3, 0.7, 0.4, 0.5, 0.8])]
+)
+def test_pieces_moving_alike_have_the_whole_layers_load_and_strain(family, params):
+    """Cuts crossing cells of a curved bed (a channel that flattens, a wall): when every piece moves
+    with the same motion in space the field is the whole layer's, so the load power (weight along
+    the facets, pressure on the facets, on the parts of the edges inside each piece and on the cuts,
+    where the jump is zero) and the strain dissipation (the parts of the cells) are the unsplit
+    layer's to round-off, and the friction's vertex rule is at least the unsplit one's."""
+    disc = discretise(_channel(0.8, thickness=LINEAR, walls=(Wall((8.0, 2.0), (8.0, 6.0)),)))
+    ev = SplitEvaluator(disc, parse_family(family))
+    pieces = ev.pieces(np.array(params))
+    assert len(pieces) >= 2
+    split, cs = ev.quad.system(pieces)
+    whole, c1 = ev.quad.system([ev.domain.polygon])
+    A, W = np.array([0.6, -0.2, 0.1]), np.array([0.05, -0.3, 0.4])  # about the whole layer's centroid
+    X0, Xs = ev.quad.reference_points(c1)[0], ev.quad.reference_points(cs)
+    about = [np.r_[A + np.cross(W, X - X0) / ev.quad.ell, W] for X in Xs]  # the same motion about X_k
+    assert np.linalg.matrix_rank(whole.motion_basis[0]) == 6
+    z1 = whole.motion_basis[0].T @ np.r_[A, W]
+    zs = np.concatenate([B.T @ m for B, m in zip(split.motion_basis, about)])
+    assert np.allclose(np.einsum("kab,kb->ka", split.motion_basis, zs.reshape(len(pieces), 6)), about)
+    assert float(split.load @ zs) == pytest.approx(float(whole.load @ z1), rel=1e-9)
+    cut_split = np.linalg.norm(np.einsum("crz,z->cr", split.jump, zs), axis=0)
+    cut_whole = np.linalg.norm(np.einsum("crz,z->cr", whole.jump, z1), axis=0)
+    strain = [np.sum(c[np.abs(S[2]).max(axis=1) > 0]) for c, S in ((cut_split, split.jump), (cut_whole, whole.jump))]
+    assert strain[0] == pytest.approx(strain[1], rel=1e-9) and strain[1] > 0
+    fr = [dissipation(dc.replace(S, jump=S.jump[:, :0]), z)[0] for S, z in ((split, zs), (whole, z1))]
+    assert fr[0] >= fr[1] * (1 - 1e-12)
