@@ -232,3 +232,45 @@ def test_pieces_moving_alike_have_the_whole_layers_load_and_strain(family, param
     assert strain[0] == pytest.approx(strain[1], rel=1e-9) and strain[1] > 0
     fr = [dissipation(dc.replace(S, jump=S.jump[:, :0]), z)[0] for S, z in ((split, zs), (whole, z1))]
     assert fr[0] >= fr[1] * (1 - 1e-12)
+
+
+def _dome_channel(mesh_size):
+    return _channel(mesh_size, thickness=Thickness("dome", center=(6.0, 4.0), radius=4.0, height=1.2))
+
+
+def test_on_a_curved_bed_dvds_is_above_the_certified_lower_bound_and_near_p1():
+    """A dome in a channel that flattens from 35 to 15 degrees (h = 0.8 m): a short search of one
+    straight cut gives an upper bound above the certified lower bound of the same mesh and within
+    0.5 % of p1 and p1-discontinuous there (observed 1.1665 against 1.1667 and 1.1659), with
+    every piece moving in space (six motions each)."""
+    p = _dome_channel(0.8)
+    res = safety_factor(
+        p, "dvds", progress=False, workers=1, families=["line"], n_starts=2, n_polish=1, polish_iterations=12
+    )
+    disc = res.discretisation
+    low = safety_factor(disc.problem, "static", mesh=disc.mesh)
+    pd = safety_factor(disc.problem, "p1-discontinuous", mesh=disc.mesh).safety_factor
+    assert low.status.certified and low.lower <= res.upper
+    assert res.upper == pytest.approx(res.details["p1_factor"], rel=5e-3) and res.upper == pytest.approx(pd, rel=5e-3)
+    assert res.status.converged and all(len(pc["motion_in_space"]) == 6 for pc in res.details["pieces"])
+
+
+@pytest.mark.slow
+def test_on_a_rough_bed_with_a_wall_dvds_is_above_the_certified_lower_bound():
+    """A Drucker-Prager dome on a rough bed (sinusoids on 30 degrees) held by a wall, h = 1.2 m:
+    Voronoi pieces give an upper bound above the certified lower bound of the same mesh, within
+    2 % of p1-discontinuous (observed 0.8543 against p1-discontinuous 0.8425, p1 0.9027, static
+    0.5859)."""
+    t30 = math.tan(math.radians(30.0))
+    rough = f"-{t30!r} * x + 0.12 * sin(2.3 * x + 0.4) * cos(1.7 * y) + 0.05 * sin(5.1 * y)"
+    p = make_problem(
+        "rectangle", angle=0.0, basal=0.45, yield_stress=1000.0, mu=0.2, length=12.0, width=8.0, mesh_size=1.2,
+        thickness=Thickness("dome", center=(5.0, 4.0), radius=3.5, height=1.0), walls=(Wall((7.5, 2.0), (7.5, 6.0)),),
+    )  # fmt: skip
+    p = dc.replace(p, bed=Bed(expression=rough))
+    res = safety_factor(p, "dvds", progress=False, workers=1, families=["line", "voronoi-3"], n_starts=16)
+    disc = res.discretisation
+    low = safety_factor(disc.problem, "static", mesh=disc.mesh)
+    pd = safety_factor(disc.problem, "p1-discontinuous", mesh=disc.mesh).safety_factor
+    assert low.status.certified and low.lower <= res.upper
+    assert res.upper == pytest.approx(pd, rel=2e-2)
