@@ -274,3 +274,35 @@ def test_on_a_rough_bed_with_a_wall_dvds_is_above_the_certified_lower_bound():
     pd = safety_factor(disc.problem, "p1-discontinuous", mesh=disc.mesh).safety_factor
     assert low.status.certified and low.lower <= res.upper
     assert res.upper == pytest.approx(pd, rel=2e-2)
+
+
+@pytest.mark.slow
+def test_random_splits_of_an_odd_domain_on_a_bumpy_bed_are_bounds():
+    """A pentagon with two oblique walls on a bumpy bowl-like bed (874 cells), Drucker-Prager: random
+    splits of five families all evaluate (no lost cut), converge, and lie above the certified lower
+    bound of the mesh; the best is within 1 % of p1-discontinuous (observed 0.62546, p1-disc
+    0.62315, p1 0.62807, static 0.48099)."""
+    from onset import Base, Domain, Material, Problem, Slope
+
+    p = Problem(
+        slope=Slope(0.0, 9.81),
+        material=Material("drucker-prager", 1800.0, 400.0, 0.25, 10.0),
+        base=Base(0.4),
+        domain=Domain("polygon", 0.7, vertices=[[0, 0], [14, 1], [13, 9], [6, 10], [-1, 6]]),
+        thickness=Thickness("dome", center=(6.0, 5.0), radius=4.5, height=1.3),
+        walls=(Wall((10.0, 2.5), (10.5, 7.0)), Wall((3.0, 8.0), (5.0, 9.0))),
+        bed=Bed(expression="-0.6 * x + 0.02 * (x - 7)**2 + 0.03 * (y - 5)**2 + 0.05 * sin(0.9 * x) * cos(1.1 * y)"),
+    )
+    disc = discretise(p)
+    low = safety_factor(p, "static", mesh=disc.mesh).lower
+    pd = safety_factor(p, "p1-discontinuous", mesh=disc.mesh).safety_factor
+    rng = np.random.default_rng(1)
+    best = math.inf
+    for family in ("line", "lines-2", "star-2", "voronoi-3", "spline-3"):
+        ev = SplitEvaluator(disc, parse_family(family))
+        for _ in range(6):
+            e = ev.evaluate(rng.random(ev.family.n_params))
+            assert e.result.status.converged and low <= e.factor
+            best = min(best, e.factor)
+        assert ev.failures == 0
+    assert best == pytest.approx(pd, rel=1e-2)
