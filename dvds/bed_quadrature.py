@@ -125,8 +125,14 @@ class BedSplitQuadrature(SplitQuadrature):
             lambda h, c: law.density * h * bed.load_gravity[c, 0],
         )
 
-    def _point_coefficients(self, x: float, h: float) -> tuple[float, float]:
-        gn = float(self.bed.normal_gravity[self._cells_at_point(x)].mean())  # a node: its cells' mean
+    def _point_coefficients(self, x: float, h: float, side: int = 0) -> tuple[float, float]:
+        """kbar, pbar with the g_n of the cell the point is in; at a node between two pieces the mean
+        of its two cells' (the traction between them is continuous, so the mean of the two sides'
+        bounds holds), on a wall's face the g_n of the moving piece's side (a wall ties no sides)."""
+        cells = self._cells_at_point(x)  # the cell, or a node's cells from left to right
+        if side and len(cells) == 2:
+            cells = cells[1:] if side > 0 else cells[:1]
+        gn = float(self.bed.normal_gravity[cells].mean())
         return float(self.law.shallow_yield_limit(h, gn)), float(self.law.depth_integrated_pressure(h, gn))
 
     # ------------------------------------------------------------------ 2D

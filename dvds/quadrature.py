@@ -437,8 +437,9 @@ class SplitQuadrature:
             return self.interval_cells[[k for k in (near[0] - 1, near[0]) if 0 <= k < len(xs) - 1]]
         return self.interval_cells[[min(max(i - 1, 0), len(xs) - 2)]]
 
-    def _point_coefficients(self, x: float, h: float) -> tuple[float, float]:
-        """(kbar, pbar) of the layer at a cut point x of thickness h (N/m)."""
+    def _point_coefficients(self, x: float, h: float, side: int = 0) -> tuple[float, float]:
+        """(kbar, pbar) of the layer at a cut point x of thickness h (N/m); side: the face of a wall
+        the moving piece is on (+1: to the right of x, -1: to the left, 0: both sides)."""
         return float(self.law.shallow_yield_limit(h)), float(self.law.depth_integrated_pressure(h))
 
     def _interval_densities(self):
@@ -472,9 +473,9 @@ class SplitQuadrature:
         def is_wall(x):
             return len(self.wall_x) and np.min(np.abs(self.wall_x - x)) <= self.tol
 
-        def add(x, coef, weight):
+        def add(x, coef, weight, side=0):
             nonlocal load, gross
-            kb, pb = self._point_coefficients(x, self._h_point(x))
+            kb, pb = self._point_coefficients(x, self._h_point(x), side)
             rows.append(coef)
             wts.append(weight * 2 * kb)
             load = load + pb * coef * (weight if weight == 1 else 0.0)
@@ -484,9 +485,9 @@ class SplitQuadrature:
             e = np.zeros(nz)
             e[k] = 1.0
             if is_wall(a):  # the wall to the left of piece k: w = v_k - 0, n = +1
-                add(a, e, 1)
+                add(a, e, 1, +1)
             if is_wall(b):  # the wall to its right: w = 0 - v_k
-                add(b, -e, 1)
+                add(b, -e, 1, -1)
             elif k < K - 1:
                 c = np.zeros(nz)
                 c[k + 1], c[k] = 1.0, -1.0

@@ -179,6 +179,25 @@ def test_p1_on_a_curved_bed_converges_with_p1_discontinuous():
     assert f[2] - richardson > 5 * abs(richardson - richardson_d)  # the agreement is not the meshes'
 
 
+def test_walls_standing_on_kinks_hold_p1_discontinuous_above_the_exact_factor():
+    """1D, walls at both ends and on both kinks of a 15 / 40 / 10 deg bed (the exact factor: the
+    steep facet's block between its walls, onset.bounds.sheet_bed): a wall's face bounds its own
+    facet's stress, so its yield and pressure take that facet's g_n, not the edge's mean (with the
+    mean, p1-discontinuous fell 0.18 % and 0.28 % below the exact factor on 160 and 320 cells)."""
+    from test_bed_sheet import WEDGE, law, profile_text, slope_profile
+
+    from onset.bounds.sheet_bed import bed_interval_factor
+
+    prof, walls = slope_profile([15.0, 40.0, 10.0], [0, 4, 7, 10]), (0.0, 4.0, 7.0, 10.0)
+    exact = bed_interval_factor(law(k0=100.0, mu=0.3, muf=0.5), WEDGE, prof, walls=walls).factor
+    p = make_problem(
+        yield_stress=100.0, mu=0.3, basal=0.5, angle=0.0, length=10.0, mesh_size=10.0 / 320,
+        thickness=Thickness("expression", expression="0.6 + 0.05 * x"), walls=[Wall((w, 0.0), (w, 0.0)) for w in walls],
+    )  # fmt: skip
+    p = dc.replace(p, bed=Bed(expression=profile_text(prof)))
+    assert exact <= safety_factor(p, "p1-discontinuous").upper <= exact * 1.005
+
+
 def test_p1_along_the_bed_is_a_discontinuous_field_whose_jumps_it_overestimates():
     """P1's field C v is a p1-discontinuous field: the same load power, and p1's dissipation (the
     jumps bounded at the nodes) at least the discontinuous one's (the jumps counted exactly) but

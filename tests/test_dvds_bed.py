@@ -104,13 +104,9 @@ def test_a_split_along_mesh_edges_is_a_p1_discontinuous_field_counted_term_by_te
     x = _local_field(quad, system, z, owner)
     ops = p1_discontinuous_operators(mesh, layer, disc.walls)
     jd, parts = dissipation_parts(ops, x)
-    # a wall's face presses with its own facet's g_n (p1-discontinuous takes the edge's mean there)
-    wall = np.flatnonzero(wall_facets(mesh, disc.walls))
-    still = -np.ones(len(wall), dtype=int)
-    cells = layer.facets.cells
-    own = _wall_pressure(disc, quad, x, np.r_[wall, wall], np.r_[cells[wall, 0], still], np.r_[still, cells[wall, 1]])
+    # (a wall's faces press with their own facet's g_n in both)
     assert float(system.load @ z) == pytest.approx(1.0, rel=1e-12)
-    assert float(ops.load @ x) + own == pytest.approx(1.0, rel=1e-10) and abs(own) > 1e-6
+    assert float(ops.load @ x) == pytest.approx(1.0, rel=1e-10)
     n_cut = system.jump.shape[1] - int(np.count_nonzero(np.abs(system.jump[2]).max(axis=1) > 0))
     strain = np.linalg.norm(np.einsum("crz,z->cr", system.jump[:, n_cut:], z), axis=0).sum()
     assert strain == pytest.approx(parts["cell"].sum(), rel=1e-10) and strain > 0  # the bed strains the pieces
@@ -142,26 +138,6 @@ def test_a_split_along_mesh_edges_is_a_p1_discontinuous_field_counted_term_by_te
     assert exact * (1 - 1e-12) <= cut_rows <= 1.01 * exact
 
 
-def _wall_pressure(disc, quad, x, edges, minus, plus, points=40):
-    """sum over wall faces of int (pbar(h; g_n of the face's own facet) - pbar(h; the edge's mean g_n))
-    w_n ds on the bed (w affine along the edge, ``facet_jumps`` at its ends; -1: the wall's side)."""
-    mesh, layer = disc.mesh, disc.layer
-    fac = layer.facets
-    wn = (facet_jumps(mesh, layer.bed, fac, edges, minus, plus)[0] @ x).reshape(-1, 2)
-    tq, wq = np.polynomial.legendre.leggauss(points)
-    tq, wq = 0.5 * (tq + 1), 0.5 * wq
-    w = wn[:, :1] * (1 - tq)[None, :] + wn[:, 1:] * tq[None, :]
-    P0, P1 = mesh.p[:, fac.nodes[edges, 0]].T, mesh.p[:, fac.nodes[edges, 1]].T
-    q = P0[:, None] + tq[None, :, None] * (P1 - P0)[:, None]
-    h = disc.thickness(q.reshape(-1, 2)).reshape(q.shape[:2])
-    side = np.where(minus >= 0, minus, plus)
-    dp = disc.law.depth_integrated_pressure(h, layer.bed.normal_gravity[side][:, None]) - (
-        disc.law.depth_integrated_pressure(h, quad.edge_gn[edges][:, None])
-    )
-    length = (np.linalg.norm(P1 - P0, axis=1) * quad.edge_stretch[edges])[:, None]
-    return float(np.sum(length * wq * dp * w))
-
-
 def _exact_jump_dissipation(disc, quad, x, edges, minus, plus, points=40):
     """sum over edges of int kbar(h; g_n) |(2 w_n, w_t)| ds on the bed, w affine along the edge
     (``facet_jumps`` at its ends), by Gauss with ``points`` points."""
@@ -180,23 +156,33 @@ def _exact_jump_dissipation(disc, quad, x, edges, minus, plus, points=40):
     return float(np.sum(length * wq * disc.law.shallow_yield_limit(h, gn) * np.hypot(2 * w[..., 0], w[..., 1])))
 
 
-def test_the_block_along_a_kinked_1d_bed_is_the_exact_factor():
-    """A Drucker-Prager layer on a bed that flattens from 38 to 12 degrees at x = 6 (a free end
-    downslope): the critical block [0, 6] slides along the bed at one speed, which a piece of DVDS on a
-    bed does exactly (1D: one speed along the bed), so two cuts give the exact factor of
-    ``onset.bounds.sheet_bed`` (observed 1.2e-9)."""
-    lw, prof, h, walls = CASES["dp-flattening"]
-    exact = bed_interval_factor(lw, h, prof, walls=walls).factor
-    res = safety_factor(bed_case_problem("dp-flattening", 40), "dvds", progress=False, workers=1, n_starts=8)
+def test_the_block_between_walls_on_the_kinks_of_a_1d_bed_is_the_exact_factor():
+    """A Drucker-Prager layer on a 15 / 40 / 10 deg bed with walls at both ends and on both kinks:
+    the critical block is the steep facet's, between two walls, and a piece of DVDS on a bed slides
+    along the bed at one speed, so two cuts give the exact factor of ``onset.bounds.sheet_bed``
+    (observed 1.5e-10). Each wall face takes its own facet's g_n: with the kink's mean the bound fell
+    0.39 % below the exact factor."""
+    from test_bed_sheet import WEDGE, law, profile_text, slope_profile
+
+    prof, walls = slope_profile([15.0, 40.0, 10.0], [0, 4, 7, 10]), (0.0, 4.0, 7.0, 10.0)
+    exact = bed_interval_factor(law(k0=100.0, mu=0.3, muf=0.5), WEDGE, prof, walls=walls).factor
+    p = make_problem(
+        yield_stress=100.0, mu=0.3, basal=0.5, angle=0.0, length=10.0, mesh_size=0.25,
+        thickness=Thickness("expression", expression="0.6 + 0.05 * x"), walls=[Wall((w, 0.0), (w, 0.0)) for w in walls],
+    )  # fmt: skip
+    p = dc.replace(p, bed=Bed(expression=profile_text(prof)))
+    res = safety_factor(p, "dvds", progress=False, workers=1, n_starts=8)
     assert res.upper == pytest.approx(exact, rel=1e-7)
     assert res.details["p1_factor"] >= res.upper * (1 - 1e-9)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["bingham-steepening", "bingham-flattening-wall", "dp-steepening-wall"])
-def test_the_blocks_of_the_other_1d_beds_are_the_exact_factors(name):
-    """The same for blocks inside a facet, against a wall at the toe, below a wall upslope (observed
-    7e-11, 7e-9, 5e-10)."""
+@pytest.mark.parametrize(
+    "name", ["dp-flattening", "bingham-steepening", "bingham-flattening-wall", "dp-steepening-wall"]
+)
+def test_the_blocks_of_other_1d_beds_are_the_exact_factors(name):
+    """The same for a block ending at a kink (a free end downslope), inside a facet, against a wall
+    at the toe, below a wall upslope (observed 1.2e-9, 7e-11, 7e-9, 5e-10)."""
     lw, prof, h, walls = CASES[name]
     exact = bed_interval_factor(lw, h, prof, walls=walls).factor
     res = safety_factor(bed_case_problem(name, 40), "dvds", progress=False, workers=1, compare_p1=False)

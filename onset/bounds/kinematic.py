@@ -245,14 +245,15 @@ def _row_size(maps: list) -> np.ndarray:
     return sum(abs(M).sum(axis=1).A1 for M in maps)
 
 
-def _jump_rows(maps: list, layer: LayerIntegrals, edges: np.ndarray, expand: sp.csr_matrix):
+def _jump_rows(maps: list, layer: LayerIntegrals, edges: np.ndarray, expand: sp.csr_matrix, weights=None):
     """Jump cones (2 w_n, w_t) (1D: 2 w_n) from the maps [w_n, w_t] of ``facet_jumps`` on
     ``edges`` (composed with ``expand``), weighted by Ke at the end points, and the pressure's
-    power sum Pe w_n: (cone maps, weights, (load, gross load)). Rows whose map is zero are left out."""
+    power sum Pe w_n: (cone maps, weights, (load, gross load)). Rows whose map is zero are left out.
+    ``weights``: (Ke, Pe) of the rows (edges, end points) instead of the layer's."""
     ne = layer.facets.nodes.shape[1]
     maps = [(M @ expand).tocsr() for M in maps]
-    ke = layer.Ke[edges][:, :ne].ravel()
-    pe = layer.Pe[edges][:, :ne].ravel()
+    ke, pe = weights if weights is not None else (layer.Ke[edges], layer.Pe[edges])
+    ke, pe = ke[:, :ne].ravel(), pe[:, :ne].ravel()
     keep = np.flatnonzero((ke > 0) & (_row_size(maps) > 0))
     load = maps[0].T @ pe
     gross = abs(maps[0]).T @ np.abs(pe)
@@ -341,7 +342,7 @@ def _p1_discontinuous_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tu
     fidx, minus, plus = _jump_sides(fac, on_wall)
     expand = sp.identity(dim * nloc, format="csr")
     maps = facet_jumps(mesh, bed, fac, fidx, minus, plus, discontinuous=True)
-    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, fidx, expand)
+    jump, jweight, (jload, jgross) = _jump_rows(maps, layer, fidx, expand, wall_face_weights(layer, fidx, minus, plus))
     div = p1.divergence_matrix(mesh, discontinuous=True)
     comps = layer.load_components
     load = np.concatenate([G.ravel() for G in comps]) + div.T @ layer.P + jload
@@ -358,6 +359,24 @@ def _p1_discontinuous_bed_operators(mesh: Mesh, layer: LayerIntegrals, walls: tu
         expand=expand,
         full_shape=(dim, m, nv),
     )
+
+
+def wall_face_weights(layer: LayerIntegrals, edges: np.ndarray, minus: np.ndarray, plus: np.ndarray):
+    """(Ke, Pe) of jump rows on a bed: between two moving facets the edge's (g_n the mean of the two
+    facets': their traction is continuous, so the mean of the two sides' bounds holds); on a wall's
+    face (one side -1) the face's own facet's g_n, since a wall ties no sides. pbar is linear in g_n,
+    Pe' = Pe g_T / g_e exactly, and kbar = kappa0 h + mu rho g_n h^2 / 2 at most max(1, g_T / g_e)
+    times the edge's, Ke' = Ke max(1, g_T / g_e) (an over-estimate of O(angle) on wall faces only)."""
+    ke, pe = layer.Ke[edges].copy(), layer.Pe[edges].copy()
+    gn = layer.bed.normal_gravity
+    c0, c1 = layer.facets.cells[edges, 0], layer.facets.cells[edges, 1]
+    g_edge = np.where(c1 >= 0, 0.5 * (gn[c0] + gn[np.maximum(c1, 0)]), gn[c0])
+    side = np.where(np.asarray(plus) < 0, minus, np.where(np.asarray(minus) < 0, plus, -1))
+    face = side >= 0
+    ratio = (gn[side[face]] / g_edge[face])[:, None]
+    ke[face] *= np.maximum(ratio, 1.0)
+    pe[face] *= ratio
+    return ke, pe
 
 
 # method name -> operator builder (mesh, layer, walls)
