@@ -6,7 +6,8 @@ with unit normal n (from cells[:,0] to cells[:,1], outward on the boundary), len
 (1 in 1D) and u_e the mean of the P1 velocity u^n at its nodes the volume rate is
 F_e = h_up (u_e . n) |e| (``dynamics.transport.facet_fluxes``). Facet kinds on the boundary:
 
-- wall facets (both nodes on a wall): F = 0;
+- wall facets (both nodes on a wall): F = 0; on a wall with a height only the part of the layer
+  above its crest H passes, F = (h_up - H)_+ (u_e . n) |e| (``dynamics.overtopping``);
 - inflow facets (on an [[inflow]] segment) while the inflow is *active* on the step (its entering
   volume over the step is > 0): only the prescribed inflow enters, the volume
   int_t^{t+dt} q(s) ds |e| with q = discharge, or h_in(s) max(0, -u_in(s) . n)
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from onset.mesh import Mesh, cell_measures, mesh_facets, wall_facets, wall_nodes
+from onset.mesh import Mesh, cell_measures, mesh_facets, wall_facet_lists, wall_facets, wall_nodes
 from onset.model import Inflow, Wall
 
 
@@ -44,16 +45,25 @@ class FVGeometry:
     normal: np.ndarray  # (nf, dim)
     measure: np.ndarray  # (nf,)
     area: np.ndarray  # (m,)
-    wall: np.ndarray  # (nf,) bool wall facets (boundary or interior)
+    wall: np.ndarray  # (nf,) bool facets of full walls (no height; boundary or interior): F = 0
     open: np.ndarray  # (nf,) bool open boundary facets
     inflow: np.ndarray  # (nf,) index of the inflow table, -1 elsewhere
     cell_length: np.ndarray  # (m,) |T| / sum of its facet lengths (m): the CFL length
+    crest: np.ndarray | None = None  # (nf,) the crest H of a wall with a height on the facet, 0 elsewhere (m)
 
 
 def fv_geometry(mesh: Mesh, walls: tuple[Wall, ...] = (), inflow: tuple[Inflow, ...] = ()) -> FVGeometry:
     fac = mesh_facets(mesh)
     nf = len(fac.nodes)
-    wall = wall_facets(mesh, walls) if walls else np.zeros(nf, dtype=bool)
+    full = tuple(w for w in walls if w.height is None)
+    wall = wall_facets(mesh, full) if full else np.zeros(nf, dtype=bool)
+    crest = None
+    if len(full) < len(walls):  # the walls with a height: the excess over the crest passes
+        crest = np.zeros(nf)
+        for w, f in zip(walls, wall_facet_lists(mesh, walls)):
+            if w.height is not None:
+                crest[f] = np.maximum(crest[f], w.height)
+        crest[wall] = 0.0
     boundary = fac.cells[:, 1] < 0
     which = -np.ones(nf, dtype=int)
     for k, f in enumerate(inflow):
@@ -75,6 +85,7 @@ def fv_geometry(mesh: Mesh, walls: tuple[Wall, ...] = (), inflow: tuple[Inflow, 
         open=boundary & ~wall & (which < 0),
         inflow=which,
         cell_length=area / perim,
+        crest=crest,
     )
 
 

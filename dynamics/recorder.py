@@ -6,7 +6,8 @@
 - the front (``dynamics.front``): position of the contour h = h_f every step, the runout;
 - the force on every wall (``dynamics.wall_force``): normal and tangential components every
   step, and the momentum balance of the whole layer that checks their sum;
-- the mass leaving the domain (``dynamics.outflow``): how much, when, through which segment.
+- the mass leaving the domain (``dynamics.outflow``): how much, when, through which segment;
+- the volume over the crest of every wall with a height (``dynamics.overtopping``), step by step.
 
 Each step adds one row (``StepRow``: JSON-ready) to ``pending``; the snapshot writer takes them
 at every output into the run log, so that the log holds every step once. The arrays to continue
@@ -24,6 +25,7 @@ import numpy as np
 from .envelopes import Envelopes
 from .front import front_contour, front_geometry, front_thickness, nodal_thickness
 from .outflow import OutflowTracker, open_edges
+from .overtopping import overtopping_summary
 from .wall_design import WallDesign, wall_lines
 from .wall_force import frame_components, momentum_balance
 
@@ -93,6 +95,8 @@ class FlowRecorder:
             # the step that arrests the layer sets its residual velocity (<= 10 tol g dt) to exactly 0:
             # a momentum change that is not a force of the step (left out of the balance check)
             row["arrest_step"] = bool(state.arrest_time is not None and prev.arrest_time is None)
+        if state.wall_crossing is not None and dt > 0:  # walls with a height: the volume over the crest
+            row["overtopping_m3"] = np.asarray(state.wall_crossing).tolist()
         step_out = float(state.mass_outflow - prev.mass_outflow)
         self.outflow.update(float(state.t), prev.h, state, step_out)
         row["outflow_kg"] = step_out
@@ -166,6 +170,10 @@ class FlowRecorder:
             out["walls"] = wall_report(
                 self.setup.problem.walls, self.walls.frame, rows, self.design, reached, self.setup.problem.site
             )
+            crests = self.setup.crests
+            for j, k in enumerate([] if crests is None else crests.walls):
+                w = self.setup.problem.walls[k]
+                out["walls"]["per_wall"][k]["overtopping"] = overtopping_summary(w, j, rows, self.setup.law.density)
             if self.setup.problem.site is not None:
                 for w, e in zip(self.setup.problem.walls, out["walls"]["per_wall"]):
                     e["map_ends"] = self.setup.problem.site.to_map(np.array([w.start, w.end])).tolist()
@@ -200,6 +208,7 @@ def wall_report(walls, frame, rows: list[dict], design=None, reached=None, site=
             "tangent": frame.tangent[k].tolist(),
             "label": w.label,
             "length_m": float(frame.length[k]),
+            "height_m": w.height,  # None: higher than any flow
         }
         hit = reached is None or reached[k]
         entry["reached"] = bool(hit and len(rows) > 0)

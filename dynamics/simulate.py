@@ -53,8 +53,15 @@ import numpy as np
 
 from onset.conic import SolverError
 from onset.fem import Discretisation, discretise
-from onset.fem.velocity_step import P1Operators, active_nodes, mesh_operators, velocity_step, wet_thickness
-from onset.mesh import Mesh
+from onset.fem.velocity_step import (
+    P1Operators,
+    active_nodes,
+    held_nodes,
+    mesh_operators,
+    velocity_step,
+    wet_thickness,
+)
+from onset.mesh import Mesh, mesh_facets
 from onset.model import DynamicsSettings, MeshThickness, Problem, ProblemError, ShallowLaw
 
 from .fv import (
@@ -67,6 +74,7 @@ from .fv import (
     inflow_wave_speed,
     open_facets,
 )
+from .overtopping import Crests, crossing_volumes, released_nodes, wall_crests
 from .reconstruction import Reconstruction, reconstruction
 from .solvers import velocity_solver
 from .transport import DualCells, dual_cells, nodal_metric, transport, transported_velocity
@@ -106,6 +114,9 @@ class FlowState:
     # of Heun's two stages for order 2); and its weight along the slope minus basal friction (dim,)
     wall_reaction: np.ndarray | None = None
     external_force: np.ndarray | None = None
+    # the last step's volume over the crest of every wall with a height (2, k) (m3): along each wall's
+    # normal, against it (``dynamics.overtopping.crossing_volumes``; None without such walls)
+    wall_crossing: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +135,7 @@ class FlowSetup:
     discretisation: Discretisation | None = None
     reconstruction: Reconstruction | None = None  # order 2 only
     reactions: ReactionOperators | None = None  # the wall reactions' operators (problems with walls)
+    crests: Crests | None = None  # the walls with a height (``dynamics.overtopping``)
 
 
 @dataclass(frozen=True)
@@ -141,12 +153,6 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
     """The shared discretisation (``onset.fem.discretise``: mesh, law, layer integrals of h0), the
     P1 operators, the velocity solver, the finite-volume geometry and the dual cells of the transport."""
     settings = problem.dynamics or DynamicsSettings()
-    for k, w in enumerate(problem.walls):
-        if w.height is not None:  # the scheme holds the flow at a wall whatever its depth
-            raise ProblemError(
-                f"{w.label or f'walls[{k}]'}.height: onset simulate does not model overtopping (a wall lower "
-                "than the flow) yet; remove the height to take the wall higher than any flow"
-            )
     solver = velocity_solver(settings.velocity)
     if hasattr(solver, "check_problem"):
         solver.check_problem(problem)
@@ -161,6 +167,10 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
         if not np.any(geom.inflow == k):
             raise ProblemError(f"inflow[{k}].segment: covers no boundary edge of the mesh")
     dual = dual_cells(mesh, geom)
+    reactions = reaction_operators(ops, mesh, problem.walls) if problem.walls else None
+    crests = None
+    if reactions is not None:
+        crests = wall_crests(mesh, problem.walls, mesh_facets(mesh), reactions.frame.normal)
     return FlowSetup(
         problem=problem,
         settings=settings,
@@ -173,7 +183,8 @@ def setup_flow(problem: Problem, mesh: Mesh | None = None) -> FlowSetup:
         dual=dual,
         discretisation=disc,
         reconstruction=reconstruction(mesh, geom, dual) if settings.order == 2 else None,
-        reactions=reaction_operators(ops, mesh, problem.walls) if problem.walls else None,
+        reactions=reactions,
+        crests=crests,
     )
 
 
@@ -443,8 +454,19 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
         return None
     visc = setup.problem.material.viscosity_law
     curvature = None if tr.curvature_force is None else setup.law.density * tr.curvature_force
+    released = released_nodes(setup.crests, tr.h, setup.ops.cell_nodes)
     step = velocity_step(
-        setup.ops, setup.mesh, setup.law, visc, tr.h, dt, s.dry_threshold, inflow.prescribed, inflow.velocity, curvature
+        setup.ops,
+        setup.mesh,
+        setup.law,
+        visc,
+        tr.h,
+        dt,
+        s.dry_threshold,
+        inflow.prescribed,
+        inflow.velocity,
+        curvature,
+        released,
     )
     ustar = u if s.transport == "none" else transported_velocity(tr, step.active)
     step = step.with_target(ustar)
@@ -455,7 +477,9 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
     velocity = np.zeros_like(res.velocity) if arrested else res.velocity
     walls = None, None
     if setup.reactions is not None:
-        walls = step_wall_terms(setup.reactions, step, res, _wall_momentum(setup, tr), dt)
+        walls = step_wall_terms(setup.reactions, step, res, _wall_momentum(setup, tr, released), dt)
+        if released is not None:  # a released node is free: the wall takes nothing there
+            walls[0][:, released[setup.reactions.wall]] = 0.0
     return _Stage(
         transport=tr,
         result=res,
@@ -543,6 +567,7 @@ def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new
         wall_reaction=stage.wall_reaction,
         external_force=stage.external_force,
         reached_boundary=bool(touched),
+        wall_crossing=crossing_volumes(setup.crests, tr.fluxes, dt),
     )
 
 
@@ -560,12 +585,12 @@ def _metric(setup: FlowSetup):
     return lambda h, u: np.einsum("nij,nj->ni", nodal_metric(field, h * J, lumping), u)
 
 
-def _wall_momentum(setup: FlowSetup, tr) -> np.ndarray:
-    """rho (V u)* on the wall nodes (kg m/s; 0 elsewhere, and with transport = "none", where the
-    velocity step starts from u^n and the walls' u^n is 0): the momentum the walls stop."""
+def _wall_momentum(setup: FlowSetup, tr, released=None) -> np.ndarray:
+    """rho (V u)* on the held wall nodes (kg m/s; 0 elsewhere, and with transport = "none", where
+    the velocity step starts from u^n and the walls' u^n is 0): the momentum the walls stop."""
     if setup.settings.transport == "none":
         return np.zeros_like(tr.momentum)
-    return setup.law.density * np.where(setup.ops.wall[:, None], tr.momentum, 0.0)
+    return setup.law.density * np.where(held_nodes(setup.ops, released)[:, None], tr.momentum, 0.0)
 
 
 def _finish(setup: FlowSetup, run: _Run, reason: str, final_factor: bool) -> SimulationResult:

@@ -128,8 +128,9 @@ def facet_fluxes(
     h_faces: np.ndarray | None = None,
 ) -> np.ndarray:
     """F_e = h_up (u_e . n) |e| (m3/s), u_e the mean nodal velocity on e, h_up the upwind cell's
-    thickness (or its reconstruction at the facet, ``h_faces`` (nf, 2) for the sides c0, c1).
-    Walls and closed boundary facets carry nothing; nothing enters through open facets; the
+    thickness (or its reconstruction at the facet, ``h_faces`` (nf, 2) for the sides c0, c1),
+    (h_up - H)_+ on the facets of a wall with a height H (``geom.crest``, ``dynamics.overtopping``).
+    Full walls and closed boundary facets carry nothing; nothing enters through open facets; the
     inflow rate (m3/s, entering) is subtracted on its facets."""
     un = normal_velocity(geom, u)
     interior = geom.c1 >= 0
@@ -138,7 +139,11 @@ def facet_fluxes(
         h0, h1 = h[geom.c0], np.where(interior, h[c1], 0.0)
     else:
         h0, h1 = h_faces[:, 0], np.where(interior, h_faces[:, 1], 0.0)
-    F = np.where(un > 0, h0, h1) * un * geom.measure
+    h_up = np.where(un > 0, h0, h1)
+    if geom.crest is not None:  # walls with a height: the part above the crest passes
+        over = geom.crest > 0
+        h_up = np.where(over, np.maximum(h_up - geom.crest, 0.0), h_up)
+    F = h_up * un * geom.measure
     F[geom.wall] = 0.0
     F[~interior & ~is_open] = 0.0
     F[is_open & (F < 0)] = 0.0

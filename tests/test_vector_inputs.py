@@ -272,9 +272,10 @@ def test_a_local_survey_in_slope_coordinates_or_placed_by_a_transform(tmp_path):
         load_problem(tmp_path / "x.toml")
 
 
-def test_a_wall_lower_than_the_layer_is_refused_by_both_commands(tmp_path, capsys):
+def test_a_wall_lower_than_the_layer_is_refused_by_the_report(tmp_path, capsys):
     """The file's wall is 1.5 m high; the layer is 1 m thick: accepted by the report. At 0.5 m it is
-    refused (the factor would hold material above the crest); the flow refuses any height."""
+    refused (the factor would hold material above the crest); the flow takes the height (its
+    walls' crests are the file's)."""
     from onset.cli.report import check_wall_heights
     from onset.model import ProblemError as PE
 
@@ -287,8 +288,9 @@ def test_a_wall_lower_than_the_layer_is_refused_by_both_commands(tmp_path, capsy
         check_wall_heights(low)
     from dynamics.simulate import setup_flow
 
-    with pytest.raises(PE, match=r"\.height: onset simulate does not model overtopping"):
-        setup_flow(pb)
+    crests = setup_flow(pb).crests
+    assert crests is not None and crests.height.tolist() == [1.5, 1.5]
+    assert set(np.unique(crests.facet_crest)) == {0.0, 1.5}
 
 
 def test_the_shipped_gis_site_example_is_the_site_example():

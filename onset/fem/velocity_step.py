@@ -169,12 +169,20 @@ def wet_thickness(h: np.ndarray, dry_threshold: float) -> np.ndarray:
     return np.where(h > dry_threshold, h, 0.0)
 
 
-def active_nodes(ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | None = None) -> np.ndarray:
-    """(n,) bool: the nodes of wet cells and the prescribed nodes, not on a wall."""
+def active_nodes(
+    ops: P1Operators, wet: np.ndarray, prescribed: np.ndarray | None = None, released: np.ndarray | None = None
+) -> np.ndarray:
+    """(n,) bool: the nodes of wet cells and the prescribed nodes, not on a wall (``released``
+    (n,) bool: wall nodes free in this step, a wall with a height overtopped there)."""
     on_wet = (ops.lumping @ np.asarray(wet, dtype=float)) > 0
     if prescribed is not None:
         on_wet = on_wet | np.asarray(prescribed, dtype=bool)
-    return on_wet & ~ops.wall
+    return on_wet & ~held_nodes(ops, released)
+
+
+def held_nodes(ops: P1Operators, released: np.ndarray | None = None) -> np.ndarray:
+    """(n,) bool: the wall nodes held at v = 0 in a step: all of them but the ``released`` ones."""
+    return ops.wall if released is None else ops.wall & ~np.asarray(released, dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -255,18 +263,21 @@ def velocity_step(
     prescribed: np.ndarray | None = None,
     prescribed_velocity: np.ndarray | None = None,
     curvature_force: np.ndarray | None = None,
+    released: np.ndarray | None = None,
 ) -> VelocityStep:
     """The step on thickness h (m, per cell) over dt (s), from rest (u* = 0; ``with_target``).
     prescribed (n,) bool: nodes with a given velocity v_D = prescribed_velocity (n, dim) (inflow;
     walls take precedence). curvature_force (n,) N, on a bed only: the normal force of the
     transport's normal impulses at the nodes (``dynamics.transport``), whose Coulomb friction
-    mu_f N_i adds to the node's friction weight."""
+    mu_f N_i adds to the node's friction weight. released (n,) bool: wall nodes free in this step
+    (a wall with a height overtopped there, ``dynamics.overtopping``)."""
     h = np.asarray(h, dtype=float)
     wet = h > dry_threshold
     hw = wet_thickness(h, dry_threshold)
     K, P, G, G2, F = cell_layer_integrals(mesh, hw, law, ops.bed)
-    presc = np.zeros(ops.n_nodes, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~ops.wall
-    active = active_nodes(ops, wet, presc)
+    held = held_nodes(ops, released)
+    presc = np.zeros(ops.n_nodes, dtype=bool) if prescribed is None else np.asarray(prescribed, bool) & ~held
+    active = active_nodes(ops, wet, presc, released)
     visc = np.zeros(ops.n_cells)
     J = 1.0 if ops.bed is None else ops.bed.area_factor
     if viscosity.kind == "constant":

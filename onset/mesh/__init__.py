@@ -12,7 +12,7 @@ from .generate import (
     triangulate,
 )
 from .geometry import Facets, Mesh, cell_measures, cell_vertices, max_edge_length, mesh_facets, signed_measures
-from .walls import wall_facets, wall_nodes, wall_resolved
+from .walls import wall_facet_lists, wall_facets, wall_node_lists, wall_nodes, wall_resolved
 
 __all__ = [
     "DEFAULT_MAX_CELLS",
@@ -30,7 +30,9 @@ __all__ = [
     "max_edge_length",
     "mesh_facets",
     "signed_measures",
+    "wall_facet_lists",
     "wall_facets",
+    "wall_node_lists",
     "wall_nodes",
     "wall_resolved",
 ]

@@ -315,7 +315,9 @@ class Wall:
     """A wall (barrier): the segment from ``start`` to ``end`` (m) where the velocity is zero.
 
     On an interval domain a wall is a point: start == end == (x, 0). ``height`` (m, normal to
-    the bed; None: higher than any flow) is the wall's crest above the bed; ``label`` says where
+    the bed, >= 0; None: higher than any flow) is the wall's crest above the bed: a flow run lets
+    the part of the layer above the crest pass (``dynamics.overtopping``; 0: no barrier at all);
+    ``label`` says where
     the wall came from ("walls[0]", "walls[1] walls.gpkg feature 2 segment 1").
     """
 
@@ -328,7 +330,7 @@ class Wall:
         for c in (*self.start, *self.end):
             check_finite("walls.segment", c)
         if self.height is not None:
-            check_positive(f"{self.label or 'walls'}.height", self.height)
+            check_nonneg(f"{self.label or 'walls'}.height", self.height)
             check_at_most(f"{self.label or 'walls'}.height", self.height, MAX_EXTENT, "m")
 
 

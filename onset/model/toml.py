@@ -355,7 +355,7 @@ def _parse_walls(w, i, domain: Domain, resolve, sources) -> list[Wall]:
         )
     height = _num(f"{key}.height", w)
     if height is not None:
-        check_range(f"{key}.height", height, 0.0, 1e7, lo_open=True)
+        check_range(f"{key}.height", height, 0.0, 1e7)
     if "height_field" in w and "file" not in w:
         raise ProblemError(f"{key}.height_field: only with {key}.file")
     if "layer" in w and "file" not in w:
