@@ -44,6 +44,7 @@ from .output import (
 from .progress import NoProgress
 from .recorder import FlowRecorder
 from .simulate import FlowSetup, FlowState, SimulationResult, initial_state, setup_flow, simulate
+from .travel_path import runout_path
 
 INCOMPLETE = (
     "the run has not finished (it is still running, or it was killed); "
@@ -173,7 +174,10 @@ def _finish(plan: RunPlan, result: SimulationResult, recorder: FlowRecorder, sna
     first = initial_state(setup) if plan.restart else plan.state
     report = recorder.report(rows, first, s["mass_initial"] + s["mass_inflow"])
     h0 = first.h  # the release: the run's own initial thickness (a given h0 included)
-    runout = runout_point(report["front"], release_geometry(recorder, h0), setup.problem.site)
+    release = release_geometry(recorder, h0)
+    runout = runout_point(report["front"], release, setup.problem.site)
+    if runout is not None:  # along the flow: around the walls and holes, in the region reached
+        runout["travel_path_m"] = runout_path(recorder, release, report, runout)
     reason = result.stop_reason
     summary = {
         **s,

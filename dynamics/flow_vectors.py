@@ -14,7 +14,8 @@ exact per triangle by ``onset.fem.vector_out.superlevel_region``:
 - runout: the furthest point downslope the front reached at any step (max x1 over the flow
   regions of all steps, ``FlowRecorder.report``), with its travel distance from the release:
   the straight distance in the slope plane from the nearest point of the release region (a path
-  around an obstacle is longer: this is the shortest possible travel), and its downslope travel,
+  around an obstacle is longer: this is the shortest possible travel; ``dynamics.travel_path`` gives
+  the path around walls and holes inside the region reached), and its downslope travel,
   x1 of the point minus the release's furthest x1 (the front's advance).
 """
 
@@ -81,7 +82,9 @@ def runout_point(front: dict, release, site) -> dict | None:
         "travel_m": travel if not release.is_empty else None,
         "downslope_travel_m": None if toe is None else float(x1) - toe,
         "reaches_boundary": bool(front.get("reaches_boundary")),
-        "measured_from": "the release (initial flow region h > h_f and the inflow edges), straight in the slope plane",
+        "measured_from": "the release (initial flow region h > h_f and the inflow edges), straight in the slope plane "
+        "(travel_m) and along a path in the region reached around walls and holes (travel_path_m, "
+        "dynamics.travel_path)",
     }
     if site is not None:
         e, n = site.to_map(np.array([x1, x2], dtype=float))

@@ -76,7 +76,7 @@ def front_geometry(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> FrontGeometry:
     L = lumping_matrix(mesh)
     wsum = np.asarray(L.sum(axis=1)).ravel()
     node_avg = (sp.diags(1.0 / np.maximum(wsum, 1e-300)) @ L).tocsr()
-    groups = _vertex_groups(mesh, walls)
+    groups = vertex_groups(mesh, walls)
     m, nv = mesh.t.shape[1], mesh.t.shape[0]
     area = np.repeat(cell_measures(mesh), nv)
     G = sp.csr_matrix((area, (groups, np.repeat(np.arange(m), nv))), shape=(groups.max() + 1, m))
@@ -103,7 +103,7 @@ def front_geometry(mesh: Mesh, walls: tuple[Wall, ...] = ()) -> FrontGeometry:
     )
 
 
-def _vertex_groups(mesh: Mesh, walls) -> np.ndarray:
+def vertex_groups(mesh: Mesh, walls) -> np.ndarray:
     """Group label of every cell vertex (index T * nv + k): the vertices of one node joined
     through the facets of the node that are not walls."""
     m, nv = mesh.t.shape[1], mesh.t.shape[0]

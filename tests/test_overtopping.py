@@ -101,7 +101,9 @@ def test_the_volume_over_a_lower_wall_is_what_the_downstream_side_gained(dim):
     assert 0.1 * released < o["volume_m3"] < 0.9 * released  # held in part, passed in part
     assert o["mass_kg"] == pytest.approx(1000.0 * o["volume_m3"], rel=1e-12)
     assert 0.0 < o["first_time_s"] < 0.5 and st.h.min() >= 0.0
-    if dim == 2:
+    if dim == 2:  # the run-out beyond the wall: over its crest, so the path is not longer than straight
+        rn = fr.summary["runout"]
+        assert rn["travel_path_m"] == pytest.approx(rn["travel_m"], rel=1e-9)
         return
     none = simulate(dc.replace(pb, walls=pb.walls[:-1]), final_factor=False)
     assert _downstream_volume(none.setup, none.state.h)[0] + none.summary["mass_outflow"] / 1000.0 > o["volume_m3"]

@@ -174,6 +174,8 @@ def print_runout(fr: dict, rn: dict | None) -> None:
         crs = f" {rn['crs']}" if rn.get("crs") else ""
         where = f"E {rn['east_m']:.1f} m, N {rn['north_m']:.1f} m{crs} ({where})"
     travel = "-" if rn["travel_m"] is None else f"{rn['travel_m']:.4g} m"
+    if rn.get("travel_path_m") is not None:
+        travel = f"{rn['travel_path_m']:.4g} m along the flow ({travel} straight)"
     adv = "" if rn["downslope_travel_m"] is None else f", {rn['downslope_travel_m']:.4g} m downslope of the release"
     if rn["reaches_boundary"]:
         print(f"runout        : at least {travel} ({level} reaches the domain boundary at {where})")
