@@ -168,3 +168,25 @@ def test_a_negative_height_is_one_line_naming_the_key_exit_2(tmp_path, capsys, m
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "walls[0].height" in lines[0] and "-0.5" in lines[0]
     assert not out.exists()
+
+
+def test_the_report_refuses_a_flow_state_above_a_wall_s_crest(tmp_path, capsys, monkeypatch):
+    """A 1 m layer overtops a 0.3 m wall; `onset report --state` of the run (values on the mesh,
+    which no sampling along the wall sees) is refused in one line (exit 2): the factor would take
+    the wall as holding the whole layer. The run's summary and terminal say it was overtopped."""
+    from onset.cli import main
+
+    path = tmp_path / "low.toml"
+    path.write_text(STRIP_TOML.replace("HEIGHT", "0.3"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", str(path), "--out", "flow", "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "height 0.3 m: overtopped from t = " in printed and "m3 (" in printed
+    assert main(["report", str(path), "--state", "flow", "--out", "rep", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (
+        len(err) == 1
+        and err[0].startswith("onset: error: walls[0].height: the layer is ")
+        and "above its height 0.3 m" in err[0]
+    )
+    assert not (tmp_path / "rep").exists()
