@@ -137,7 +137,7 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
     if fronts:
         layers.append(OutLayer("front", tuple(fronts), {"t_s": times, "level_m": [level] * len(times), "x1_m": pos}))
     if runout is not None:
-        keys = ("x1_m", "x2_m", "east_m", "north_m", "time_s", "travel_m", "downslope_travel_m")
+        keys = ("x1_m", "x2_m", "east_m", "north_m", "time_s", "travel_m", "travel_path_m", "downslope_travel_m")
         f = {k: [np.nan if runout.get(k) is None else float(runout[k])] for k in keys if k in runout}
         f["reaches_boundary"] = [int(runout["reaches_boundary"])]
         layers.append(OutLayer("runout", (shapely.Point(runout["x1_m"], runout["x2_m"]),), f))
@@ -145,7 +145,8 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
 
 
 def wall_layer(problem, walls_report: dict) -> OutLayer | None:
-    """The walls as lines with their design values (N, N/m, N s; NaN: not reached)."""
+    """The walls as lines with their design values (N, N/m, N s; NaN: not reached) and, for a wall
+    with a height, the volume over its crest (m3; NaN: no height) and when it began (s; NaN: never)."""
     import shapely
 
     if not problem.walls or not walls_report:
@@ -167,6 +168,8 @@ def wall_layer(problem, walls_report: dict) -> OutLayer | None:
             "max_force_per_metre_N_m": [num(e.get("design", {}), "max_force_per_metre_N_m") for e in per],
             "impulse_normal_Ns": [num(e, "impulse_normal_Ns") for e in per],
             "height_m": [np.nan if w.height is None else w.height for w in problem.walls],
+            "overtopped_m3": [num(e.get("overtopping", {}), "volume_m3") for e in per],
+            "first_overtopping_s": [num(e.get("overtopping", {}), "first_time_s") for e in per],
         },
     )
 
