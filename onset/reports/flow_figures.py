@@ -320,7 +320,9 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     for k, w in enumerate(walls_report["per_wall"]):
         col = f"C{k}"
         fn = np.array(s["normal_N"][k]) / 1e3
-        ax.plot(t, fn, color=col, label=f"wall {k + 1}: normal")
+        ax.plot(t, fn, color=col, label=f"wall {k + 1}: normal" + _overtopping_label(w.get("overtopping")))
+        if (w.get("overtopping") or {}).get("overtopped"):  # from here on its overtopped nodes take nothing
+            ax.axvline(w["overtopping"]["first_time_s"], color=col, ls=":", lw=1.0)
         if dim == 2:
             ax.plot(
                 t, np.array(s["tangential_N"][k]) / 1e3, color=col, ls="--", lw=0.8, label=f"wall {k + 1}: tangential"
@@ -339,12 +341,21 @@ def plot_wall_forces(path: Path, walls_report: dict, dim: int) -> Path:
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("force of the layer on the wall (kN)")
-    ax.set_title("Force on the walls (▼: peak, the design value)", fontsize=10)
+    ax.set_title("Force on the walls (▼: peak; dotted: first overtopping)", fontsize=10)
     ax.margins(y=0.12)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the curves
     save_figure(fig, path, 100)
     plt.close(fig)
     return path
+
+
+def _overtopping_label(o: dict | None) -> str:
+    """The legend's note on a wall with a height: its crest and the volume over it."""
+    if not o:
+        return ""
+    if not o["overtopped"]:
+        return f" (H = {o['height_m']:.3g} m, not overtopped)"
+    return f" (H = {o['height_m']:.3g} m, {o['volume_m3']:.3g} m3 over the crest)"
 
 
 def plot_run(result: SimulationResult, out_dir, n_panels: int = 4, recorder=None, rows=None, report=None) -> list[Path]:
