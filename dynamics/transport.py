@@ -126,11 +126,13 @@ def facet_fluxes(
     is_open: np.ndarray,
     inflow_rate: np.ndarray | None = None,
     h_faces: np.ndarray | None = None,
+    area_factor: np.ndarray | None = None,
 ) -> np.ndarray:
     """F_e = h_up (u_e . n) |e| (m3/s), u_e the mean nodal velocity on e, h_up the upwind cell's
     thickness (or its reconstruction at the facet, ``h_faces`` (nf, 2) for the sides c0, c1),
     (h_up - H)_+ on the facets of a wall with a height H (``geom.crest``, ``dynamics.overtopping``).
-    Full walls and closed boundary facets carry nothing; nothing enters through open facets; the
+    On a bed h is the mass per projected area J h, and the crest is J_up H (``area_factor`` J per
+    cell). Full walls and closed boundary facets carry nothing; nothing enters through open facets; the
     inflow rate (m3/s, entering) is subtracted on its facets."""
     un = normal_velocity(geom, u)
     interior = geom.c1 >= 0
@@ -141,8 +143,10 @@ def facet_fluxes(
         h0, h1 = h_faces[:, 0], np.where(interior, h_faces[:, 1], 0.0)
     h_up = np.where(un > 0, h0, h1)
     if geom.crest is not None:  # walls with a height: the part above the crest passes
-        over = geom.crest > 0
-        h_up = np.where(over, np.maximum(h_up - geom.crest, 0.0), h_up)
+        crest = geom.crest
+        if area_factor is not None:  # J_up (h - H): the crest in the mass per projected area
+            crest = crest * area_factor[np.where((un > 0) | ~interior, geom.c0, c1)]
+        h_up = np.where(geom.crest > 0, np.maximum(h_up - crest, 0.0), h_up)
     F = h_up * un * geom.measure
     F[geom.wall] = 0.0
     F[~interior & ~is_open] = 0.0
@@ -342,7 +346,7 @@ def bed_transport(
     if not np.any(u) and (inflow_rate is None or not np.any(inflow_rate)):
         return _at_rest(geom, dual, field, h, H)
     h_faces = None if reconstruction is None else reconstruction.facet_thickness(H)
-    F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces)
+    F = facet_fluxes(geom, H, u, is_open, inflow_rate, h_faces, J)
     H_new, cell_ratio = _cell_update(geom, H, F, dt)
     mom, vol_change, out = _dual_exchange(dual, F, u, reconstruction, field)
     bmom, bvol, bout, fed = _boundary_exchange(geom, dual, F, u, inflow_velocity, field.node_grad)

@@ -190,3 +190,30 @@ def test_the_report_refuses_a_flow_state_above_a_wall_s_crest(tmp_path, capsys, 
         and "above its height 0.3 m" in err[0]
     )
     assert not (tmp_path / "rep").exists()
+
+
+@pytest.mark.slow
+def test_on_a_bed_the_crest_is_normal_to_the_bed():
+    """The 30 deg plane given as a bed over the horizontal (fall line at 35 deg to the mesh, J =
+    1 / cos 30 deg), a 1 m dam break against a 0.2 m wall: the volume over the crest and the final
+    thickness are the plane run's to the solver's tolerance (the transport carries J h on a bed: its
+    crest is J H, not H)."""
+    from test_bed_dynamics import PHI, _as_bed, _dam_break
+
+    from dynamics.simulate import initial_state
+
+    problem = _dam_break(1, t_end=0.8)
+    mesh, bed_problem, bed_mesh, A = _as_bed(problem, PHI)
+    wall = Wall((6.0, 0.0), (6.0, 1.0), height=0.2)
+    ends = (A @ np.array([wall.start, wall.end]).T).T
+    problem = dc.replace(problem, walls=(wall,))
+    bed_problem = dc.replace(bed_problem, walls=(Wall(tuple(ends[0]), tuple(ends[1]), height=0.2),))
+    plane = run_flow(plan_run(problem, mesh=mesh), final_factor=False)
+    setup = setup_flow(bed_problem, bed_mesh)
+    h0 = plane.setup.discretisation.layer.h_mean
+    bed = run_flow(plan_run(bed_problem, mesh=bed_mesh, h0=initial_state(setup, h0).h), final_factor=False)
+    o_plane = plane.summary["walls"]["per_wall"][0]["overtopping"]
+    o_bed = bed.summary["walls"]["per_wall"][0]["overtopping"]
+    assert 1e-3 < o_plane["volume_m3"] < 0.5  # overtopped, in part
+    assert o_bed["volume_m3"] == pytest.approx(o_plane["volume_m3"], rel=1e-6)
+    assert np.max(np.abs(bed.result.state.h - plane.result.state.h)) < 1e-7
