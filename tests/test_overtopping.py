@@ -217,3 +217,47 @@ def test_on_a_bed_the_crest_is_normal_to_the_bed():
     assert 1e-3 < o_plane["volume_m3"] < 0.5  # overtopped, in part
     assert o_bed["volume_m3"] == pytest.approx(o_plane["volume_m3"], rel=1e-6)
     assert np.max(np.abs(bed.result.state.h - plane.result.state.h)) < 1e-7
+
+
+LOW_WALL_2D = """
+[slope]
+angle = 20.0
+[material]
+law = "bingham"
+density = 1000.0
+yield_stress = 200.0
+[base]
+friction = 0.1
+[domain]
+shape = "rectangle"
+length = 8.0
+width = 2.0
+mesh_size = 0.5
+[thickness]
+kind = "dome"
+center = [4.0, 1.0]
+radius = 3.0
+height = 1.0
+[[walls]]
+segment = [[6.0, 0.0], [6.0, 2.0]]
+height = 0.5
+"""
+
+
+@pytest.mark.parametrize("command", ["report", "dvds"])
+def test_the_onset_commands_refuse_a_wall_lower_than_the_layer(tmp_path, capsys, monkeypatch, command):
+    """A 1 m dome whose flank is 1 - 4/9 = 0.56 m thick at x1 = 6 m (0.5 m wall): refused by both
+    onset commands in one line naming the wall, exit 2, nothing written; at 0.8 m accepted by the
+    check (the cells meeting the wall reach x1 = 5.5 m, where the dome is 1 - 1.5^2/9 = 0.75 m)."""
+    from onset.cli import main
+    from onset.fem.wall_heights import check_wall_heights
+
+    path = tmp_path / "low.toml"
+    path.write_text(LOW_WALL_2D)
+    monkeypatch.chdir(tmp_path)
+    assert main([command, str(path), "--out", "rep"] + (["--no-progress"] if command == "report" else [])) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "walls[0].height: the layer is " in err[0] and "above its height 0.5 m" in err[0]
+    assert not (tmp_path / "rep").exists()
+    high = load_problem(path)
+    check_wall_heights(dc.replace(high, walls=(dc.replace(high.walls[0], height=0.8),)))

@@ -62,6 +62,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from dvds.geometry import parse_family
     from dvds.method import DvdsOptions
+    from onset.fem.wall_heights import check_wall_heights
     from onset.methods import safety_factor
     from onset.model import ProblemError, load_problem
     from onset.reports.dvds_figures import report_figures
@@ -69,6 +70,7 @@ def run(args) -> int:
     from onset.reports.report import report_content, summary_lines, write_report
 
     problem = with_max_cells(load_problem(args.problem), args.max_cells)
+    check_wall_heights(problem)  # a wall lower than the layer is not a full wall
     fams = None
     if args.families:
         try:
