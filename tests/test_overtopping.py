@@ -6,6 +6,7 @@ bad heights and a wall with a height on the boundary are refused in one line."""
 from __future__ import annotations
 
 import dataclasses as dc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,3 +262,24 @@ def test_the_onset_commands_refuse_a_wall_lower_than_the_layer(tmp_path, capsys,
     assert not (tmp_path / "rep").exists()
     high = load_problem(path)
     check_wall_heights(dc.replace(high, walls=(dc.replace(high.walls[0], height=0.8),)))
+
+
+@pytest.mark.slow
+def test_the_shipped_example_overtops_its_wall_and_arrests():
+    """examples/overtopped_wall.toml (the dome above a 0.15 m wall across its path, order 2; about
+    50 s): the wall is overtopped, downslope only; the volume over the crest is at most the volume
+    beyond x1 = 7 m at the end (what crossed the crest and what came round the wall's ends); the mass
+    is conserved and the deposit stands (its P1 factor >= 1)."""
+    root = Path(__file__).resolve().parents[1]
+    fr = run_flow(plan_run(load_problem(root / "examples" / "overtopped_wall.toml")))
+    s = fr.summary
+    o = s["walls"]["per_wall"][0]["overtopping"]
+    setup, h = fr.setup, fr.result.state.h
+    xc = setup.mesh.p[:, setup.mesh.t].mean(axis=1)
+    beyond = xc[0] > X_WALL
+    rho = setup.law.density
+    assert o["overtopped"] and o["against_normal_m3"] < 1e-3 * o["volume_m3"]
+    assert o["volume_m3"] <= float(np.sum(h[beyond] * setup.ops.area[beyond])) * (1 + 1e-12)
+    assert abs(s["mass_balance_error"]) <= 1e-10 * s["mass_initial"] and s["mass_outflow"] == 0.0
+    assert s["stop_reason"] == "arrested" and s["final_safety_factor"] >= 1.0
+    assert o["mass_kg"] == pytest.approx(rho * o["volume_m3"], rel=1e-12)
