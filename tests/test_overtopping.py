@@ -283,3 +283,18 @@ def test_the_shipped_example_overtops_its_wall_and_arrests():
     assert abs(s["mass_balance_error"]) <= 1e-10 * s["mass_initial"] and s["mass_outflow"] == 0.0
     assert s["stop_reason"] == "arrested" and s["final_safety_factor"] >= 1.0
     assert o["mass_kg"] == pytest.approx(rho * o["volume_m3"], rel=1e-12)
+
+
+def test_a_sweep_point_above_a_crest_is_not_decided():
+    """A sweep of a uniform layer 0.3 m and 1 m thick against a 0.5 m wall (1D, P1): the thin
+    point has its factor, the thick one none (verdict "not decided", the wall named in ``error``):
+    its factor would take the wall as holding the whole metre."""
+    from onset.sweeps import Sweep
+    from onset.sweeps.runner import run_sweep
+
+    pb = make_problem(length=10.0, mesh_size=0.5, walls=(Wall((5.0, 0.0), (5.0, 0.0), height=0.5),))
+    df = run_sweep(Sweep(problem=pb, method="p1", grid=(("thickness.value", (0.3, 1.0)),)), workers=0)
+    thin, thick = df.sort_values("thickness.value").to_dict("records")
+    assert np.isfinite(thin["factor"]) and thin["error"] == ""
+    assert not np.isfinite(thick["factor"]) and thick["verdict"] == "not decided"
+    assert "walls[0].height: the layer is 1 m thick at the wall, above its height 0.5 m" in thick["error"]

@@ -41,7 +41,6 @@ def _where(args) -> str:
 
 
 def run(args) -> int:
-    from onset.fem.wall_heights import check_wall_heights
     from onset.model import ProblemError
     from onset.reports.sweep_report import write_sweep_report
     from onset.sweeps import load_sweep
@@ -52,7 +51,6 @@ def run(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ProblemError("--workers: sets the local cluster; with --scheduler the cluster's own workers run")
     sweep = load_sweep(args.sweep)
-    check_wall_heights(sweep.problem)  # the base problem's walls with a height above its layer
     out = Path(args.out) if args.out else Path("out") / Path(args.sweep).stem
     try:
         df = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)

@@ -17,19 +17,24 @@ from .dry_walls import cells_meeting_wall
 from .thickness import cell_thickness_range
 
 
-def check_wall_heights(problem) -> None:
+class WallBelowLayer(ProblemError):
+    """A wall with a height lower than the layer it touches (a sweep records it for the point)."""
+
+
+def check_wall_heights(problem, mesh=None) -> None:
     """A wall with a height must stand above the layer along its whole length: the safety factor
     takes a wall as holding the layer to its full depth, which a wall lower than the layer does not
     (the part above its crest could pass: a flow run overtops it). The layer at a wall is the
     largest thickness on the mesh's cells that meet the wall (``onset.fem.dry_walls``: exact for
     values on a mesh and a flow's state, proved for the kinds with a cell range, sampled for an
     expression), and for a thickness function also its values along the wall every mesh_size / 4.
-    A wall lower than the layer is refused (one line naming the wall's key and both ways out)."""
+    A wall lower than the layer is refused (one line naming the wall's key and both ways out).
+    ``mesh``: the problem's mesh if it is built already (the walls need not be in it)."""
     walls = [(k, w) for k, w in enumerate(problem.walls) if w.height is not None]
     if not walls:
         return
     h = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
-    mesh = build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
+    mesh = mesh or build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
     hi = cell_thickness_range(mesh, h)[1]
     step = max(problem.domain.mesh_size, 1e-9) / 4
     for k, w in walls:
@@ -44,7 +49,7 @@ def check_wall_heights(problem) -> None:
 
 
 def _lower_than_layer(k: int, w, top: float) -> None:
-    raise ProblemError(
+    raise WallBelowLayer(
         f"{w.label or f'walls[{k}]'}.height: the layer is {top:.3g} m thick at the wall, above its "
         f"height {w.height:g} m; the safety factor takes a wall as holding the whole layer: remove the "
         "height (a full wall), or remove the wall (the factor without it is lower: on the safe side)"

@@ -7,8 +7,9 @@ method goes through ``onset.safety_factor`` on the cached mesh.
 
 The row (docs/sweep.md lists the columns) keeps the inputs, the bounds, the verdict, the
 solver status and the time. A point whose solver gives no usable answer (SolverError) is a row
-with verdict "not decided" and the message in ``error``; bad input (ProblemError) and
-programming errors are raised.
+with verdict "not decided" and the message in ``error``, and so does a point whose layer stands
+above the crest of a wall with a height (``onset.fem.wall_heights``: its factor would take the wall
+as full); other bad input (ProblemError) and programming errors are raised.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 from onset.bounds.kinematic import OPERATORS
 from onset.conic import SolverError
 from onset.fem import discretise
+from onset.fem.wall_heights import WallBelowLayer, check_wall_heights
 from onset.methods import SafetyFactor, safety_factor
 from onset.methods.basal_cap import basal_cap_note
 from onset.methods.kinematic import kinematic_result
@@ -91,6 +93,8 @@ def _kinematic(task: PointTask, mesh) -> tuple[SafetyFactor, bool]:
 def compute(task: PointTask) -> tuple[SafetyFactor, bool]:
     """(the point's SafetyFactor, whether a conic program was compiled for it)."""
     mesh = cached_mesh(task.problem) if task.method in MESH_METHODS else None
+    if any(w.height is not None for w in task.problem.walls):  # a point may thicken the layer above a crest
+        check_wall_heights(task.problem, mesh)
     if task.method in OPERATORS:
         return _kinematic(task, mesh)
     options = dict(task.options)
@@ -106,7 +110,7 @@ def solve_point(task: PointTask) -> dict:
     try:
         result, compiled = compute(task)
         error = ""
-    except SolverError as exc:
+    except (SolverError, WallBelowLayer) as exc:
         result, compiled, error = None, False, str(exc)
     return _row(task, result, compiled, (time.perf_counter() - t0, time.process_time() - c0), error)
 
