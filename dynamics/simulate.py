@@ -30,6 +30,11 @@ a Dirichlet condition of the velocity step. The CFL step counts the fed cells as
 wave speed of the entering fluid (``fv.inflow_wave_speed``). When the series reaches zero the
 inflow is off: its nodes are free unknowns again and its facets are open edges.
 
+Walls with a height (``dynamics.overtopping``): in each stage a wall node is held (v = 0) while the
+cells around it are at most its crest H thick and free otherwise, and across the wall's facets
+only the excess (h_up - H)_+ is transported; the volume over each crest is recorded per step
+(``FlowState.wall_crossing``) and a free wall node takes no wall force.
+
 Dry cells (h <= dry_threshold) are left out of the velocity problem (their mass is transported,
 at the velocity of their nodes); the run is *arrested* when the largest speed of the active
 nodes is below 10 * tolerance * g dt and no inflow is still to enter; the velocity of an
