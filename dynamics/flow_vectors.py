@@ -14,7 +14,8 @@ exact per triangle by ``onset.fem.vector_out.superlevel_region``:
 - runout: the furthest point downslope the front reached at any step (max x1 over the flow
   regions of all steps, ``FlowRecorder.report``), with its travel distance from the release:
   the straight distance in the slope plane from the nearest point of the release region (a path
-  around an obstacle is longer: this is the shortest possible travel), and its downslope travel,
+  around an obstacle is longer: this is the shortest possible travel; ``dynamics.travel_path`` gives
+  the path around walls and holes inside the region reached), and its downslope travel,
   x1 of the point minus the release's furthest x1 (the front's advance).
 """
 
@@ -81,7 +82,9 @@ def runout_point(front: dict, release, site) -> dict | None:
         "travel_m": travel if not release.is_empty else None,
         "downslope_travel_m": None if toe is None else float(x1) - toe,
         "reaches_boundary": bool(front.get("reaches_boundary")),
-        "measured_from": "the release (initial flow region h > h_f and the inflow edges), straight in the slope plane",
+        "measured_from": "the release (initial flow region h > h_f and the inflow edges), straight in the slope plane "
+        "(travel_m) and along a path in the region reached around walls and holes (travel_path_m, "
+        "dynamics.travel_path)",
     }
     if site is not None:
         e, n = site.to_map(np.array([x1, x2], dtype=float))
@@ -134,7 +137,7 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
     if fronts:
         layers.append(OutLayer("front", tuple(fronts), {"t_s": times, "level_m": [level] * len(times), "x1_m": pos}))
     if runout is not None:
-        keys = ("x1_m", "x2_m", "east_m", "north_m", "time_s", "travel_m", "downslope_travel_m")
+        keys = ("x1_m", "x2_m", "east_m", "north_m", "time_s", "travel_m", "travel_path_m", "downslope_travel_m")
         f = {k: [np.nan if runout.get(k) is None else float(runout[k])] for k in keys if k in runout}
         f["reaches_boundary"] = [int(runout["reaches_boundary"])]
         layers.append(OutLayer("runout", (shapely.Point(runout["x1_m"], runout["x2_m"]),), f))
@@ -142,7 +145,8 @@ def flow_layers(recorder, h0, h_final, t_final: float, states, runout: dict | No
 
 
 def wall_layer(problem, walls_report: dict) -> OutLayer | None:
-    """The walls as lines with their design values (N, N/m, N s; NaN: not reached)."""
+    """The walls as lines with their design values (N, N/m, N s; NaN: not reached) and, for a wall
+    with a height, the volume over its crest (m3; NaN: no height) and when it began (s; NaN: never)."""
     import shapely
 
     if not problem.walls or not walls_report:
@@ -164,6 +168,8 @@ def wall_layer(problem, walls_report: dict) -> OutLayer | None:
             "max_force_per_metre_N_m": [num(e.get("design", {}), "max_force_per_metre_N_m") for e in per],
             "impulse_normal_Ns": [num(e, "impulse_normal_Ns") for e in per],
             "height_m": [np.nan if w.height is None else w.height for w in problem.walls],
+            "overtopped_m3": [num(e.get("overtopping", {}), "volume_m3") for e in per],
+            "first_overtopping_s": [num(e.get("overtopping", {}), "first_time_s") for e in per],
         },
     )
 

@@ -116,12 +116,10 @@ def _figures(result, problem, method: str, refine, pixel_size=None, content=None
 
 
 def check_wall_heights(problem) -> None:
-    """A wall with a height must stand above the layer along its whole length: the safety factor
-    takes a wall as holding the layer to its full depth (overtopping is not modelled), which a wall
-    lower than the layer does not. The thickness is sampled along the wall every mesh_size / 4;
-    a wall lower than it is refused (one line naming the wall's key)."""
-    import numpy as np
+    """``onset.fem.wall_heights.check_wall_heights`` (kept here: the report's check)."""
+    from onset.fem.wall_heights import check_wall_heights as check
 
+<<<<<<< HEAD
     from onset.model import ProblemError
     from onset.model.thickness import ThicknessFunction, problem_thickness
 
@@ -143,6 +141,9 @@ def check_wall_heights(problem) -> None:
                 f"height {w.height:g} m; the safety factor takes a wall as higher than the layer (overtopping "
                 "is not modelled): raise or remove the height"
             )
+=======
+    check(problem)
+>>>>>>> overtop
 
 
 def method_and_options(args) -> tuple[str, dict]:

@@ -128,6 +128,8 @@ def print_summary(s: dict, out: Path) -> None:
     )
     for w in s.get("walls", {}).get("per_wall", []):
         print(f"wall {w['wall']:<9}: " + describe_wall(w, dim))
+        if "overtopping" in w:
+            print(" " * 14 + "  " + describe_overtopping(w["overtopping"]))
     line = outflow_line(s["outflow"])
     if line:
         print(line)
@@ -185,6 +187,8 @@ def print_runout(fr: dict, rn: dict | None, dim: int = 2) -> None:
         crs = f" {rn['crs']}" if rn.get("crs") else ""
         where = f"E {rn['east_m']:.1f} m, N {rn['north_m']:.1f} m{crs} ({where})"
     travel = "-" if rn["travel_m"] is None else f"{rn['travel_m']:.4g} m"
+    if rn.get("travel_path_m") is not None:
+        travel = f"{rn['travel_path_m']:.4g} m along the flow ({travel} straight)"
     adv = "" if rn["downslope_travel_m"] is None else f", {rn['downslope_travel_m']:.4g} m downslope of the release"
     if rn["reaches_boundary"]:
         print(f"runout        : at least {travel} ({level} reaches the domain boundary at {where})")
@@ -212,3 +216,19 @@ def describe_wall(w: dict, dim: int = 2) -> str:
             f"(t = {d['max_force_per_metre_time_s']:.4g} s)"
         )
     return text + f", impulse {w['impulse_normal_Ns'] / 1e3:.4g} kN s, final {w['final_normal_N'] / 1e3:.4g} kN"
+
+
+def describe_overtopping(o: dict) -> str:
+    """One line on the overtopping of a wall with a height (``dynamics.overtopping``)."""
+    if not o["overtopped"]:
+        return f"height {o['height_m']:.3g} m: not overtopped"
+    text = (
+        f"height {o['height_m']:.3g} m: overtopped from t = {o['first_time_s']:.4g} s, {o['volume_m3']:.4g} m3 "
+        f"({o['mass_kg'] / 1e3:.4g} t) over the crest, peak {o['peak_rate_m3_s']:.4g} m3/s at t = "
+        f"{o['peak_rate_time_s']:.4g} s"
+    )
+    if o["against_normal_m3"] > 0 and o["along_normal_m3"] > 0:
+        text += f" ({o['along_normal_m3']:.4g} m3 along the normal, {o['against_normal_m3']:.4g} m3 against it)"
+    if o.get("force_note"):
+        text += "; " + o["force_note"]
+    return text
