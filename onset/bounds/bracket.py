@@ -47,6 +47,7 @@ from onset.model import MeshThickness, Problem, ProblemError
 from onset.model.constitutive import shallow_strain_norm
 
 from .kinematic import OPERATORS, KinematicResult, solve_kinematic
+from .rim_cells import limiting_rim_cells
 from .static import StaticResult, solve_static_with_fallback
 from .static.stress_free import stress_free_bound
 from .static.transfer import transfer_static
@@ -345,7 +346,9 @@ def _check_bracket_arguments(disc, upper_method, refine, target_gap, max_steps):
 
 
 def next_mesh(disc, st, kin, refine: str, max_cells: int, bulk: float, min_fraction: float, static_side: bool = True):
-    """The refined mesh of the next step, or None when it would exceed ``max_cells``."""
+    """The refined mesh of the next step, or None when it would exceed ``max_cells``: the cells that
+    Doerfler's rule marks and the rim cells whose zero field caps the lower bound below the upper
+    (``rim_cells``; as many as the room left allows, smallest cap first)."""
     m = disc.mesh.t.shape[1]
     growth = 4 if disc.mesh.p.shape[0] == 2 else 2  # children per refined cell (at most, red)
     room = (max_cells - m) // (growth - 1)
@@ -356,7 +359,8 @@ def next_mesh(disc, st, kin, refine: str, max_cells: int, bulk: float, min_fract
     eta = refinement_indicator(disc, st, kin, static_side)
     # green closure may refine neighbours too: keep a margin for it
     marked = doerfler_marking(eta, bulk, max_marked=max(1, room // 2), min_marked=int(math.ceil(min_fraction * m)))
-    mesh = refine_cells(disc.mesh, marked)
+    rim = limiting_rim_cells(disc, st, kin.factor)[: max(0, room // 2 - len(marked))]
+    mesh = refine_cells(disc.mesh, np.union1d(marked, rim))
     return mesh if mesh.t.shape[1] <= max_cells else None
 
 

@@ -40,12 +40,24 @@ def stress_free_bound(mesh: Mesh, thickness, law: ShallowLaw, bed=None) -> float
     h_max = float(np.max(h_cells, initial=0.0))
     if not h_max > 0:
         return None
-    c = math.sqrt(3.0) if mesh.p.shape[0] == 2 else 2.0
+    c = collapse_constant(mesh.p.shape[0])
     if bed is not None:
         return _facet_bound(mesh, law, bed, h_cells, c)
-    f = float(law.driving_force(h_max))
-    basal = float(law.basal_friction_threshold(h_max)) / f if f > 0 else math.inf
-    return min(basal, c * float(law.shallow_yield_limit(h_max) / law.depth_integrated_pressure(h_max)))
+    return float(stress_free_caps(law, np.array([h_max]), c)[0])
+
+
+def collapse_constant(dim: int) -> float:
+    """c = 1 / |M I|: sqrt(3) in 2D, 2 in 1D."""
+    return math.sqrt(3.0) if dim == 2 else 2.0
+
+
+def stress_free_caps(law: ShallowLaw, h: np.ndarray, c: float) -> np.ndarray:
+    """min(tf(h) / f(h), c kbar(h) / pbar(h)) on the plane, per value of h > 0: the largest lambda at
+    which S = 0 is admissible at thickness h (inf where f = 0)."""
+    h = np.asarray(h, dtype=float)
+    f, tf = law.driving_force(h), law.basal_friction_threshold(h)
+    basal = np.where(f > 0, tf / np.where(f > 0, f, 1.0), np.inf)
+    return np.minimum(basal, c * law.shallow_yield_limit(h) / law.depth_integrated_pressure(h))
 
 
 def _facet_bound(mesh: Mesh, law: ShallowLaw, bed, h_cells: np.ndarray, c: float) -> float:
