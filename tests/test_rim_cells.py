@@ -19,7 +19,7 @@ from conftest import make_problem
 from onset import Thickness, Wall
 from onset.bounds import bracket as bracket_module
 from onset.bounds.bracket import bracket_factor
-from onset.bounds.kinematic import p1_operators, solve_kinematic
+from onset.bounds.kinematic import p1_discontinuous_operators, p1_operators, solve_kinematic
 from onset.bounds.rim_cells import limiting_rim_cells, rim_caps, stress_free_wet_cells
 from onset.bounds.static import solve_static
 from onset.bounds.static.stress_free import collapse_constant, stress_free_caps
@@ -125,45 +125,49 @@ def _brackets(p, steps: int, monkeypatch, split_rims: bool):
 def _reference_upper(p, mesh):
     fine = discretise(p, mesh.refined(1))
     up = solve_kinematic(p1_operators(fine.mesh, fine.layer, p.walls)).factor
-    disc = solve_kinematic(p1_operators(fine.mesh, fine.layer, p.walls, discontinuous=True)).factor
-    return min(up, disc)
+    dg = solve_kinematic(p1_discontinuous_operators(fine.mesh, fine.layer, p.walls)).factor
+    return min(up, dg)
 
 
-def _check_split_rims_lift_the_bound(tmp_path, case, monkeypatch, steps=3):
+def _check_split_rims_lift_the_bound(tmp_path, case, monkeypatch, steps=3, compare=True):
+    """(cap of the first mesh, lower bound with the rim cells split, without (None unless
+    ``compare``), the smaller of the p1 and p1-discontinuous upper bounds on the final mesh refined)."""
     p = survey_problem(tmp_path, case)
     disc = discretise(p, skip_dry_walls=True)
     st0 = solve_static(disc.mesh, disc.thickness, disc.law, disc.walls, degree=2, weight="none")
     cap0 = float(rim_caps(disc, st0).min())
     with_split = _brackets(p, steps, monkeypatch, True)
-    without = _brackets(p, steps, monkeypatch, False)
-    lo_with, lo_without = with_split.best_bounds()[0], without.best_bounds()[0]
-    upper = _reference_upper(p, with_split.disc.mesh)
-    assert lo_with <= upper and lo_without <= upper
+    lo_with = with_split.best_bounds[0]
+    lo_without = _brackets(p, steps, monkeypatch, False).best_bounds[0] if compare else None
+    upper = _reference_upper(p, with_split.discretisation.mesh)
+    print(case, f"cap0 {cap0:.5f} with {lo_with:.5f} without {lo_without} refined upper {upper:.5f}")
+    assert lo_with <= upper and (lo_without is None or lo_without <= upper)
     return cap0, lo_with, lo_without, upper
 
 
 def test_splitting_the_rim_cells_lifts_the_bound_past_their_cap(tmp_path, monkeypatch):
-    """The cliff rim: three levels with the limiting rim cells split pass the first mesh's cap (the
-    bound of every mesh whose rim cells keep it) by 5 % of it; without, the bound stays below that."""
-    cap0, lo_with, lo_without, upper = _check_split_rims_lift_the_bound(tmp_path, "cliff rim with noise", monkeypatch)
+    """The cliff rim: two levels with the limiting rim cells split pass the first mesh's cap (the
+    largest bound any field of that mesh can have) by 20 % of it, and stay below refined upper bounds."""
+    cap0, lo_with, _, upper = _check_split_rims_lift_the_bound(
+        tmp_path, "cliff rim with noise", monkeypatch, steps=2, compare=False
+    )
     assert cap0 < 0.9 * upper  # the case is one where the rim limits the bound
-    assert lo_with > 1.05 * cap0, (lo_with, cap0)
-    assert lo_with > lo_without, (lo_with, lo_without)
+    assert lo_with > 1.2 * cap0, (lo_with, cap0)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [c for c in CASES if c != "cliff rim with noise"])
-def test_splitting_the_rim_cells_on_other_surveys(tmp_path, monkeypatch, case):
-    """Walls across the toe and along an edge, a dome with a cliff: the split rims lift the bound past
-    the first mesh's cap; on the tapered rim no cell's cap is below the upper bound, nothing is forced
-    and the brackets are the same."""
+@pytest.mark.parametrize("case", list(CASES))
+def test_splitting_the_rim_cells_against_the_indicator_alone(tmp_path, monkeypatch, case):
+    """Three levels with and without the rim cells split, on every survey: where a rim cell's cap is
+    below the upper bound the split lifts the bound past the first mesh's cap by 5 % and above the
+    indicator alone; on the tapered rim no cap is below the upper bound, nothing is forced and the
+    brackets are the same."""
     cap0, lo_with, lo_without, upper = _check_split_rims_lift_the_bound(tmp_path, case, monkeypatch)
-    if case == "tapered rim":
-        assert cap0 > upper
+    if cap0 > upper:
         assert lo_with == pytest.approx(lo_without, rel=1e-9)
     else:
         assert lo_with > 1.05 * cap0, (lo_with, cap0)
-        assert lo_with >= lo_without * (1 - 1e-6)
+        assert lo_with > lo_without, (lo_with, lo_without)
 
 
 def test_no_rim_cell_is_forced_on_a_bed_or_without_a_field(tmp_path):
