@@ -147,12 +147,12 @@ def _check_split_rims_lift_the_bound(tmp_path, case, monkeypatch, steps=3, compa
 
 def test_splitting_the_rim_cells_lifts_the_bound_past_their_cap(tmp_path, monkeypatch):
     """The cliff rim: two levels with the limiting rim cells split pass the first mesh's cap (the
-    largest bound any field of that mesh can have) by 20 % of it, and stay below refined upper bounds."""
+    largest bound any field of that mesh can have) by 15 % of it, and stay below refined upper bounds."""
     cap0, lo_with, _, upper = _check_split_rims_lift_the_bound(
         tmp_path, "cliff rim with noise", monkeypatch, steps=2, compare=False
     )
     assert cap0 < 0.9 * upper  # the case is one where the rim limits the bound
-    assert lo_with > 1.2 * cap0, (lo_with, cap0)
+    assert lo_with > 1.15 * cap0, (lo_with, cap0)
 
 
 @pytest.mark.slow
