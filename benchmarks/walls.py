@@ -11,6 +11,8 @@ corners), a 10-vertex polygon domain, Bingham kappa0 = 2 kPa, rho = 1900 kg/m3, 
   dry       a wall on bare ground below the deposit (left out of the discrete problems)
   crossing  two walls crossing inside the deposit
   boundary  a wall from the domain's boundary into the deposit
+  NAME+norim the case NAME without splitting the rim cells whose zero static field caps the
+            lower bound (onset.bounds.rim_cells; the bracket before that rule)
   NAME+full the case NAME with the report's solve without the walls as a whole bracket on the final
             mesh (as before it was the upper bound alone where that proves flow): the ratio of the two
             rows is what that change saves
@@ -184,10 +186,15 @@ def run_case(folder: Path, name: str, mesh_size: float, levels: bool, target: st
 
     timer = Timer()
     timer.install()
-    base, full = name.removesuffix("+full"), name.endswith("+full")
-    upper_first = content._upper_first
+    import onset.bounds.bracket as bracket
+
+    full, norim = name.endswith("+full"), name.endswith("+norim")
+    base = name.removesuffix("+full").removesuffix("+norim")
+    upper_first, limiting = content._upper_first, bracket.limiting_rim_cells
     if full:  # the solve without walls as a whole bracket (the report before the upper-bound-only solve)
         content._upper_first = lambda bracket, disc, opts: bracket
+    if norim:  # the bracket as before the rim cells were split
+        bracket.limiting_rim_cells = lambda *a: np.zeros(0, dtype=int)
     out = folder / f"out-{name.replace('+', '-')}"
     buf = io.StringIO()
     t0 = time.perf_counter()
@@ -196,7 +203,7 @@ def run_case(folder: Path, name: str, mesh_size: float, levels: bool, target: st
         try:
             code = main(["report", str(write_problem(folder, base, mesh_size)), "--out", str(out), *extra])
         finally:
-            content._upper_first = upper_first
+            content._upper_first, bracket.limiting_rim_cells = upper_first, limiting
     secs = time.perf_counter() - t0
     import json
 
