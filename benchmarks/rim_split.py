@@ -1,18 +1,19 @@
 """The adaptive bracket with and without the rim-cell split, in one run, on the walls benchmark's survey.
 
     OMP_NUM_THREADS=1 python benchmarks/rim_split.py [--cases plain,toe] [--mesh-size 2.0]
-        [--target-gap 0.05] [--max-cells 6000] [--rules split,norim]
+        [--target-gap 0.05] [--max-cells 6000] [--rules split,norim] [--capped]
 
 The survey and problem files are those of benchmarks/walls.py (a rough 1 m raster of a mud lobe,
 Bingham kappa0 = 2 kPa). ``split``: the bracket as it is (onset.bounds.rim_cells: the wet cells whose
 zero static field caps the lower bound below the upper are refined); ``norim``: the same without that
-rule. Prints every level (cells, lower, upper, gap, static element degree) and each run's best
+rule. ``--capped``: the same sites with [base] strength_cap = true. Prints every level (cells, lower, upper, gap, static element degree) and each run's best
 bracket and seconds (ratios of seconds between rows are the figures to read on a shared machine).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -50,6 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--target-gap", type=float, default=0.05)
     ap.add_argument("--max-cells", type=int, default=6000)
     ap.add_argument("--rules", default="split,norim")
+    ap.add_argument("--capped", action="store_true", help="[base] strength_cap = true")
     a = ap.parse_args(argv)
     from onset import load_problem
 
@@ -58,6 +60,8 @@ def main(argv=None) -> int:
         walls.write_survey(folder / "lobe.asc")
         for case in a.cases.split(","):
             problem = load_problem(walls.write_problem(folder, case, a.mesh_size))
+            if a.capped:
+                problem = dataclasses.replace(problem, base=dataclasses.replace(problem.base, strength_cap=True))
             for rule in a.rules.split(","):
                 r, secs = run(problem, rule, a.target_gap, a.max_cells)
                 for s in r.details["history"]:
