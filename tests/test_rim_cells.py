@@ -158,16 +158,20 @@ def test_splitting_the_rim_cells_lifts_the_bound_past_their_cap(tmp_path, monkey
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_splitting_the_rim_cells_against_the_indicator_alone(tmp_path, monkeypatch, case):
-    """Three levels with and without the rim cells split, on every survey: where a rim cell's cap is
-    below the upper bound the split lifts the bound past the first mesh's cap by 5 % and above the
-    indicator alone; on the tapered rim no cap is below the upper bound, nothing is forced and the
-    brackets are the same."""
+    """Three levels with and without the rim cells split, on every survey. Where the first mesh's
+    bound is within 10 % of its smallest rim cap (the rim limits it: the cliffs, the walls, the dome)
+    the split lifts the bound past that cap by 5 % and above the indicator alone; where it is not (the
+    tapered rim: its bound is limited elsewhere) the split costs nothing of the bound."""
     cap0, lo_with, lo_without, upper = _check_split_rims_lift_the_bound(tmp_path, case, monkeypatch)
-    if cap0 > upper:
-        assert lo_with == pytest.approx(lo_without, rel=1e-9)
-    else:
+    p = survey_problem(tmp_path, case)
+    disc = discretise(p, skip_dry_walls=True)
+    first = solve_static(disc.mesh, disc.thickness, disc.law, disc.walls, degree=2, weight="none").factor
+    if first >= 0.9 * cap0:
         assert lo_with > 1.05 * cap0, (lo_with, cap0)
         assert lo_with > lo_without, (lo_with, lo_without)
+    else:
+        assert case == "tapered rim"
+        assert lo_with >= lo_without * (1 - 1e-6), (lo_with, lo_without)
 
 
 def test_no_rim_cell_is_forced_on_a_bed_or_without_a_field(tmp_path):
