@@ -5,8 +5,9 @@ A polynomial stress S (docs/static_bound.md, section 3) must vanish wherever h =
 on the whole cell. A surveyed thickness (a raster's bilinear interpolant, a triangulation of points)
 vanishes on whole grid cells or data triangles outside the deposit, so every mesh cell that straddles
 the rim is such a cell, although part of it is wet, up to its largest thickness h_max. With S = 0 the
-cell's cones read lambda |M pbar(h) I| <= kbar(h) and lambda f(h) <= tf(h) at every h of the cell,
-the largest included, so the certified lower bound of the mesh is at most
+cell's conditions read lambda |M pbar(h) I| <= kbar(h) and lambda f(h) <= tf(h) at every h of the
+cell, the largest included (h_max is attained where its range is exact: rasters, points, mesh
+values), so the certified bound of that field is at most
 
     cap_T = min( tf(h_max) / f(h_max),  c kbar(h_max) / pbar(h_max) ),   c = sqrt(3) (2D), 2 (1D)
 
