@@ -14,7 +14,7 @@ from onset.mesh.generate import build_mesh
 from onset.mesh.geometry import Facets, Mesh, cell_measures, cell_vertices
 from onset.model import ProblemError
 from onset.model.mesh_function import mesh_function
-from onset.model.thickness import MeshThickness, ThicknessFunction, thickness_from_spec
+from onset.model.thickness import MeshThickness, ThicknessFunction, problem_thickness
 
 from .quadrature import cell_quadrature
 
@@ -92,7 +92,7 @@ def sheet_thickness(problem, thickness=None) -> Callable[[np.ndarray], np.ndarra
     dom = problem.domain
     if dom.shape != "interval":
         raise ProblemError("thickness: a sheet needs domain.shape = 'interval'")
-    th = thickness or thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
+    th = thickness or problem_thickness(problem, 1)
     if isinstance(th, ThicknessFunction):
         return lambda x: th(np.asarray(x, dtype=float)[..., None])
     mesh = build_mesh(dom, problem.walls, resolve=problem.resolve)

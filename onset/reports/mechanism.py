@@ -14,7 +14,7 @@ import numpy as np
 
 from onset.methods import SafetyFactor
 from onset.model import Problem
-from onset.model.thickness import thickness_from_spec
+from onset.model.thickness import problem_thickness
 
 from .colour_scale import choose_scale
 from .map_frame import PlotFrame, plot_frame
@@ -65,7 +65,7 @@ def _plot_block(result: SafetyFactor, problem: Problem, path) -> None:
     dom = problem.domain
     x = np.linspace(dom.origin[0], dom.origin[0] + dom.length, 400)
     try:
-        th = thickness_from_spec(problem.thickness, 1, resolve=problem.resolve)
+        th = problem_thickness(problem, 1)
         ax.fill_between(x, 0, th(x[:, None]), color="tan", alpha=0.6, label="thickness h (m)")
     except TypeError:  # values attached to a mesh: no function to draw
         pass
