@@ -75,6 +75,8 @@ PENALTY_FACTOR_RANGE = (1e-3, 1e5)
 MAX_REFACTORISATIONS = 4  # penalty changes (refactorisations) within one step
 FIRST_BALANCE_CHECK = 8  # balancing at iterations 8, 16, 32, ...
 ERROR_SAFETY = 4.0  # err = ERROR_SAFETY * (sum of the four parts)
+HALO_RINGS = 2  # rings of dry cells around the wet ones in the system's layout (plane)
+HALO_SHRINK = 1.5  # a layout more than this times the fresh halo's cells is laid out anew
 OPTIONS = ("penalty", "accelerate")  # [dynamics.velocity.alg2]
 
 
@@ -184,16 +186,18 @@ class StepSystem:
     wet: np.ndarray  # (m,) bool
     active: np.ndarray  # (n,) bool
     prescribed: np.ndarray  # (n,) bool
-    dofs: np.ndarray  # active dof indices into the component-major full vector
-    S: sp.csr_matrix  # (ns * m_wet, n_dofs) strain map on the active set
+    cells: np.ndarray  # (m,) bool: the cells the system is laid out on (wet ones and a halo)
+    nodes: np.ndarray  # (n,) bool: its nodes (active ones and the halo's, off the walls)
+    dofs: np.ndarray  # the nodes' dof indices into the component-major full vector
+    S: sp.csr_matrix  # (ns * m_cells, n_dofs) strain map on the system's cells and dofs
     ST: sp.csr_matrix  # its transpose
-    mass: np.ndarray  # (n_active,) M_i (kg)
-    b: np.ndarray  # (n_active,) lumped wet volume (m3): the friction penalty weights
-    a: np.ndarray  # (m_wet,) hw_T |T| (m3)
-    plastic: np.ndarray  # (m_wet,) 2 K_T (N m)
-    friction: np.ndarray  # (n_active,) F_i (N)
-    load: np.ndarray  # (n_dofs,) l (N)
-    viscous: np.ndarray  # (m_wet,) 4 etabar |T|
+    mass: np.ndarray  # (n_nodes,) M_i (kg), 0 off the active nodes
+    b: np.ndarray  # (n_nodes,) lumped wet volume (m3): the friction penalty weights
+    a: np.ndarray  # (m_cells,) hw_T |T| (m3), 0 on dry cells
+    plastic: np.ndarray  # (m_cells,) 2 K_T (N m), 0 on dry cells
+    friction: np.ndarray  # (n_nodes,) F_i (N), 0 off the active nodes
+    load: np.ndarray  # (n_dofs,) l (N), 0 off the active nodes
+    viscous: np.ndarray  # (m_cells,) 4 etabar |T|, 0 on dry cells
     pattern: _Pattern  # of the wet cells, active and prescribed nodes
     gram: tuple  # values of sum_T 4 etabar |T| G_T and sum_T a_T G_T on H_FF (and H_FD) of the pattern
     adaptive: bool  # False when the user fixed the penalty
@@ -299,52 +303,96 @@ def _block_positions(pattern: _Pattern, na: int, dim: int):
     return pos, (j, a, b)
 
 
-def _same_sets(previous: StepSystem | None, step: VelocityStep) -> bool:
+def _layout(step: VelocityStep, previous: StepSystem | None, hint=None) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(cells, nodes, kept): the sets the system is laid out on. On the plane the wet cells with
+    HALO_RINGS rings of neighbouring cells (``halo_cells``) and the nodes of those cells off the
+    walls (with the prescribed ones); ``previous``'s sets are kept (kept = True: its pattern too)
+    while they hold the step's wet cells and active nodes, its prescribed nodes are the step's,
+    and they are not more than HALO_SHRINK times the fresh halo. ``hint``: the (cells, nodes) of
+    a restart's warm state, taken on the same conditions (a restart lays the system out as the
+    run it continues did). On a bed the wet cells and active nodes themselves."""
+    if step.bed is not None:
+        kept = (
+            previous is not None
+            and np.array_equal(previous.cells, step.wet)
+            and np.array_equal(previous.nodes, step.active)
+            and np.array_equal(previous.prescribed, step.prescribed)
+        )
+        return step.wet, step.active, kept
+    fresh = halo_cells(step.ops, step.wet, HALO_RINGS)
+    if previous is not None and previous.bed is None and np.array_equal(previous.prescribed, step.prescribed):
+        hint, kept = (previous.cells, previous.nodes), True
+    else:
+        kept = False
+    if hint is not None and _covers(hint[0], hint[1], step, fresh):
+        return hint[0], hint[1], kept
+    nodes = ((step.ops.lumping @ fresh.astype(float)) > 0) & ~step.ops.wall | step.active
+    return fresh, nodes, False
+
+
+def _covers(cells: np.ndarray, nodes: np.ndarray, step: VelocityStep, fresh: np.ndarray) -> bool:
+    """Whether a layout holds the step's wet cells and active nodes and is not more than
+    HALO_SHRINK times the ``fresh`` halo."""
     return (
-        previous is not None
-        and np.array_equal(previous.wet, step.wet)
-        and np.array_equal(previous.active, step.active)
-        and np.array_equal(previous.prescribed, step.prescribed)
+        len(cells) == len(step.wet)
+        and not np.any(step.wet & ~cells)
+        and not np.any(step.active & ~nodes)
+        and np.count_nonzero(cells) <= HALO_SHRINK * np.count_nonzero(fresh)
     )
 
 
-def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None) -> StepSystem:
-    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``).
-    The dofs, strain map and pattern of ``previous`` are kept when its wet cells, active and
-    prescribed nodes are those of the step."""
+def halo_cells(ops: P1Operators, wet: np.ndarray, rings: int) -> np.ndarray:
+    """(m,) bool: the wet cells and ``rings`` rings of cells around them (a ring: the cells
+    sharing a node with the set)."""
+    cells = np.asarray(wet, dtype=bool)
+    for _ in range(rings):
+        touched = (ops.lumping @ cells.astype(float)) > 0
+        cells = cells | ((ops.lumping.T @ touched.astype(float)) > 0)
+    return cells
+
+
+def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None, layout=None) -> StepSystem:
+    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``),
+    laid out on the sets of ``_layout``: the dry cells of the halo carry zero weights and its
+    inactive nodes identity rows (``with_penalty``), so their velocity is exactly 0 and the
+    solution on the active nodes is the one of the wet set alone. The dofs, strain map and
+    pattern of ``previous`` are kept when its sets are kept (only the values change); ``layout``:
+    a restart's (cells, nodes) (``_layout``)."""
     t0 = time.perf_counter()
     ops = step.ops
-    wcells = np.flatnonzero(step.wet)
+    cells, nodes, kept = _layout(step, previous, layout)
+    ccells, nact = np.flatnonzero(cells), np.flatnonzero(nodes)
     edofs, _, egram = ops.element_blocks
-    if _same_sets(previous, step):
+    if kept:
         dofs, S, ST, pattern = previous.dofs, previous.S, previous.ST, previous.pattern
     else:
-        act = np.flatnonzero(step.active)
-        dofs = np.concatenate([act + k * ops.n_nodes for k in range(ops.dim)])
-        S = _active_strain(ops, wcells, dofs)
+        dofs = np.concatenate([nact + k * ops.n_nodes for k in range(ops.dim)])
+        S = _active_strain(ops, ccells, dofs)
         ST = S.T.tocsr()
-        pattern = _pattern(_active_index(ops, dofs)[edofs[wcells]], np.tile(step.prescribed[act], ops.dim))
-    a = step.h_wet[wcells] * ops.area[wcells]
-    viscous = step.viscous[wcells]
-    gram = egram[wcells]
+        pattern = _pattern(_active_index(ops, dofs)[edofs[ccells]], np.tile(step.prescribed[nact], ops.dim))
+    wet, active = step.wet[ccells], step.active[nact]
+    a = np.where(wet, step.h_wet[ccells] * ops.area[ccells], 0.0)
+    viscous = np.where(wet, step.viscous[ccells], 0.0)
+    gram = egram[ccells]
     coupled = pattern.fixed_dofs is not None
-    kept = previous if _same_sets(previous, step) else None
-    bed = None if step.bed is None else _bed_system(step, dofs, pattern, kept)
+    bed = None if step.bed is None else _bed_system(step, dofs, pattern, previous if kept else None)
     system = StepSystem(
         h=step.h,
         dt=step.dt,
         wet=step.wet,
         active=step.active,
         prescribed=step.prescribed,
+        cells=cells,
+        nodes=nodes,
         dofs=dofs,
         S=S,
         ST=ST,
-        mass=step.mass[step.active],
-        b=step.volume[step.active] if bed is None else step.bed.volume[bed.pairs],
+        mass=np.where(active, step.mass[nact], 0.0),
+        b=np.where(active, step.volume[nact], 0.0) if bed is None else step.bed.volume[bed.pairs],
         a=a,
-        plastic=step.plastic[wcells],
-        friction=step.friction[step.active] if bed is None else step.bed.threshold[bed.pairs],
-        load=step.load[dofs],
+        plastic=np.where(wet, step.plastic[ccells], 0.0),
+        friction=np.where(active, step.friction[nact], 0.0) if bed is None else step.bed.threshold[bed.pairs],
+        load=np.where(np.tile(active, ops.dim), step.load[dofs], 0.0),
         viscous=viscous,
         pattern=pattern,
         gram=(
@@ -379,7 +427,11 @@ def with_penalty(
         data[bs.positions] += blocks[bs.entries]  # distinct places: one per (node, a <= b)
     else:
         dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
-        diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
+        diag = system.mass / system.dt + r_f * system.b
+        idle = ~system.active[system.nodes]  # the halo's inactive nodes: identity rows (v = 0)
+        if np.any(idle):
+            diag = np.where(idle, np.max(diag, initial=1.0), diag)
+        diag = np.tile(diag, dim)
         data[pat.diagonal] += diag if pat.free_dofs is None else diag[pat.free_dofs]
     if pat.free_dofs is not None:
         coupling = sp.csr_matrix(
@@ -476,9 +528,14 @@ class Alg2Warm:
     z: np.ndarray  # (dim, n)
     penalty_factors: np.ndarray  # (2,) (r dt / (rho l^2), r_f dt / rho)
     system: StepSystem | None = None
+    layout_cells: np.ndarray | None = None  # (m,) bool: the last system's cells and nodes (``_layout``)
+    layout_nodes: np.ndarray | None = None  # (n,) bool
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+        out = {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+        if self.layout_cells is not None:
+            out.update(layout_cells=self.layout_cells, layout_nodes=self.layout_nodes)
+        return out
 
 
 @dataclass(frozen=True)
@@ -525,8 +582,9 @@ class Alg2Solver:
         return replace(warm, z=np.zeros_like(warm.z), penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR), system=None)
 
     def warm_from_arrays(self, arrays: dict) -> Alg2Warm:
+        layout = {k: np.asarray(arrays[k], dtype=bool) for k in ("layout_cells", "layout_nodes") if k in arrays}
         return Alg2Warm(
-            **{k: np.asarray(arrays[k], dtype=float) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+            **{k: np.asarray(arrays[k], dtype=float) for k in ("sigma", "tau", "q", "z", "penalty_factors")}, **layout
         )
 
     def system(self, step: VelocityStep, warm: Alg2Warm | None) -> tuple[StepSystem, bool]:
@@ -548,13 +606,14 @@ class Alg2Solver:
             and (self.penalty is not None or (old.r, old.r_f) == (r, r_f))
         ):
             return old, True
-        return step_system(step, r, r_f, self.penalty is None, previous=old), False
+        layout = None if warm is None or warm.layout_cells is None else (warm.layout_cells, warm.layout_nodes)
+        return step_system(step, r, r_f, self.penalty is None, previous=old, layout=layout), False
 
     def solve(self, step: VelocityStep, warm: Alg2Warm | None = None) -> VelocityResult:
         """ALG2 iterations for one step (module docstring). Raises Alg2NotConverged."""
         t0 = time.perf_counter()
         system, reused = self.system(step, warm)
-        act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
+        act, wc = np.flatnonzero(system.nodes), np.flatnonzero(system.cells)
         us = step.u_star[act].T.copy()
         v_fixed = None
         if system.fixed_dofs is not None:
@@ -578,7 +637,7 @@ class Alg2Solver:
     def _status(self, step, system, x, it, res, refac, reused, seconds) -> VelocityStatus:
         U = step.velocity_scale
         error = ERROR_SAFETY * (res.primal + res.dual) / U
-        na = int(step.active.sum())
+        na = int(system.nodes.sum())
         V = x.v.reshape(step.ops.dim, na)
         n_factor = (0 if reused else 1) + refac
         return VelocityStatus(
@@ -605,18 +664,21 @@ class Alg2Solver:
 def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus) -> VelocityResult:
     """The physical result (membrane stress, basal shear) and the warm state of the last iterate."""
     ops = step.ops
-    act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
+    act, wc = np.flatnonzero(system.nodes), np.flatnonzero(system.cells)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
     zi = act if system.bed is None else system.bed.pairs
-    warm = Alg2Warm(
-        sigma=_scatter(x.sig, ns, wc, m),
-        tau=_scatter(x.tau, dim, zi, n),
-        q=_scatter(x.q, ns, wc, m),
-        z=_scatter(x.z, dim, zi, n),
+    wet, active = step.wet[None, :], step.active[None, :] if system.bed is None else True
+    warm = Alg2Warm(  # zero off the wet cells and active nodes (the halo's values are not carried)
+        sigma=np.where(wet, _scatter(x.sig, ns, wc, m), 0.0),
+        tau=np.where(active, _scatter(x.tau, dim, zi, n), 0.0),
+        q=np.where(wet, _scatter(x.q, ns, wc, m), 0.0),
+        z=np.where(active, _scatter(x.z, dim, zi, n), 0.0),
         penalty_factors=np.array(penalty_factors(system), dtype=float),
         system=system,
+        layout_cells=system.cells,
+        layout_nodes=system.nodes,
     )
     membrane = step.h_wet[None, :] * warm.sigma
     if np.any(step.viscous):
