@@ -731,9 +731,12 @@ def _iterate(
     thresholds = _thresholds(system)
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
     acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
+    pending = None  # S^T (a (r q - sigma)) of the iterate the next v-step uses
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
+        if pending is None:
+            pending = ST @ (system.a * (system.r * x.q - x.sig)).ravel()
         basal = (system.b * (system.r_f * x.z - x.tau)).ravel()
-        rhs = rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (basal if bed is None else bed.BT @ basal)
+        rhs = rhs0 + pending + (basal if bed is None else bed.BT @ basal)
         if system.lu is not None:
             if system.free_dofs is None:
                 x.v = system.lu.solve(rhs)
@@ -743,12 +746,16 @@ def _iterate(
         V = x.v.reshape(dim, na) if bed is None else (bed.B @ x.v).reshape(dim, -1)
         q_new, z_new = _shrinks(system, thresholds, e, V, x, viscosity)
         de, dV = e - q_new, V - z_new
-        res = _residuals(system, ST, de, dV, q_new, z_new, x, wa, wb)
         new = (q_new, z_new, x.sig + system.r * de, x.tau + system.r_f * dV)
+        nxt = acc.next(new, (x.q, x.z, x.sig, x.tau), system) if acc else new
+        # one pass over S^T for the residual force r S^T a (q - q_used) and the next v-step's term
+        both = ST @ np.stack([(system.a * (q_new - x.q)).ravel(), (system.a * (system.r * nxt[0] - nxt[2])).ravel()], 1)
+        pending = both[:, 1]
+        res = _residuals(system, both[:, 0] * system.r, de, dV, z_new, x, wa, wb)
         if res.primal + res.dual <= tol_abs or system.lu is None or it == max_iterations:
             x.q, x.z, x.sig, x.tau = new
             break
-        x.q, x.z, x.sig, x.tau = acc.next(new, (x.q, x.z, x.sig, x.tau), system) if acc else new
+        x.q, x.z, x.sig, x.tau = nxt
         if system.adaptive and refac < MAX_REFACTORISATIONS and _is_check(it):
             changed = _balanced_penalties(system, res, 0.1 * tol_abs)
             if changed is not None:
@@ -756,6 +763,7 @@ def _iterate(
                 lift = system.coupling @ v_fixed if v_fixed is not None else None
                 thresholds = _thresholds(system)
                 refac += 1
+                pending = None
                 if acc:
                     x.q, x.z, x.sig, x.tau = new
                     acc = _Acceleration(new)
@@ -811,11 +819,10 @@ def _shrinks(system, thresholds, e, V, x: _Iterate, viscosity):
     return q_new, z_new
 
 
-def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residuals:
+def _residuals(system, force, de, dV, z_new, x: _Iterate, wa, wb) -> _Residuals:
     """The parts of the velocity error estimate (m/s), see ``_Residuals``, from the primal
-    residuals de = e(v) - q and dV = v - z."""
+    residuals de = e(v) - q and dV = v - z and the residual force r S^T a (q_new - q) (N)."""
     dt = system.dt
-    force = ST @ (system.a * (q_new - x.q)).ravel() * system.r  # (n_dofs,) N
     if system.fixed_dofs is not None:
         force[system.fixed_dofs] = 0.0  # the prescribed velocities are exact
     dv = (dt * force).reshape(dV.shape[0], len(system.mass)) / np.maximum(system.mass, 1e-300)
