@@ -13,6 +13,8 @@ Every case runs in a child process (same conditions for both trees).
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --acceleration    # ALG2's acceleration on / off
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --window 0.2 --baseline-ref c8981b8   # to t = 0.2 s,
         # both trees at tolerances 1e-4 and 1e-3 (alternating, twice), the thickness against a 1e-6 run
+    OMP_NUM_THREADS=1 python benchmarks/dynamics.py --window 20 --reference none --tree main=<folder>
+        # to arrest (t_end 20 s), with a further tree, without the 1e-6 reference
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ its = []
 t0 = time.perf_counter()
 r = simulate(pb, final_factor=False, on_step=lambda st, s: its.append(s.iterations))
 print(json.dumps({"seconds": time.perf_counter() - t0, "steps": r.summary["steps"],
-    "median_alg2_iterations": float(np.median(its)), "mean_alg2_iterations": float(np.mean(its)),
+    "median_velocity_iterations": float(np.median(its)), "mean_velocity_iterations": float(np.mean(its)),
     "arrest_time": r.summary["arrest_time"], "runout": r.summary["runout"],
     "n_cells": r.summary["n_cells"], "stop_reason": r.summary.get("stop_reason")}))
 if "save" in spec:  # the final thickness, for the accuracy against a reference run
@@ -112,6 +114,9 @@ def run_child(tree: Path, spec: dict) -> dict:
 
 
 def baseline_tree(ref: str) -> Path:
+    """The tree of git ref ``ref`` unpacked into a temporary folder (a folder given as ref: itself)."""
+    if Path(ref).is_dir():
+        return Path(ref)
     folder = Path(tempfile.mkdtemp(prefix="onset-baseline-"))
     archive = subprocess.run(["git", "archive", ref], cwd=ROOT, capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
@@ -178,7 +183,9 @@ def window_table(mesh_size: float, t_end: float, trees: dict, tolerances, refere
 
     folder = Path(tempfile.mkdtemp(prefix="onset-window-"))
     out = {"folder": str(folder)}
-    if reference is None:
+    if reference == Path("none"):  # no accuracy column (e.g. runs to arrest)
+        reference = folder / "no-reference.npy"
+    elif reference is None:
         reference = folder / "reference.npy"
         spec = {"problem": dome_problem(mesh_size, t_end, 1e-6, 100000), "save": str(reference)}
         out["reference_1e-6"] = run_child(ROOT, spec)
@@ -209,7 +216,11 @@ def main(argv=None) -> int:
     ap.add_argument("--acceleration", action="store_true", help="only: this tree with ALG2's acceleration on and off")
     ap.add_argument("--window", type=float, help="only: the dome to this time, this tree and the baseline's")
     ap.add_argument("--tolerances", default="1e-4,1e-3")
-    ap.add_argument("--reference", type=Path, help="saved final thickness of the 1e-6 run (.npy) for --window")
+    ap.add_argument(
+        "--reference",
+        type=Path,
+        help="saved final thickness of the 1e-6 run (.npy) for --window ('none': no reference)",
+    )
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--tree", action="append", default=[], help="name=folder: a further tree for --window")
     args = ap.parse_args(argv)

@@ -86,7 +86,7 @@ def blocking(pb):
         u, s = log[0]
         rec = {
             "lambda": sf.safety_factor,
-            "first_step_alg2_iterations": s.iterations,
+            "first_step_velocity_iterations": s.iterations,
             "max_speed_over_U": max(x[1].max_speed / x[1].velocity_scale for x in log),
         }
         if target < 1:
@@ -94,7 +94,7 @@ def blocking(pb):
             rec["correlation_with_mechanism"] = float(np.sum(u * m) / np.linalg.norm(u) / np.linalg.norm(m))
         else:
             rec["steps"] = len(log)
-            rec["alg2_iterations_later_steps"] = [x[1].iterations for x in log[1:5]]
+            rec["velocity_iterations_later_steps"] = [x[1].iterations for x in log[1:5]]
         out[f"target_{target}"] = rec
     return out
 
@@ -192,7 +192,7 @@ def main(argv=None) -> int:
         "relative_error": last["mean_velocity"][0] / (a * last["t"]) - 1,
         "spread_max_minus_mean": last["max_speed"] - last["mean_velocity"][0],
         "steps": r.summary["steps"],
-        "alg2_iterations_per_step": r.summary["alg2_iterations_per_step"],
+        "velocity_iterations_per_step": r.summary["velocity_iterations_per_step"],
     }
     # stopping from U0
     U0 = 3.0
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
             "final_safety_factor",
             "runout",
             "steps",
-            "alg2_iterations_per_step",
+            "velocity_iterations_per_step",
             "mass_balance_error",
         )
     }

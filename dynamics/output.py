@@ -52,6 +52,12 @@ from onset.outdir import append_bytes, write_atomically
 from .simulate import FlowSetup, FlowState, SimulationResult
 
 RUN_LOG = "history.jsonl"
+# the iteration counts were named after ALG2 before a second velocity solver: read under the new names
+OLD_STATE_KEYS = {
+    "alg2_iterations_total": "velocity_iterations_total",
+    "last_alg2_iterations": "last_velocity_iterations",
+}
+OLD_RECORD_KEYS = {"alg2_iterations": "velocity_iterations", "alg2_iterations_total": "velocity_iterations_total"}
 STATE_FORMAT = "onset-flow-state/3"  # 3: the solver's state as its own arrays (2: ALG2's fields)
 STATE_GLOB = "state_[0-9][0-9][0-9][0-9].npz"
 SNAPSHOT_GLOB = "snapshot_[0-9][0-9][0-9][0-9].vtu"
@@ -257,7 +263,7 @@ def read_state(path: Path) -> tuple[FlowState, dict, dict]:
             )
         if header.get("format") != STATE_FORMAT:
             raise KeyError("format")
-        scalars = dict(header["state"])
+        scalars = _renamed(dict(header["state"]), OLD_STATE_KEYS)
         if scalars.get("runout") is None:
             scalars["runout"] = -math.inf
         state = FlowState(**arrays, **scalars, warm=warm or None)
@@ -270,6 +276,11 @@ def read_state(path: Path) -> tuple[FlowState, dict, dict]:
             f"--restart: {path} is not a flow state written by this version of onset simulate ({exc})"
         ) from None
     return state, header.get("meta", {}), extra
+
+
+def _renamed(values: dict, old_keys: dict) -> dict:
+    """The dict with the keys of an older onset simulate under their present names."""
+    return {old_keys.get(k, k): v for k, v in values.items()}
 
 
 def check_time_order(path: Path, k: int, state: FlowState, meta: dict, lines: list[dict]) -> None:
@@ -318,7 +329,8 @@ def load_state(path: Path, with_history: bool = True) -> FlowState:
     if not with_history:
         return state
     upto = int(meta.get("output", -1))
-    records = [r for ln in read_log(Path(path).parent) if ln["output"] <= upto for r in ln["records"]]
+    lines = read_log(Path(path).parent)
+    records = [_renamed(r, OLD_RECORD_KEYS) for ln in lines if ln["output"] <= upto for r in ln["records"]]
     if len(records) != int(meta.get("history_records", len(records))):
         raise ProblemError(f"--restart: {Path(path).parent / RUN_LOG} does not match {Path(path).name}")
     return replace(state, history=tuple(records))

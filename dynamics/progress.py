@@ -66,7 +66,7 @@ class LineProgress(NoProgress):
         self.t_end, self.t_wall = t_end, time.perf_counter()
 
     def output(self, state) -> None:
-        its = state.alg2_iterations_total / max(state.step, 1)
+        its = state.velocity_iterations_total / max(state.step, 1)
         head = f"{self.label}: " if self.label else ""
         print(
             f"{head}t = {state.t:.4g} / {self.t_end:.4g} s, step {state.step}, {its:.1f} solver iterations "

@@ -89,12 +89,12 @@ class FlowState:
     warm: object = None  # the velocity solver's warm state (opaque; restarts: ``warm.arrays()``)
     mass_inflow: float = 0.0  # kg
     mass_outflow: float = 0.0  # kg
-    alg2_iterations_total: int = 0
+    velocity_iterations_total: int = 0
     factorisations: int = 0
     runout: float = -math.inf  # furthest x1 reached by a wet cell (m)
     arrest_time: float | None = None
     output_index: int = 0  # outputs written so far
-    last_alg2_iterations: int = 0
+    last_velocity_iterations: int = 0
     last_dt: float = 0.0
     wall_seconds: float = 0.0
     history: tuple = ()  # records (dicts) at the output times
@@ -263,8 +263,8 @@ def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
         "max_speed": float(speed[mass_nodes > 0].max(initial=0.0)),
         "mean_velocity": [float(c) for c in mean],
         "front": float(_front(setup, st.h)),
-        "alg2_iterations": int(st.last_alg2_iterations),
-        "alg2_iterations_total": int(st.alg2_iterations_total),
+        "velocity_iterations": int(st.last_velocity_iterations),
+        "velocity_iterations_total": int(st.velocity_iterations_total),
     }
 
 
@@ -531,11 +531,11 @@ def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new
         warm=res.warm,
         mass_inflow=st.mass_inflow + rho * tr.inflow,
         mass_outflow=st.mass_outflow + rho * tr.outflow,
-        alg2_iterations_total=st.alg2_iterations_total + status.iterations,
+        velocity_iterations_total=st.velocity_iterations_total + status.iterations,
         factorisations=st.factorisations + status.factorisations,
         runout=max(st.runout, _front(setup, tr.h)),
         arrest_time=arrest,
-        last_alg2_iterations=status.iterations,
+        last_velocity_iterations=status.iterations,
         last_dt=dt,
         active=stage.active,
         wall_seconds=run.wall0 + time.perf_counter() - run.t_wall,
@@ -609,8 +609,9 @@ def summary_dict(result: SimulationResult) -> dict:
         "mass_balance_error": total_mass(setup, st.h) - (result.mass_initial + st.mass_inflow - st.mass_outflow),
         "steps": st.step,
         "t_final": st.t,
-        "alg2_iterations_total": st.alg2_iterations_total,
-        "alg2_iterations_per_step": st.alg2_iterations_total / max(st.step, 1),
+        "velocity_solver": setup.solver.name,
+        "velocity_iterations_total": st.velocity_iterations_total,
+        "velocity_iterations_per_step": st.velocity_iterations_total / max(st.step, 1),
         "factorisations": st.factorisations,
         "wall_seconds": st.wall_seconds,
         "final_safety_factor": (None if f is None else (f if math.isfinite(f) else "inf")),

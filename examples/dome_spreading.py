@@ -82,7 +82,7 @@ def run(
         "mass_outflow": s["mass_outflow"],
         "mass_balance_error": s["mass_balance_error"],
         "steps": s["steps"],
-        "alg2_iterations_per_step": s["alg2_iterations_per_step"],
+        "velocity_iterations_per_step": s["velocity_iterations_per_step"],
         "wall_seconds": s["wall_seconds"],
     }
     lines = [

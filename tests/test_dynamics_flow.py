@@ -229,13 +229,16 @@ def test_restart_from_last_snapshot_gives_the_same_result(tmp_path):
         "mass_outflow",
         "mass_inflow",
         "steps",
-        "alg2_iterations_total",
+        "velocity_iterations_total",
+        "velocity_iterations_per_step",
         "wall_seconds",
         "history",
     ):
         assert key in s
-    for key in ("t", "dt", "mass", "kinetic_energy", "max_speed", "mean_velocity", "alg2_iterations"):
+    for key in ("t", "dt", "mass", "kinetic_energy", "max_speed", "mean_velocity", "velocity_iterations"):
         assert key in s["history"][-1]
+    assert s["velocity_solver"] == "alg2"
+
     pvd = (tmp_path / "b" / "flow.pvd").read_text()
     assert pvd.count("<DataSet") == 5
     import meshio

@@ -13,7 +13,7 @@ from conftest import make_problem
 
 from dynamics.alg2 import Alg2Solver
 from dynamics.interior_point import InteriorPointSolver
-from dynamics.output import read_state, save_state
+from dynamics.output import load_state, read_state, save_state
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
 from onset import Thickness, Wall
 from onset.model import DynamicsSettings, ProblemError, VelocitySettings, parse_problem
@@ -162,6 +162,30 @@ def test_restart_stores_the_solver_state_as_its_arrays_and_continues_bit_for_bit
     again = simulate(pb, setup=setup, state=back, final_factor=False, max_steps=4)
     np.testing.assert_array_equal(again.state.h, full.state.h)
     np.testing.assert_array_equal(again.state.u, full.state.u)
+
+
+def test_a_state_with_the_older_alg2_iteration_keys_restarts_under_the_new_ones(tmp_path):
+    """A state file and run log of an onset simulate that named the iteration counts after ALG2
+    (alg2_iterations_total, last_alg2_iterations, the records' alg2_iterations) are read under the
+    solver-neutral names."""
+    pb = _flowing_dome()
+    half = simulate(pb, final_factor=False, max_steps=3)
+    assert half.state.velocity_iterations_total > 0
+    path = tmp_path / "state_0000.npz"
+    save_state(path, half.state, {"output": 0, "history_records": 1})
+    with np.load(path) as d:
+        arrays = {k: d[k] for k in d.files}
+    header = json.loads(str(arrays.pop("_header")))
+    st = header["state"]
+    st["alg2_iterations_total"] = st.pop("velocity_iterations_total")
+    st["last_alg2_iterations"] = st.pop("last_velocity_iterations")
+    np.savez(path, _header=np.array(json.dumps(header)), **arrays)
+    record = {"t": 0.0, "alg2_iterations": 7, "alg2_iterations_total": 9}
+    (tmp_path / "history.jsonl").write_text(json.dumps({"output": 0, "records": [record]}) + "\n")
+    back = load_state(path)
+    assert back.velocity_iterations_total == half.state.velocity_iterations_total
+    assert back.last_velocity_iterations == half.state.last_velocity_iterations
+    assert back.history == ({"t": 0.0, "velocity_iterations": 7, "velocity_iterations_total": 9},)
 
 
 def test_old_restart_file_is_refused_in_one_line(tmp_path):

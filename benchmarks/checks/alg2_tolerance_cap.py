@@ -64,7 +64,7 @@ def main(argv=None) -> int:
                 "tolerance": tol,
                 "cells": r.setup.ops.n_cells,
                 "steps": r.summary["steps"],
-                "median_alg2_iterations": float(np.median(its)),
+                "median_velocity_iterations": float(np.median(its)),
                 "max_h": float(st.h.max()),
                 "max_h_over_reference": float(st.h.max() / ref.h.max()),
                 "max_abs_h_difference_over_reference_max": float(np.abs(st.h - ref.h).max() / ref.h.max()),

@@ -28,7 +28,7 @@ print(
     "steps",
     s["steps"],
     "it/step",
-    s["alg2_iterations_per_step"],
+    s["velocity_iterations_per_step"],
     "wall",
     time.time() - t0,
     flush=True,

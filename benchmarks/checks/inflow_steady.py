@@ -45,7 +45,7 @@ for feed in ({"thickness": hin, "velocity": [uin, 0.0]}, {"discharge": hin * uin
     s = res.summary
     U = np.array([r[0] for r in rec])
     H = np.array([r[1] for r in rec])
-    print(feed, time.perf_counter() - t0, "steps", s["steps"], "its", s["alg2_iterations_total"])
+    print(feed, time.perf_counter() - t0, "steps", s["steps"], "its", s["velocity_iterations_total"])
     print(" max|u-uin|", np.abs(U - uin).max(), "max|h-hin|", np.abs(H - hin).max())
     print(
         " inflow",

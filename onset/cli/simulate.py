@@ -115,8 +115,8 @@ def print_summary(s: dict, out: Path) -> None:
     at, why = s["arrest_time"], s["stop_reason"]
     print(f"stop reason   : {why}" + (f" at t = {at:.4g} s" if why == "arrested" else f" (t = {s['t_final']:.4g} s)"))
     print(
-        f"steps         : {s['steps']} (velocity solver iterations {s['alg2_iterations_total']}, "
-        f"{s['alg2_iterations_per_step']:.1f} per step)"
+        f"steps         : {s['steps']} (velocity solver iterations {s['velocity_iterations_total']}, "
+        f"{s['velocity_iterations_per_step']:.1f} per step)"
     )
     fs = s["final_safety_factor"]
     if why == "drained":
