@@ -573,6 +573,8 @@ class Alg2Solver:
             q=np.zeros((ops.n_strain, ops.n_cells)),
             z=z,
             penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
+            layout_cells=np.zeros(ops.n_cells, dtype=bool),  # no layout yet (a state file's arrays from the start)
+            layout_nodes=np.zeros(ops.n_nodes, dtype=bool),
         )
 
     def at_rest(self, warm: Alg2Warm | None) -> Alg2Warm | None:
