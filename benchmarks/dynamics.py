@@ -7,7 +7,8 @@
   a flow without yield stress (the 40-degree cap of benchmarks/checks/alg2_tolerance_cap.py);
 - the v-step factorisation: QDLDL (used) against SuperLU's symmetric mode on the same matrix.
 
-Every case runs in a child process (same conditions for both trees).
+Every case runs in a child process (same conditions for both trees); it reports wall and CPU
+seconds (on a loaded machine the CPU seconds are the steadier ratio).
 
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py [--mesh-size 0.12] [--baseline-ref main] [--skip-baseline]
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --acceleration    # ALG2's acceleration on / off
@@ -51,9 +52,9 @@ else:  # a tree from before it: ALG2's settings and its module switch
     if "tolerance" in spec:
         pb = dc.replace(pb, dynamics=dc.replace(d, alg2=dc.replace(d.alg2, tolerance=spec["tolerance"])))
 its = []
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 r = simulate(pb, final_factor=False, on_step=lambda st, s: its.append(s.iterations))
-print(json.dumps({"seconds": time.perf_counter() - t0, "steps": r.summary["steps"],
+print(json.dumps({"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0, "steps": r.summary["steps"],
     "median_velocity_iterations": float(np.median(its)), "mean_velocity_iterations": float(np.mean(its)),
     "arrest_time": r.summary["arrest_time"], "runout": r.summary["runout"],
     "n_cells": r.summary["n_cells"], "stop_reason": r.summary.get("stop_reason")}))
