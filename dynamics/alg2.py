@@ -786,18 +786,31 @@ class _Acceleration:
 
     def next(self, new, hat, system):
         q, z, sig, tau = new
-        c = float(np.sum(system.a * ((sig - hat[2]) ** 2 / system.r + system.r * (q - hat[0]) ** 2))) + float(
-            np.sum(system.b * ((tau - hat[3]) ** 2 / system.r_f + system.r_f * (z - hat[1]) ** 2))
+        c = _combined(system.a, sig - hat[2], q - hat[0], system.r) + _combined(
+            system.b, tau - hat[3], z - hat[1], system.r_f
         )
         if c < self.ETA * self.c:
             alpha = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * self.alpha**2))
             beta = (self.alpha - 1.0) / alpha
-            out = tuple(n + beta * (n - p) for n, p in zip(new, self.prev))
+            out = tuple(_extrapolated(n, p, beta) for n, p in zip(new, self.prev))
             self.alpha, self.c = alpha, c
         else:
             out, self.alpha, self.c = self.prev, 1.0, self.c / self.ETA
         self.prev = new
         return out
+
+
+def _combined(w: np.ndarray, dy: np.ndarray, dx: np.ndarray, r: float) -> float:
+    """sum_k w_k (|dy_k|^2 / r + r |dx_k|^2) over the columns k."""
+    return float(w @ (np.einsum("ij,ij->j", dy, dy) / r + r * np.einsum("ij,ij->j", dx, dx)))
+
+
+def _extrapolated(n: np.ndarray, p: np.ndarray, beta: float) -> np.ndarray:
+    """n + beta (n - p), in one new array."""
+    out = np.subtract(n, p)
+    out *= beta
+    out += n
+    return out
 
 
 def _thresholds(system: StepSystem) -> tuple[np.ndarray, np.ndarray]:
