@@ -189,15 +189,16 @@ class StepSystem:
     cells: np.ndarray  # (m,) bool: the cells the system is laid out on (wet ones and a halo)
     nodes: np.ndarray  # (n,) bool: its nodes (active ones and the halo's, off the walls)
     dofs: np.ndarray  # the nodes' dof indices into the component-major full vector
-    S: sp.csr_matrix  # (ns * m_cells, n_dofs) strain map on the system's cells and dofs
-    ST: sp.csr_matrix  # its transpose
+    strain_cells: sp.csr_matrix  # (ns * m_cells, n_dofs) strain map on the system's cells and dofs
+    S: sp.csr_matrix  # (ns * m_wet, n_dofs) its rows of the wet cells (the iterations')
+    ST: sp.csr_matrix  # the transpose of S
     mass: np.ndarray  # (n_nodes,) M_i (kg), 0 off the active nodes
     b: np.ndarray  # (n_nodes,) lumped wet volume (m3): the friction penalty weights
-    a: np.ndarray  # (m_cells,) hw_T |T| (m3), 0 on dry cells
-    plastic: np.ndarray  # (m_cells,) 2 K_T (N m), 0 on dry cells
+    a: np.ndarray  # (m_wet,) hw_T |T| (m3)
+    plastic: np.ndarray  # (m_wet,) 2 K_T (N m)
     friction: np.ndarray  # (n_nodes,) F_i (N), 0 off the active nodes
     load: np.ndarray  # (n_dofs,) l (N), 0 off the active nodes
-    viscous: np.ndarray  # (m_cells,) 4 etabar |T|, 0 on dry cells
+    viscous: np.ndarray  # (m_wet,) 4 etabar |T|
     pattern: _Pattern  # of the wet cells, active and prescribed nodes
     gram: tuple  # values of sum_T 4 etabar |T| G_T and sum_T a_T G_T on H_FF (and H_FD) of the pattern
     adaptive: bool  # False when the user fixed the penalty
@@ -364,15 +365,22 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
     ccells, nact = np.flatnonzero(cells), np.flatnonzero(nodes)
     edofs, _, egram = ops.element_blocks
     if kept:
-        dofs, S, ST, pattern = previous.dofs, previous.S, previous.ST, previous.pattern
+        dofs, strain_cells, pattern = previous.dofs, previous.strain_cells, previous.pattern
     else:
         dofs = np.concatenate([nact + k * ops.n_nodes for k in range(ops.dim)])
-        S = _active_strain(ops, ccells, dofs)
-        ST = S.T.tocsr()
+        strain_cells = _active_strain(ops, ccells, dofs)
         pattern = _pattern(_active_index(ops, dofs)[edofs[ccells]], np.tile(step.prescribed[nact], ops.dim))
     wet, active = step.wet[ccells], step.active[nact]
-    a = np.where(wet, step.h_wet[ccells] * ops.area[ccells], 0.0)
-    viscous = np.where(wet, step.viscous[ccells], 0.0)
+    wc = np.flatnonzero(step.wet)
+    if kept and np.array_equal(previous.wet, step.wet):
+        S, ST = previous.S, previous.ST
+    else:  # the iterations run on the wet cells' rows only
+        S = strain_cells if np.all(wet) else strain_cells[_cell_rows(np.flatnonzero(wet), len(ccells), ops.n_strain)]
+        ST = S.T.tocsr()
+    a = step.h_wet[wc] * ops.area[wc]
+    viscous = step.viscous[wc]
+    a_cells, viscous_cells = np.zeros(len(ccells)), np.zeros(len(ccells))  # zero on the halo's dry cells
+    a_cells[wet], viscous_cells[wet] = a, viscous
     gram = egram[ccells]
     coupled = pattern.fixed_dofs is not None
     bed = None if step.bed is None else _bed_system(step, dofs, pattern, previous if kept else None)
@@ -385,21 +393,22 @@ def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previo
         cells=cells,
         nodes=nodes,
         dofs=dofs,
+        strain_cells=strain_cells,
         S=S,
         ST=ST,
         mass=np.where(active, step.mass[nact], 0.0),
         b=np.where(active, step.volume[nact], 0.0) if bed is None else step.bed.volume[bed.pairs],
         a=a,
-        plastic=np.where(wet, step.plastic[ccells], 0.0),
+        plastic=step.plastic[wc],
         friction=np.where(active, step.friction[nact], 0.0) if bed is None else step.bed.threshold[bed.pairs],
         load=np.where(np.tile(active, ops.dim), step.load[dofs], 0.0),
         viscous=viscous,
         pattern=pattern,
         gram=(
-            pattern.cell_sum(viscous, gram),
-            pattern.cell_sum(a, gram),
-            pattern.cell_sum(viscous, gram, True) if coupled else None,
-            pattern.cell_sum(a, gram, True) if coupled else None,
+            pattern.cell_sum(viscous_cells, gram),
+            pattern.cell_sum(a_cells, gram),
+            pattern.cell_sum(viscous_cells, gram, True) if coupled else None,
+            pattern.cell_sum(a_cells, gram, True) if coupled else None,
         ),
         adaptive=adaptive,
         cell_size=ops.cell_size,
@@ -455,6 +464,11 @@ def with_penalty(
         coupling=coupling,
         factor_seconds=time.perf_counter() - t0,
     )
+
+
+def _cell_rows(cells: np.ndarray, n_cells: int, n_strain: int) -> np.ndarray:
+    """Rows c * n_cells + k of the strain map for the cells k (ordered c * len(cells) + k')."""
+    return (np.arange(n_strain)[:, None] * n_cells + cells[None, :]).ravel()
 
 
 def _active_index(ops: P1Operators, dofs: np.ndarray) -> np.ndarray:
@@ -615,7 +629,7 @@ class Alg2Solver:
         """ALG2 iterations for one step (module docstring). Raises Alg2NotConverged."""
         t0 = time.perf_counter()
         system, reused = self.system(step, warm)
-        act, wc = np.flatnonzero(system.nodes), np.flatnonzero(system.cells)
+        act, wc = np.flatnonzero(system.nodes), np.flatnonzero(step.wet)
         us = step.u_star[act].T.copy()
         v_fixed = None
         if system.fixed_dofs is not None:
@@ -666,7 +680,7 @@ class Alg2Solver:
 def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus) -> VelocityResult:
     """The physical result (membrane stress, basal shear) and the warm state of the last iterate."""
     ops = step.ops
-    act, wc = np.flatnonzero(system.nodes), np.flatnonzero(system.cells)
+    act, wc = np.flatnonzero(system.nodes), np.flatnonzero(step.wet)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
