@@ -53,6 +53,7 @@ of a cell touching D contains v_D, and the z-step on D converges in two iteratio
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -75,9 +76,10 @@ PENALTY_FACTOR_RANGE = (1e-3, 1e5)
 MAX_REFACTORISATIONS = 4  # penalty changes (refactorisations) within one step
 FIRST_BALANCE_CHECK = 8  # balancing at iterations 8, 16, 32, ...
 ERROR_SAFETY = 4.0  # err = ERROR_SAFETY * (sum of the four parts)
-HALO_RINGS = 2  # rings of dry cells around the wet ones in the system's layout (plane)
+HALO_RINGS = 1  # rings of dry cells around the wet ones in the system's layout (plane)
 HALO_SHRINK = 1.5  # a layout more than this times the fresh halo's cells is laid out anew
-OPTIONS = ("penalty", "accelerate")  # [dynamics.velocity.alg2]
+OPTIONS = ("penalty", "accelerate", "extrapolate")
+FIELDS = ("sigma", "tau", "q", "z")  # what the warm state carries per cell / node  # [dynamics.velocity.alg2]
 
 
 class Alg2NotConverged(VelocityNotConverged):
@@ -544,12 +546,26 @@ class Alg2Warm:
     system: StepSystem | None = None
     layout_cells: np.ndarray | None = None  # (m,) bool: the last system's cells and nodes (``_layout``)
     layout_nodes: np.ndarray | None = None  # (n,) bool
+    time: float | None = None  # the time of the step these fields solve (s)
+    trend: tuple | None = None  # d/dt of (sigma, tau, q, z) over the last step (per s): the warm start's slope
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
         if self.layout_cells is not None:
             out.update(layout_cells=self.layout_cells, layout_nodes=self.layout_nodes)
+        if self.trend is not None:
+            out.update({f"trend_{k}": t for k, t in zip(FIELDS, self.trend)})
+            out["time"] = np.array(np.nan if self.time is None else self.time)
         return out
+
+    def predicted(self, time: float | None) -> tuple:
+        """(sigma, tau, q, z) linearly extrapolated to ``time`` (s) along ``trend``; the fields
+        themselves without a trend, a time, or for a time that is not later."""
+        fields_ = (self.sigma, self.tau, self.q, self.z)
+        if self.trend is None or self.time is None or time is None or not time > self.time:
+            return fields_
+        s = time - self.time
+        return tuple(f + s * t for f, t in zip(fields_, self.trend))
 
 
 @dataclass(frozen=True)
@@ -562,6 +578,7 @@ class Alg2Solver:
     penalty: float | None = None
     accelerate: bool = True
     name: str = "alg2"
+    extrapolate: bool = False  # warm start extrapolated in time along the last step's trend (option)
 
     @classmethod
     def from_settings(cls, settings: VelocitySettings) -> Alg2Solver:
@@ -575,7 +592,16 @@ class Alg2Solver:
         accelerate = opts.get("accelerate", True)
         if not isinstance(accelerate, bool):
             raise ProblemError(f"dynamics.velocity.alg2.accelerate: must be true or false, got {accelerate!r}")
-        return cls(settings.tolerance, settings.max_iterations, None if penalty is None else float(penalty), accelerate)
+        extrapolate = opts.get("extrapolate", False)
+        if not isinstance(extrapolate, bool):
+            raise ProblemError(f"dynamics.velocity.alg2.extrapolate: must be true or false, got {extrapolate!r}")
+        return cls(
+            settings.tolerance,
+            settings.max_iterations,
+            None if penalty is None else float(penalty),
+            accelerate,
+            extrapolate=extrapolate,
+        )
 
     def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
         z = np.asarray(velocity, dtype=float).T.copy()
@@ -589,19 +615,36 @@ class Alg2Solver:
             penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
             layout_cells=np.zeros(ops.n_cells, dtype=bool),  # no layout yet (a state file's arrays from the start)
             layout_nodes=np.zeros(ops.n_nodes, dtype=bool),
+            trend=None
+            if not self.extrapolate
+            else (
+                np.zeros((ops.n_strain, ops.n_cells)),
+                np.zeros_like(z),
+                np.zeros((ops.n_strain, ops.n_cells)),
+                np.zeros_like(z),
+            ),
         )
 
     def at_rest(self, warm: Alg2Warm | None) -> Alg2Warm | None:
         """The multipliers of ``warm``, z = 0, the default penalties and no system."""
         if warm is None:
             return None
-        return replace(warm, z=np.zeros_like(warm.z), penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR), system=None)
+        return replace(
+            warm,
+            z=np.zeros_like(warm.z),
+            penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
+            system=None,
+            time=None,
+            trend=None,
+        )
 
     def warm_from_arrays(self, arrays: dict) -> Alg2Warm:
-        layout = {k: np.asarray(arrays[k], dtype=bool) for k in ("layout_cells", "layout_nodes") if k in arrays}
-        return Alg2Warm(
-            **{k: np.asarray(arrays[k], dtype=float) for k in ("sigma", "tau", "q", "z", "penalty_factors")}, **layout
-        )
+        extra = {k: np.asarray(arrays[k], dtype=bool) for k in ("layout_cells", "layout_nodes") if k in arrays}
+        if all(f"trend_{k}" in arrays for k in FIELDS):
+            extra["trend"] = tuple(np.asarray(arrays[f"trend_{k}"], dtype=float) for k in FIELDS)
+            t = float(arrays["time"]) if "time" in arrays else math.nan
+            extra["time"] = None if math.isnan(t) else t
+        return Alg2Warm(**{k: np.asarray(arrays[k], dtype=float) for k in (*FIELDS, "penalty_factors")}, **extra)
 
     def system(self, step: VelocityStep, warm: Alg2Warm | None) -> tuple[StepSystem, bool]:
         """(system, reused): the warm state's system when h, dt, the prescribed nodes and the
@@ -634,7 +677,7 @@ class Alg2Solver:
         v_fixed = None
         if system.fixed_dofs is not None:
             v_fixed = us.reshape(-1)[system.fixed_dofs].copy()
-        x = _warm_start(system, step.ops, us, act, wc, warm)
+        x = _warm_start(system, step.ops, us, act, wc, warm, step.time if self.extrapolate else None)
         U = step.velocity_scale
         tol_abs = self.tolerance * U / ERROR_SAFETY
         inertia = None if step.bed is None else step.inertia_force()[system.dofs]  # the metric M u* / dt
@@ -648,7 +691,7 @@ class Alg2Solver:
                 f"tolerance {self.tolerance:g})",
                 status,
             )
-        return _result(step, system, x, status)
+        return _result(step, system, x, status, warm if self.extrapolate else None)
 
     def _status(self, step, system, x, it, res, refac, reused, seconds) -> VelocityStatus:
         U = step.velocity_scale
@@ -677,8 +720,9 @@ class Alg2Solver:
         )
 
 
-def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus) -> VelocityResult:
-    """The physical result (membrane stress, basal shear) and the warm state of the last iterate."""
+def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus, start=None) -> VelocityResult:
+    """The physical result (membrane stress, basal shear) and the warm state of the last iterate,
+    with the trend of its fields since the warm state ``start`` (``_trend``)."""
     ops = step.ops
     act, wc = np.flatnonzero(system.nodes), np.flatnonzero(step.wet)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
@@ -696,6 +740,7 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
         layout_cells=system.cells,
         layout_nodes=system.nodes,
     )
+    warm = _trend(warm, start, step.time)
     membrane = step.h_wet[None, :] * warm.sigma
     if np.any(step.viscous):
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
@@ -707,13 +752,28 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm)
 
 
+def _trend(warm: Alg2Warm, start: Alg2Warm | None, time: float | None) -> Alg2Warm:
+    """``warm`` at ``time`` with the slope (warm - start) / (time - start.time) of its fields; a
+    step that is not later than start (Heun's first stage after the second, at its time) or
+    without times keeps start's slope (a rate: zeros from rest). None without a start."""
+    if start is None:
+        return replace(warm, time=time, trend=None)
+    if start.time is None or time is None or not time > start.time:
+        return replace(warm, time=time, trend=start.trend)
+    s = 1.0 / (time - start.time)
+    now, before = (warm.sigma, warm.tau, warm.q, warm.z), (start.sigma, start.tau, start.q, start.z)
+    return replace(warm, time=time, trend=tuple((a - b) * s for a, b in zip(now, before)))
+
+
 def penalty_factors(system: StepSystem) -> tuple:
     """(r dt / (rho l^2), r_f dt / rho): the penalties relative to the inertia term M/dt."""
     rho, ell, dt = system.density, system.cell_size, system.dt
     return (system.r * dt / (rho * ell * ell), system.r_f * dt / rho)
 
 
-def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2Warm | None) -> _Iterate:
+def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2Warm | None, time=None) -> _Iterate:
+    """The first iterate: the warm state's fields (extrapolated to ``time`` along its trend) on
+    the system's cells and nodes; from scratch z = u*."""
     ns, dim = ops.n_strain, ops.dim
     mw, na = len(wc), len(act)
     v = np.zeros(dim * na)
@@ -723,9 +783,8 @@ def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2War
     if warm is None:
         z = us.copy() if system.bed is None else (system.bed.B @ us.ravel()).reshape(dim, -1)
         return _Iterate(v=v, sig=np.zeros((ns, mw)), tau=np.zeros_like(z), q=np.zeros((ns, mw)), z=z)
-    return _Iterate(
-        v=v, sig=warm.sigma[:, wc].copy(), tau=warm.tau[:, zi].copy(), q=warm.q[:, wc].copy(), z=warm.z[:, zi].copy()
-    )
+    sig, tau, q, z = warm.predicted(time)
+    return _Iterate(v=v, sig=sig[:, wc].copy(), tau=tau[:, zi].copy(), q=q[:, wc].copy(), z=z[:, zi].copy())
 
 
 def _iterate(

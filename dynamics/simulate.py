@@ -419,9 +419,9 @@ def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     for _ in range(MAX_HALVINGS):
         t_new = t_out if hit else st.t + dt
         inflow = _inflow_on_step(setup, st, t_new, dt, run.g_inflow)
-        stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending)
+        stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending, t_new)
         if stage is not None and setup.settings.order == 2:
-            stage = _heun(setup, st, stage, dt, inflow, pending)
+            stage = _heun(setup, st, stage, dt, inflow, pending, t_new)
         if stage is not None:
             break
         dt, hit = 0.5 * dt, False
@@ -430,9 +430,9 @@ def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     return _next_state(setup, run, st, stage, t_new, dt), stage.result.status, hit
 
 
-def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending: bool):
-    """Transport from (h, u) over dt, then the velocity step on the new thickness; None if the
-    transport needs a shorter step."""
+def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending: bool, time_level: float):
+    """Transport from (h, u) over dt, then the velocity step on the new thickness (its velocity at
+    ``time_level``, s); None if the transport needs a shorter step."""
     s = setup.settings
     is_open = open_facets(setup.geom, inflow.feeding)
     bed = setup.ops.field
@@ -447,7 +447,7 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
         setup.ops, setup.mesh, setup.law, visc, tr.h, dt, s.dry_threshold, inflow.prescribed, inflow.velocity, curvature
     )
     ustar = u if s.transport == "none" else transported_velocity(tr, step.active)
-    step = step.with_target(ustar)
+    step = replace(step.with_target(ustar), time=float(time_level))
     res = setup.solver.solve(step, warm)
     status = res.status
     limit = ARREST_FACTOR * status.tolerance * status.velocity_scale
@@ -467,12 +467,12 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
     )
 
 
-def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pending):
+def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pending, t_new: float):
     """Order 2 in time: a second stage from the first one's (h1, u1), then the mean of
     (h^n, V^n u^n) and (h2, V2 u2) (Heun's method, strong-stability preserving: h stays >= 0 and
     the mass is conserved). A second stage that is arrested makes the step arrested."""
     res1 = first.result
-    second = _stage(setup, first.transport.h, first.velocity, res1.warm, dt, inflow, pending)
+    second = _stage(setup, first.transport.h, first.velocity, res1.warm, dt, inflow, pending, t_new + dt)
     if second is None:
         return None
     tr1, tr2 = first.transport, second.transport

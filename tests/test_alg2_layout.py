@@ -1,6 +1,7 @@
 """ALG2's system laid out on the wet cells and a halo of dry ones (dynamics.alg2._layout): the
 pattern, strain map and symbolic analysis survive a moving front, the halo's inactive nodes are
-exactly at rest, and the flow is the one of a system on the wet cells alone to the tolerance."""
+exactly at rest, and the flow is the one of a system on the wet cells alone to the tolerance;
+the warm start extrapolated in time."""
 
 from __future__ import annotations
 
@@ -78,3 +79,22 @@ def test_the_halo_changes_a_step_only_within_the_tolerance():
     assert np.array_equal(bare.warm.system.cells, step.wet)
     assert np.max(np.abs(with_halo.velocity)) > 0.1
     assert np.max(np.abs(with_halo.velocity - bare.velocity)) <= 1e-7 * step.velocity_scale
+
+
+def test_the_extrapolated_warm_start_saves_iterations_and_keeps_the_flow():
+    """The warm start moved on along the last step's change: fewer iterations on a spreading
+    layer (order 1 and Heun's order 2; measured 19 % and 12 % fewer over these 40 steps), the
+    same thickness to the tolerance's level."""
+    for order in (1, 2):
+        pb = _spreading_dome(1e-5)
+        pb = dc.replace(pb, dynamics=dc.replace(pb.dynamics, order=order, t_end=0.15))
+        runs = {}
+        for extrapolate in (False, True):
+            velocity = dc.replace(pb.dynamics.velocity, options=(("extrapolate", extrapolate),))
+            run = simulate(dc.replace(pb, dynamics=dc.replace(pb.dynamics, velocity=velocity)), final_factor=False)
+            runs[extrapolate] = run
+        plain, moved = runs[False], runs[True]
+        assert plain.summary["steps"] == moved.summary["steps"]
+        assert moved.summary["velocity_iterations_total"] < 0.95 * plain.summary["velocity_iterations_total"]
+        h0, h1 = plain.state.h, moved.state.h
+        assert np.abs(h1 - h0).sum() <= 1e-6 * np.abs(h0).sum()  # measured 2e-8 (order 1), 6e-8 (2)

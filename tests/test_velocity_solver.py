@@ -151,8 +151,11 @@ def test_interior_point_refuses_a_power_law_before_the_run():
         setup_flow(pb)
 
 
-def test_restart_stores_the_solver_state_as_its_arrays_and_continues_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("extrapolate", [False, True])
+def test_restart_stores_the_solver_state_as_its_arrays_and_continues_bit_for_bit(tmp_path, extrapolate):
     pb = _flowing_dome()
+    velocity = dc.replace(pb.dynamics.velocity, options=(("extrapolate", extrapolate),))
+    pb = dc.replace(pb, dynamics=dc.replace(pb.dynamics, velocity=velocity))
     setup = setup_flow(pb)
     full = simulate(pb, setup=setup, final_factor=False, max_steps=8)
     half = simulate(pb, setup=setup, final_factor=False, max_steps=4)

@@ -222,6 +222,7 @@ class VelocityStep:
     u_star: np.ndarray = field(default=None)  # (n, dim) the inertia target (m/s), 0 off the active nodes
     prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
     bed: BedStepTerms | None = None  # the bed's terms (None: the plane)
+    time: float | None = None  # the time the step's velocity is at (s; a solver may extrapolate its warm start)
 
     def inertia_force(self) -> np.ndarray:
         """M u* / dt as (dim n,) component-major (N): diag(M) on the plane, the nodal metric
