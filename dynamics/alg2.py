@@ -41,7 +41,13 @@ residual balancing within a step (strain and friction separately, at iterations 
 at most MAX_REFACTORISATIONS changes a step): the minimiser does not depend on r, only the number
 of iterations does. The factorisation is kept in the warm state and reused while h, dt, the
 prescribed nodes and the penalties do not change (a layer at rest); a new matrix of the same
-pattern is refactorised numerically only (the symbolic analysis kept).
+pattern is refactorised numerically only (the symbolic analysis kept). The pattern is laid out on
+the wet cells and a ring of dry ones (``_layout``: zero weights on the dry cells, identity rows on
+their inactive nodes, whose velocity is then exactly 0), so it survives a front that moves within
+the ring.
+
+Warm start: the last step's (sigma, tau, q, z), with the option ``extrapolate`` moved on in time
+along their rate of change over the last step (``Alg2Warm.predicted``).
 
 Prescribed velocities (inflow edges): on the prescribed nodes D, v = v_D is an inhomogeneous
 Dirichlet condition. The v-step matrix H over the active dofs is split into free (F) and
