@@ -7,12 +7,15 @@
   a flow without yield stress (the 40-degree cap of benchmarks/checks/alg2_tolerance_cap.py);
 - the v-step factorisation: QDLDL (used) against SuperLU's symmetric mode on the same matrix.
 
-Every case runs in a child process (same conditions for both trees).
+Every case runs in a child process (same conditions for both trees); it reports wall and CPU
+seconds (on a loaded machine the CPU seconds are the steadier ratio).
 
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py [--mesh-size 0.12] [--baseline-ref main] [--skip-baseline]
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --acceleration    # ALG2's acceleration on / off
     OMP_NUM_THREADS=1 python benchmarks/dynamics.py --window 0.2 --baseline-ref c8981b8   # to t = 0.2 s,
         # both trees at tolerances 1e-4 and 1e-3 (alternating, twice), the thickness against a 1e-6 run
+    OMP_NUM_THREADS=1 python benchmarks/dynamics.py --window 20 --reference none --tree main=<folder>
+        # to arrest (t_end 20 s), with a further tree, without the 1e-6 reference
 """
 
 from __future__ import annotations
@@ -49,10 +52,10 @@ else:  # a tree from before it: ALG2's settings and its module switch
     if "tolerance" in spec:
         pb = dc.replace(pb, dynamics=dc.replace(d, alg2=dc.replace(d.alg2, tolerance=spec["tolerance"])))
 its = []
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 r = simulate(pb, final_factor=False, on_step=lambda st, s: its.append(s.iterations))
-print(json.dumps({"seconds": time.perf_counter() - t0, "steps": r.summary["steps"],
-    "median_alg2_iterations": float(np.median(its)), "mean_alg2_iterations": float(np.mean(its)),
+print(json.dumps({"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0, "steps": r.summary["steps"],
+    "median_velocity_iterations": float(np.median(its)), "mean_velocity_iterations": float(np.mean(its)),
     "arrest_time": r.summary["arrest_time"], "runout": r.summary["runout"],
     "n_cells": r.summary["n_cells"], "stop_reason": r.summary.get("stop_reason")}))
 if "save" in spec:  # the final thickness, for the accuracy against a reference run
@@ -112,6 +115,9 @@ def run_child(tree: Path, spec: dict) -> dict:
 
 
 def baseline_tree(ref: str) -> Path:
+    """The tree of git ref ``ref`` unpacked into a temporary folder (a folder given as ref: itself)."""
+    if Path(ref).is_dir():
+        return Path(ref)
     folder = Path(tempfile.mkdtemp(prefix="onset-baseline-"))
     archive = subprocess.run(["git", "archive", ref], cwd=ROOT, capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
@@ -178,7 +184,9 @@ def window_table(mesh_size: float, t_end: float, trees: dict, tolerances, refere
 
     folder = Path(tempfile.mkdtemp(prefix="onset-window-"))
     out = {"folder": str(folder)}
-    if reference is None:
+    if reference == Path("none"):  # no accuracy column (e.g. runs to arrest)
+        reference = folder / "no-reference.npy"
+    elif reference is None:
         reference = folder / "reference.npy"
         spec = {"problem": dome_problem(mesh_size, t_end, 1e-6, 100000), "save": str(reference)}
         out["reference_1e-6"] = run_child(ROOT, spec)
@@ -209,7 +217,11 @@ def main(argv=None) -> int:
     ap.add_argument("--acceleration", action="store_true", help="only: this tree with ALG2's acceleration on and off")
     ap.add_argument("--window", type=float, help="only: the dome to this time, this tree and the baseline's")
     ap.add_argument("--tolerances", default="1e-4,1e-3")
-    ap.add_argument("--reference", type=Path, help="saved final thickness of the 1e-6 run (.npy) for --window")
+    ap.add_argument(
+        "--reference",
+        type=Path,
+        help="saved final thickness of the 1e-6 run (.npy) for --window ('none': no reference)",
+    )
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--tree", action="append", default=[], help="name=folder: a further tree for --window")
     args = ap.parse_args(argv)

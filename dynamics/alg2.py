@@ -41,7 +41,13 @@ residual balancing within a step (strain and friction separately, at iterations 
 at most MAX_REFACTORISATIONS changes a step): the minimiser does not depend on r, only the number
 of iterations does. The factorisation is kept in the warm state and reused while h, dt, the
 prescribed nodes and the penalties do not change (a layer at rest); a new matrix of the same
-pattern is refactorised numerically only (the symbolic analysis kept).
+pattern is refactorised numerically only (the symbolic analysis kept). The pattern is laid out on
+the wet cells and a ring of dry ones (``_layout``: zero weights on the dry cells, identity rows on
+their inactive nodes, whose velocity is then exactly 0), so it survives a front that moves within
+the ring.
+
+Warm start: the last step's (sigma, tau, q, z), with the option ``extrapolate`` moved on in time
+along their rate of change over the last step (``Alg2Warm.predicted``).
 
 Prescribed velocities (inflow edges): on the prescribed nodes D, v = v_D is an inhomogeneous
 Dirichlet condition. The v-step matrix H over the active dofs is split into free (F) and
@@ -53,6 +59,7 @@ of a cell touching D contains v_D, and the z-step on D converges in two iteratio
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -75,7 +82,10 @@ PENALTY_FACTOR_RANGE = (1e-3, 1e5)
 MAX_REFACTORISATIONS = 4  # penalty changes (refactorisations) within one step
 FIRST_BALANCE_CHECK = 8  # balancing at iterations 8, 16, 32, ...
 ERROR_SAFETY = 4.0  # err = ERROR_SAFETY * (sum of the four parts)
-OPTIONS = ("penalty", "accelerate")  # [dynamics.velocity.alg2]
+HALO_RINGS = 1  # rings of dry cells around the wet ones in the system's layout (plane)
+HALO_SHRINK = 1.5  # a layout more than this times the fresh halo's cells is laid out anew
+OPTIONS = ("penalty", "accelerate", "extrapolate")
+FIELDS = ("sigma", "tau", "q", "z")  # what the warm state carries per cell / node  # [dynamics.velocity.alg2]
 
 
 class Alg2NotConverged(VelocityNotConverged):
@@ -184,15 +194,18 @@ class StepSystem:
     wet: np.ndarray  # (m,) bool
     active: np.ndarray  # (n,) bool
     prescribed: np.ndarray  # (n,) bool
-    dofs: np.ndarray  # active dof indices into the component-major full vector
-    S: sp.csr_matrix  # (ns * m_wet, n_dofs) strain map on the active set
-    ST: sp.csr_matrix  # its transpose
-    mass: np.ndarray  # (n_active,) M_i (kg)
-    b: np.ndarray  # (n_active,) lumped wet volume (m3): the friction penalty weights
+    cells: np.ndarray  # (m,) bool: the cells the system is laid out on (wet ones and a halo)
+    nodes: np.ndarray  # (n,) bool: its nodes (active ones and the halo's, off the walls)
+    dofs: np.ndarray  # the nodes' dof indices into the component-major full vector
+    strain_cells: sp.csr_matrix  # (ns * m_cells, n_dofs) strain map on the system's cells and dofs
+    S: sp.csr_matrix  # (ns * m_wet, n_dofs) its rows of the wet cells (the iterations')
+    ST: sp.csr_matrix  # the transpose of S
+    mass: np.ndarray  # (n_nodes,) M_i (kg), 0 off the active nodes
+    b: np.ndarray  # (n_nodes,) lumped wet volume (m3): the friction penalty weights
     a: np.ndarray  # (m_wet,) hw_T |T| (m3)
     plastic: np.ndarray  # (m_wet,) 2 K_T (N m)
-    friction: np.ndarray  # (n_active,) F_i (N)
-    load: np.ndarray  # (n_dofs,) l (N)
+    friction: np.ndarray  # (n_nodes,) F_i (N), 0 off the active nodes
+    load: np.ndarray  # (n_dofs,) l (N), 0 off the active nodes
     viscous: np.ndarray  # (m_wet,) 4 etabar |T|
     pattern: _Pattern  # of the wet cells, active and prescribed nodes
     gram: tuple  # values of sum_T 4 etabar |T| G_T and sum_T a_T G_T on H_FF (and H_FD) of the pattern
@@ -299,59 +312,111 @@ def _block_positions(pattern: _Pattern, na: int, dim: int):
     return pos, (j, a, b)
 
 
-def _same_sets(previous: StepSystem | None, step: VelocityStep) -> bool:
+def _layout(step: VelocityStep, previous: StepSystem | None, hint=None) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(cells, nodes, kept): the sets the system is laid out on. On the plane the wet cells with
+    HALO_RINGS rings of neighbouring cells (``halo_cells``) and the nodes of those cells off the
+    walls (with the prescribed ones); ``previous``'s sets are kept (kept = True: its pattern too)
+    while they hold the step's wet cells and active nodes, its prescribed nodes are the step's,
+    and they are not more than HALO_SHRINK times the fresh halo. ``hint``: the (cells, nodes) of
+    a restart's warm state, taken on the same conditions (a restart lays the system out as the
+    run it continues did). On a bed the wet cells and active nodes themselves."""
+    if step.bed is not None:
+        kept = (
+            previous is not None
+            and np.array_equal(previous.cells, step.wet)
+            and np.array_equal(previous.nodes, step.active)
+            and np.array_equal(previous.prescribed, step.prescribed)
+        )
+        return step.wet, step.active, kept
+    fresh = halo_cells(step.ops, step.wet, HALO_RINGS)
+    if previous is not None and previous.bed is None and np.array_equal(previous.prescribed, step.prescribed):
+        hint, kept = (previous.cells, previous.nodes), True
+    else:
+        kept = False
+    if hint is not None and _covers(hint[0], hint[1], step, fresh):
+        return hint[0], hint[1], kept
+    nodes = ((step.ops.lumping @ fresh.astype(float)) > 0) & ~step.ops.wall | step.active
+    return fresh, nodes, False
+
+
+def _covers(cells: np.ndarray, nodes: np.ndarray, step: VelocityStep, fresh: np.ndarray) -> bool:
+    """Whether a layout holds the step's wet cells and active nodes and is not more than
+    HALO_SHRINK times the ``fresh`` halo."""
     return (
-        previous is not None
-        and np.array_equal(previous.wet, step.wet)
-        and np.array_equal(previous.active, step.active)
-        and np.array_equal(previous.prescribed, step.prescribed)
+        len(cells) == len(step.wet)
+        and not np.any(step.wet & ~cells)
+        and not np.any(step.active & ~nodes)
+        and np.count_nonzero(cells) <= HALO_SHRINK * np.count_nonzero(fresh)
     )
 
 
-def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None) -> StepSystem:
-    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``).
-    The dofs, strain map and pattern of ``previous`` are kept when its wet cells, active and
-    prescribed nodes are those of the step."""
+def halo_cells(ops: P1Operators, wet: np.ndarray, rings: int) -> np.ndarray:
+    """(m,) bool: the wet cells and ``rings`` rings of cells around them (a ring: the cells
+    sharing a node with the set)."""
+    cells = np.asarray(wet, dtype=bool)
+    for _ in range(rings):
+        touched = (ops.lumping @ cells.astype(float)) > 0
+        cells = cells | ((ops.lumping.T @ touched.astype(float)) > 0)
+    return cells
+
+
+def step_system(step: VelocityStep, r: float, r_f: float, adaptive: bool, previous=None, layout=None) -> StepSystem:
+    """ALG2's system of a velocity step with penalties (r, r_f), factorised (``with_penalty``),
+    laid out on the sets of ``_layout``: the dry cells of the halo carry zero weights and its
+    inactive nodes identity rows (``with_penalty``), so their velocity is exactly 0 and the
+    solution on the active nodes is the one of the wet set alone. The dofs, strain map and
+    pattern of ``previous`` are kept when its sets are kept (only the values change); ``layout``:
+    a restart's (cells, nodes) (``_layout``)."""
     t0 = time.perf_counter()
     ops = step.ops
-    wcells = np.flatnonzero(step.wet)
+    cells, nodes, kept = _layout(step, previous, layout)
+    ccells, nact = np.flatnonzero(cells), np.flatnonzero(nodes)
     edofs, _, egram = ops.element_blocks
-    if _same_sets(previous, step):
-        dofs, S, ST, pattern = previous.dofs, previous.S, previous.ST, previous.pattern
+    if kept:
+        dofs, strain_cells, pattern = previous.dofs, previous.strain_cells, previous.pattern
     else:
-        act = np.flatnonzero(step.active)
-        dofs = np.concatenate([act + k * ops.n_nodes for k in range(ops.dim)])
-        S = _active_strain(ops, wcells, dofs)
+        dofs = np.concatenate([nact + k * ops.n_nodes for k in range(ops.dim)])
+        strain_cells = _active_strain(ops, ccells, dofs)
+        pattern = _pattern(_active_index(ops, dofs)[edofs[ccells]], np.tile(step.prescribed[nact], ops.dim))
+    wet, active = step.wet[ccells], step.active[nact]
+    wc = np.flatnonzero(step.wet)
+    if kept and np.array_equal(previous.wet, step.wet):
+        S, ST = previous.S, previous.ST
+    else:  # the iterations run on the wet cells' rows only
+        S = strain_cells if np.all(wet) else strain_cells[_cell_rows(np.flatnonzero(wet), len(ccells), ops.n_strain)]
         ST = S.T.tocsr()
-        pattern = _pattern(_active_index(ops, dofs)[edofs[wcells]], np.tile(step.prescribed[act], ops.dim))
-    a = step.h_wet[wcells] * ops.area[wcells]
-    viscous = step.viscous[wcells]
-    gram = egram[wcells]
+    a = step.h_wet[wc] * ops.area[wc]
+    viscous = step.viscous[wc]
+    a_cells, viscous_cells = np.zeros(len(ccells)), np.zeros(len(ccells))  # zero on the halo's dry cells
+    a_cells[wet], viscous_cells[wet] = a, viscous
+    gram = egram[ccells]
     coupled = pattern.fixed_dofs is not None
-    kept = previous if _same_sets(previous, step) else None
-    bed = None if step.bed is None else _bed_system(step, dofs, pattern, kept)
+    bed = None if step.bed is None else _bed_system(step, dofs, pattern, previous if kept else None)
     system = StepSystem(
         h=step.h,
         dt=step.dt,
         wet=step.wet,
         active=step.active,
         prescribed=step.prescribed,
+        cells=cells,
+        nodes=nodes,
         dofs=dofs,
+        strain_cells=strain_cells,
         S=S,
         ST=ST,
-        mass=step.mass[step.active],
-        b=step.volume[step.active] if bed is None else step.bed.volume[bed.pairs],
+        mass=np.where(active, step.mass[nact], 0.0),
+        b=np.where(active, step.volume[nact], 0.0) if bed is None else step.bed.volume[bed.pairs],
         a=a,
-        plastic=step.plastic[wcells],
-        friction=step.friction[step.active] if bed is None else step.bed.threshold[bed.pairs],
-        load=step.load[dofs],
+        plastic=step.plastic[wc],
+        friction=np.where(active, step.friction[nact], 0.0) if bed is None else step.bed.threshold[bed.pairs],
+        load=np.where(np.tile(active, ops.dim), step.load[dofs], 0.0),
         viscous=viscous,
         pattern=pattern,
         gram=(
-            pattern.cell_sum(viscous, gram),
-            pattern.cell_sum(a, gram),
-            pattern.cell_sum(viscous, gram, True) if coupled else None,
-            pattern.cell_sum(a, gram, True) if coupled else None,
+            pattern.cell_sum(viscous_cells, gram),
+            pattern.cell_sum(a_cells, gram),
+            pattern.cell_sum(viscous_cells, gram, True) if coupled else None,
+            pattern.cell_sum(a_cells, gram, True) if coupled else None,
         ),
         adaptive=adaptive,
         cell_size=ops.cell_size,
@@ -379,7 +444,11 @@ def with_penalty(
         data[bs.positions] += blocks[bs.entries]  # distinct places: one per (node, a <= b)
     else:
         dim = len(system.dofs) // max(len(system.b), 1) if len(system.b) else 1
-        diag = np.tile(system.mass / system.dt + r_f * system.b, dim)
+        diag = system.mass / system.dt + r_f * system.b
+        idle = ~system.active[system.nodes]  # the halo's inactive nodes: identity rows (v = 0)
+        if np.any(idle):
+            diag = np.where(idle, np.max(diag, initial=1.0), diag)
+        diag = np.tile(diag, dim)
         data[pat.diagonal] += diag if pat.free_dofs is None else diag[pat.free_dofs]
     if pat.free_dofs is not None:
         coupling = sp.csr_matrix(
@@ -403,6 +472,11 @@ def with_penalty(
         coupling=coupling,
         factor_seconds=time.perf_counter() - t0,
     )
+
+
+def _cell_rows(cells: np.ndarray, n_cells: int, n_strain: int) -> np.ndarray:
+    """Rows c * n_cells + k of the strain map for the cells k (ordered c * len(cells) + k')."""
+    return (np.arange(n_strain)[:, None] * n_cells + cells[None, :]).ravel()
 
 
 def _active_index(ops: P1Operators, dofs: np.ndarray) -> np.ndarray:
@@ -476,9 +550,28 @@ class Alg2Warm:
     z: np.ndarray  # (dim, n)
     penalty_factors: np.ndarray  # (2,) (r dt / (rho l^2), r_f dt / rho)
     system: StepSystem | None = None
+    layout_cells: np.ndarray | None = None  # (m,) bool: the last system's cells and nodes (``_layout``)
+    layout_nodes: np.ndarray | None = None  # (n,) bool
+    time: float | None = None  # the time of the step these fields solve (s)
+    trend: tuple | None = None  # d/dt of (sigma, tau, q, z) over the last step (per s): the warm start's slope
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+        out = {k: getattr(self, k) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
+        if self.layout_cells is not None:
+            out.update(layout_cells=self.layout_cells, layout_nodes=self.layout_nodes)
+        if self.trend is not None:
+            out.update({f"trend_{k}": t for k, t in zip(FIELDS, self.trend)})
+            out["time"] = np.array(np.nan if self.time is None else self.time)
+        return out
+
+    def predicted(self, time: float | None) -> tuple:
+        """(sigma, tau, q, z) linearly extrapolated to ``time`` (s) along ``trend``; the fields
+        themselves without a trend, a time, or for a time that is not later."""
+        fields_ = (self.sigma, self.tau, self.q, self.z)
+        if self.trend is None or self.time is None or time is None or not time > self.time:
+            return fields_
+        s = time - self.time
+        return tuple(f + s * t for f, t in zip(fields_, self.trend))
 
 
 @dataclass(frozen=True)
@@ -491,6 +584,7 @@ class Alg2Solver:
     penalty: float | None = None
     accelerate: bool = True
     name: str = "alg2"
+    extrapolate: bool = False  # warm start extrapolated in time along the last step's trend (option)
 
     @classmethod
     def from_settings(cls, settings: VelocitySettings) -> Alg2Solver:
@@ -504,7 +598,16 @@ class Alg2Solver:
         accelerate = opts.get("accelerate", True)
         if not isinstance(accelerate, bool):
             raise ProblemError(f"dynamics.velocity.alg2.accelerate: must be true or false, got {accelerate!r}")
-        return cls(settings.tolerance, settings.max_iterations, None if penalty is None else float(penalty), accelerate)
+        extrapolate = opts.get("extrapolate", False)
+        if not isinstance(extrapolate, bool):
+            raise ProblemError(f"dynamics.velocity.alg2.extrapolate: must be true or false, got {extrapolate!r}")
+        return cls(
+            settings.tolerance,
+            settings.max_iterations,
+            None if penalty is None else float(penalty),
+            accelerate,
+            extrapolate=extrapolate,
+        )
 
     def initial_warm(self, ops: P1Operators, velocity: np.ndarray) -> Alg2Warm:
         z = np.asarray(velocity, dtype=float).T.copy()
@@ -516,18 +619,38 @@ class Alg2Solver:
             q=np.zeros((ops.n_strain, ops.n_cells)),
             z=z,
             penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
+            layout_cells=np.zeros(ops.n_cells, dtype=bool),  # no layout yet (a state file's arrays from the start)
+            layout_nodes=np.zeros(ops.n_nodes, dtype=bool),
+            trend=None
+            if not self.extrapolate
+            else (
+                np.zeros((ops.n_strain, ops.n_cells)),
+                np.zeros_like(z),
+                np.zeros((ops.n_strain, ops.n_cells)),
+                np.zeros_like(z),
+            ),
         )
 
     def at_rest(self, warm: Alg2Warm | None) -> Alg2Warm | None:
         """The multipliers of ``warm``, z = 0, the default penalties and no system."""
         if warm is None:
             return None
-        return replace(warm, z=np.zeros_like(warm.z), penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR), system=None)
+        return replace(
+            warm,
+            z=np.zeros_like(warm.z),
+            penalty_factors=np.full(2, DEFAULT_PENALTY_FACTOR),
+            system=None,
+            time=None,
+            trend=None,
+        )
 
     def warm_from_arrays(self, arrays: dict) -> Alg2Warm:
-        return Alg2Warm(
-            **{k: np.asarray(arrays[k], dtype=float) for k in ("sigma", "tau", "q", "z", "penalty_factors")}
-        )
+        extra = {k: np.asarray(arrays[k], dtype=bool) for k in ("layout_cells", "layout_nodes") if k in arrays}
+        if all(f"trend_{k}" in arrays for k in FIELDS):
+            extra["trend"] = tuple(np.asarray(arrays[f"trend_{k}"], dtype=float) for k in FIELDS)
+            t = float(arrays["time"]) if "time" in arrays else math.nan
+            extra["time"] = None if math.isnan(t) else t
+        return Alg2Warm(**{k: np.asarray(arrays[k], dtype=float) for k in (*FIELDS, "penalty_factors")}, **extra)
 
     def system(self, step: VelocityStep, warm: Alg2Warm | None) -> tuple[StepSystem, bool]:
         """(system, reused): the warm state's system when h, dt, the prescribed nodes and the
@@ -548,18 +671,19 @@ class Alg2Solver:
             and (self.penalty is not None or (old.r, old.r_f) == (r, r_f))
         ):
             return old, True
-        return step_system(step, r, r_f, self.penalty is None, previous=old), False
+        layout = None if warm is None or warm.layout_cells is None else (warm.layout_cells, warm.layout_nodes)
+        return step_system(step, r, r_f, self.penalty is None, previous=old, layout=layout), False
 
     def solve(self, step: VelocityStep, warm: Alg2Warm | None = None) -> VelocityResult:
         """ALG2 iterations for one step (module docstring). Raises Alg2NotConverged."""
         t0 = time.perf_counter()
         system, reused = self.system(step, warm)
-        act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
+        act, wc = np.flatnonzero(system.nodes), np.flatnonzero(step.wet)
         us = step.u_star[act].T.copy()
         v_fixed = None
         if system.fixed_dofs is not None:
             v_fixed = us.reshape(-1)[system.fixed_dofs].copy()
-        x = _warm_start(system, step.ops, us, act, wc, warm)
+        x = _warm_start(system, step.ops, us, act, wc, warm, step.time if self.extrapolate else None)
         U = step.velocity_scale
         tol_abs = self.tolerance * U / ERROR_SAFETY
         inertia = None if step.bed is None else step.inertia_force()[system.dofs]  # the metric M u* / dt
@@ -573,12 +697,12 @@ class Alg2Solver:
                 f"tolerance {self.tolerance:g})",
                 status,
             )
-        return _result(step, system, x, status)
+        return _result(step, system, x, status, warm if self.extrapolate else None)
 
     def _status(self, step, system, x, it, res, refac, reused, seconds) -> VelocityStatus:
         U = step.velocity_scale
         error = ERROR_SAFETY * (res.primal + res.dual) / U
-        na = int(step.active.sum())
+        na = int(system.nodes.sum())
         V = x.v.reshape(step.ops.dim, na)
         n_factor = (0 if reused else 1) + refac
         return VelocityStatus(
@@ -602,22 +726,27 @@ class Alg2Solver:
         )
 
 
-def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus) -> VelocityResult:
-    """The physical result (membrane stress, basal shear) and the warm state of the last iterate."""
+def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: VelocityStatus, start=None) -> VelocityResult:
+    """The physical result (membrane stress, basal shear) and the warm state of the last iterate,
+    with the trend of its fields since the warm state ``start`` (``_trend``)."""
     ops = step.ops
-    act, wc = np.flatnonzero(step.active), np.flatnonzero(step.wet)
+    act, wc = np.flatnonzero(system.nodes), np.flatnonzero(step.wet)
     n, m, dim, ns = ops.n_nodes, ops.n_cells, ops.dim, ops.n_strain
     vel = np.zeros((n, dim))
     vel[act] = x.v.reshape(dim, len(act)).T
     zi = act if system.bed is None else system.bed.pairs
-    warm = Alg2Warm(
-        sigma=_scatter(x.sig, ns, wc, m),
-        tau=_scatter(x.tau, dim, zi, n),
-        q=_scatter(x.q, ns, wc, m),
-        z=_scatter(x.z, dim, zi, n),
+    wet, active = step.wet[None, :], step.active[None, :] if system.bed is None else True
+    warm = Alg2Warm(  # zero off the wet cells and active nodes (the halo's values are not carried)
+        sigma=np.where(wet, _scatter(x.sig, ns, wc, m), 0.0),
+        tau=np.where(active, _scatter(x.tau, dim, zi, n), 0.0),
+        q=np.where(wet, _scatter(x.q, ns, wc, m), 0.0),
+        z=np.where(active, _scatter(x.z, dim, zi, n), 0.0),
         penalty_factors=np.array(penalty_factors(system), dtype=float),
         system=system,
+        layout_cells=system.cells,
+        layout_nodes=system.nodes,
     )
+    warm = _trend(warm, start, step.time)
     membrane = step.h_wet[None, :] * warm.sigma
     if np.any(step.viscous):
         e = (ops.strain @ vel.T.ravel()).reshape(ns, m)
@@ -629,13 +758,28 @@ def _result(step: VelocityStep, system: StepSystem, x: _Iterate, status: Velocit
     return VelocityResult(velocity=vel, membrane=membrane, basal=basal, status=status, warm=warm)
 
 
+def _trend(warm: Alg2Warm, start: Alg2Warm | None, time: float | None) -> Alg2Warm:
+    """``warm`` at ``time`` with the slope (warm - start) / (time - start.time) of its fields; a
+    step that is not later than start (Heun's first stage after the second, at its time) or
+    without times keeps start's slope (a rate: zeros from rest). None without a start."""
+    if start is None:
+        return replace(warm, time=time, trend=None)
+    if start.time is None or time is None or not time > start.time:
+        return replace(warm, time=time, trend=start.trend)
+    s = 1.0 / (time - start.time)
+    now, before = (warm.sigma, warm.tau, warm.q, warm.z), (start.sigma, start.tau, start.q, start.z)
+    return replace(warm, time=time, trend=tuple((a - b) * s for a, b in zip(now, before)))
+
+
 def penalty_factors(system: StepSystem) -> tuple:
     """(r dt / (rho l^2), r_f dt / rho): the penalties relative to the inertia term M/dt."""
     rho, ell, dt = system.density, system.cell_size, system.dt
     return (system.r * dt / (rho * ell * ell), system.r_f * dt / rho)
 
 
-def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2Warm | None) -> _Iterate:
+def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2Warm | None, time=None) -> _Iterate:
+    """The first iterate: the warm state's fields (extrapolated to ``time`` along its trend) on
+    the system's cells and nodes; from scratch z = u*."""
     ns, dim = ops.n_strain, ops.dim
     mw, na = len(wc), len(act)
     v = np.zeros(dim * na)
@@ -645,9 +789,8 @@ def _warm_start(system: StepSystem, ops: P1Operators, us, act, wc, warm: Alg2War
     if warm is None:
         z = us.copy() if system.bed is None else (system.bed.B @ us.ravel()).reshape(dim, -1)
         return _Iterate(v=v, sig=np.zeros((ns, mw)), tau=np.zeros_like(z), q=np.zeros((ns, mw)), z=z)
-    return _Iterate(
-        v=v, sig=warm.sigma[:, wc].copy(), tau=warm.tau[:, zi].copy(), q=warm.q[:, wc].copy(), z=warm.z[:, zi].copy()
-    )
+    sig, tau, q, z = warm.predicted(time)
+    return _Iterate(v=v, sig=sig[:, wc].copy(), tau=tau[:, zi].copy(), q=q[:, wc].copy(), z=z[:, zi].copy())
 
 
 def _iterate(
@@ -669,9 +812,12 @@ def _iterate(
     thresholds = _thresholds(system)
     res, refac, it = _Residuals(np.inf, np.inf, np.inf, np.inf), 0, 0
     acc = _Acceleration((x.q, x.z, x.sig, x.tau)) if accelerate else None
+    pending = None  # S^T (a (r q - sigma)) of the iterate the next v-step uses
     for it in range(1, max_iterations + 1):  # noqa: B007 (it is the count after the loop)
+        if pending is None:
+            pending = ST @ (system.a * (system.r * x.q - x.sig)).ravel()
         basal = (system.b * (system.r_f * x.z - x.tau)).ravel()
-        rhs = rhs0 + ST @ (system.a * (system.r * x.q - x.sig)).ravel() + (basal if bed is None else bed.BT @ basal)
+        rhs = rhs0 + pending + (basal if bed is None else bed.BT @ basal)
         if system.lu is not None:
             if system.free_dofs is None:
                 x.v = system.lu.solve(rhs)
@@ -681,12 +827,16 @@ def _iterate(
         V = x.v.reshape(dim, na) if bed is None else (bed.B @ x.v).reshape(dim, -1)
         q_new, z_new = _shrinks(system, thresholds, e, V, x, viscosity)
         de, dV = e - q_new, V - z_new
-        res = _residuals(system, ST, de, dV, q_new, z_new, x, wa, wb)
         new = (q_new, z_new, x.sig + system.r * de, x.tau + system.r_f * dV)
+        nxt = acc.next(new, (x.q, x.z, x.sig, x.tau), system) if acc else new
+        # one pass over S^T for the residual force r S^T a (q - q_used) and the next v-step's term
+        both = ST @ np.stack([(system.a * (q_new - x.q)).ravel(), (system.a * (system.r * nxt[0] - nxt[2])).ravel()], 1)
+        pending = both[:, 1]
+        res = _residuals(system, both[:, 0] * system.r, de, dV, z_new, x, wa, wb)
         if res.primal + res.dual <= tol_abs or system.lu is None or it == max_iterations:
             x.q, x.z, x.sig, x.tau = new
             break
-        x.q, x.z, x.sig, x.tau = acc.next(new, (x.q, x.z, x.sig, x.tau), system) if acc else new
+        x.q, x.z, x.sig, x.tau = nxt
         if system.adaptive and refac < MAX_REFACTORISATIONS and _is_check(it):
             changed = _balanced_penalties(system, res, 0.1 * tol_abs)
             if changed is not None:
@@ -694,6 +844,7 @@ def _iterate(
                 lift = system.coupling @ v_fixed if v_fixed is not None else None
                 thresholds = _thresholds(system)
                 refac += 1
+                pending = None
                 if acc:
                     x.q, x.z, x.sig, x.tau = new
                     acc = _Acceleration(new)
@@ -714,18 +865,31 @@ class _Acceleration:
 
     def next(self, new, hat, system):
         q, z, sig, tau = new
-        c = float(np.sum(system.a * ((sig - hat[2]) ** 2 / system.r + system.r * (q - hat[0]) ** 2))) + float(
-            np.sum(system.b * ((tau - hat[3]) ** 2 / system.r_f + system.r_f * (z - hat[1]) ** 2))
+        c = _combined(system.a, sig - hat[2], q - hat[0], system.r) + _combined(
+            system.b, tau - hat[3], z - hat[1], system.r_f
         )
         if c < self.ETA * self.c:
             alpha = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * self.alpha**2))
             beta = (self.alpha - 1.0) / alpha
-            out = tuple(n + beta * (n - p) for n, p in zip(new, self.prev))
+            out = tuple(_extrapolated(n, p, beta) for n, p in zip(new, self.prev))
             self.alpha, self.c = alpha, c
         else:
             out, self.alpha, self.c = self.prev, 1.0, self.c / self.ETA
         self.prev = new
         return out
+
+
+def _combined(w: np.ndarray, dy: np.ndarray, dx: np.ndarray, r: float) -> float:
+    """sum_k w_k (|dy_k|^2 / r + r |dx_k|^2) over the columns k."""
+    return float(w @ (np.einsum("ij,ij->j", dy, dy) / r + r * np.einsum("ij,ij->j", dx, dx)))
+
+
+def _extrapolated(n: np.ndarray, p: np.ndarray, beta: float) -> np.ndarray:
+    """n + beta (n - p), in one new array."""
+    out = np.subtract(n, p)
+    out *= beta
+    out += n
+    return out
 
 
 def _thresholds(system: StepSystem) -> tuple[np.ndarray, np.ndarray]:
@@ -749,11 +913,10 @@ def _shrinks(system, thresholds, e, V, x: _Iterate, viscosity):
     return q_new, z_new
 
 
-def _residuals(system, ST, de, dV, q_new, z_new, x: _Iterate, wa, wb) -> _Residuals:
+def _residuals(system, force, de, dV, z_new, x: _Iterate, wa, wb) -> _Residuals:
     """The parts of the velocity error estimate (m/s), see ``_Residuals``, from the primal
-    residuals de = e(v) - q and dV = v - z."""
+    residuals de = e(v) - q and dV = v - z and the residual force r S^T a (q_new - q) (N)."""
     dt = system.dt
-    force = ST @ (system.a * (q_new - x.q)).ravel() * system.r  # (n_dofs,) N
     if system.fixed_dofs is not None:
         force[system.fixed_dofs] = 0.0  # the prescribed velocities are exact
     dv = (dt * force).reshape(dV.shape[0], len(system.mass)) / np.maximum(system.mass, 1e-300)

@@ -102,12 +102,12 @@ class FlowState:
     warm: object = None  # the velocity solver's warm state (opaque; restarts: ``warm.arrays()``)
     mass_inflow: float = 0.0  # kg
     mass_outflow: float = 0.0  # kg
-    alg2_iterations_total: int = 0
+    velocity_iterations_total: int = 0
     factorisations: int = 0
     runout: float = -math.inf  # furthest x1 reached by a wet cell (m)
     arrest_time: float | None = None
     output_index: int = 0  # outputs written so far
-    last_alg2_iterations: int = 0
+    last_velocity_iterations: int = 0
     last_dt: float = 0.0
     wall_seconds: float = 0.0
     history: tuple = ()  # records (dicts) at the output times
@@ -279,8 +279,8 @@ def _record(setup: FlowSetup, st: FlowState, dt: float) -> dict:
         "max_speed": float(speed[mass_nodes > 0].max(initial=0.0)),
         "mean_velocity": [float(c) for c in mean],
         "front": float(_front(setup, st.h)),
-        "alg2_iterations": int(st.last_alg2_iterations),
-        "alg2_iterations_total": int(st.alg2_iterations_total),
+        "velocity_iterations": int(st.last_velocity_iterations),
+        "velocity_iterations_total": int(st.velocity_iterations_total),
     }
 
 
@@ -435,9 +435,9 @@ def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     for _ in range(MAX_HALVINGS):
         t_new = t_out if hit else st.t + dt
         inflow = _inflow_on_step(setup, st, t_new, dt, run.g_inflow)
-        stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending)
+        stage = _stage(setup, st.h, st.u, st.warm, dt, inflow, pending, t_new)
         if stage is not None and setup.settings.order == 2:
-            stage = _heun(setup, st, stage, dt, inflow, pending)
+            stage = _heun(setup, st, stage, dt, inflow, pending, t_new)
         if stage is not None:
             break
         dt, hit = 0.5 * dt, False
@@ -446,9 +446,9 @@ def _advance(setup: FlowSetup, run: _Run, dt: float, t_out: float, hit: bool):
     return _next_state(setup, run, st, stage, t_new, dt), stage.result.status, hit
 
 
-def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending: bool):
-    """Transport from (h, u) over dt, then the velocity step on the new thickness; None if the
-    transport needs a shorter step."""
+def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending: bool, time_level: float):
+    """Transport from (h, u) over dt, then the velocity step on the new thickness (its velocity at
+    ``time_level``, s); None if the transport needs a shorter step."""
     s = setup.settings
     is_open = open_facets(setup.geom, inflow.feeding)
     bed = setup.ops.field
@@ -474,7 +474,7 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
         released,
     )
     ustar = u if s.transport == "none" else transported_velocity(tr, step.active)
-    step = step.with_target(ustar)
+    step = replace(step.with_target(ustar), time=float(time_level))
     res = setup.solver.solve(step, warm)
     status = res.status
     limit = ARREST_FACTOR * status.tolerance * status.velocity_scale
@@ -496,12 +496,12 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
     )
 
 
-def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pending):
+def _heun(setup: FlowSetup, st: FlowState, first: _Stage, dt: float, inflow, pending, t_new: float):
     """Order 2 in time: a second stage from the first one's (h1, u1), then the mean of
     (h^n, V^n u^n) and (h2, V2 u2) (Heun's method, strong-stability preserving: h stays >= 0 and
     the mass is conserved). A second stage that is arrested makes the step arrested."""
     res1 = first.result
-    second = _stage(setup, first.transport.h, first.velocity, res1.warm, dt, inflow, pending)
+    second = _stage(setup, first.transport.h, first.velocity, res1.warm, dt, inflow, pending, t_new + dt)
     if second is None:
         return None
     tr1, tr2 = first.transport, second.transport
@@ -560,11 +560,11 @@ def _next_state(setup: FlowSetup, run: _Run, st: FlowState, stage: _Stage, t_new
         warm=res.warm,
         mass_inflow=st.mass_inflow + rho * tr.inflow,
         mass_outflow=st.mass_outflow + rho * tr.outflow,
-        alg2_iterations_total=st.alg2_iterations_total + status.iterations,
+        velocity_iterations_total=st.velocity_iterations_total + status.iterations,
         factorisations=st.factorisations + status.factorisations,
         runout=max(st.runout, _front(setup, tr.h)),
         arrest_time=arrest,
-        last_alg2_iterations=status.iterations,
+        last_velocity_iterations=status.iterations,
         last_dt=dt,
         active=stage.active,
         wall_seconds=run.wall0 + time.perf_counter() - run.t_wall,
@@ -639,8 +639,9 @@ def summary_dict(result: SimulationResult) -> dict:
         "mass_balance_error": total_mass(setup, st.h) - (result.mass_initial + st.mass_inflow - st.mass_outflow),
         "steps": st.step,
         "t_final": st.t,
-        "alg2_iterations_total": st.alg2_iterations_total,
-        "alg2_iterations_per_step": st.alg2_iterations_total / max(st.step, 1),
+        "velocity_solver": setup.solver.name,
+        "velocity_iterations_total": st.velocity_iterations_total,
+        "velocity_iterations_per_step": st.velocity_iterations_total / max(st.step, 1),
         "factorisations": st.factorisations,
         "wall_seconds": st.wall_seconds,
         "final_safety_factor": (None if f is None else (f if math.isfinite(f) else "inf")),
