@@ -18,10 +18,11 @@ import pytest
 import skfem
 from conftest import affine
 
+from dynamics.rest import rest_factor
 from dynamics.simulate import initial_state, setup_flow, simulate
-from onset import Slope, safety_factor
+from onset import Slope
 from onset.mesh import build_mesh
-from onset.model import MeshThickness, parse_problem
+from onset.model import parse_problem
 from onset.model.bed import Bed
 
 ALPHA, PHI = 30.0, 35.0  # the plane's angle and its fall line's direction in the horizontal (deg)
@@ -122,11 +123,10 @@ def _bowl(kappa: float, mu_f: float, steps: int, mesh_size: float = 0.5, radius:
 
 def _onset_factor(problem) -> float:
     """The P1 factor of the problem's initial cell thickness on the bed (onset's kinematic bound,
-    with the kinks), on the mesh of the flow."""
+    with the kinks) under the velocity step's own load (the well-balanced one: ``dynamics.rest``),
+    on the mesh of the flow."""
     setup = setup_flow(problem)
-    h = setup.discretisation.layer.h_mean
-    res = safety_factor(problem, "p1", mesh=setup.mesh, thickness=MeshThickness(h, "cell"))
-    return float(res.safety_factor)
+    return rest_factor(setup, setup.discretisation.layer.h_mean)
 
 
 def _scaled(problem, s: float):

@@ -19,6 +19,7 @@ kinematic bound's, term by term (exact blocking). On a plane given as a bed A = 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -51,6 +52,11 @@ class BedField:
     jump_bound: np.ndarray  # (r,) s_max(S U_r) (-)
     normal_jump: sp.csr_matrix  # (r, dim n) w_n of C v
     mesh_facets: Facets
+
+    @cached_property
+    def local_t(self) -> sp.csr_matrix:
+        """C^T (dim n, dim m nv): local dof loads -> nodal loads."""
+        return self.local.T.tocsr()
 
 
 def bed_field(mesh: Mesh, bed: FacetGeometry) -> BedField:

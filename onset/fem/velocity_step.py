@@ -48,6 +48,7 @@ from onset.model import ShallowLaw, ViscosityLaw, Wall
 
 from .bed import FacetGeometry
 from .bed_field import BedField, bed_field
+from .lake import LakeGeometry, lake_geometry, lake_load
 from .layer import cell_layer_integrals, edge_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
 
@@ -81,6 +82,7 @@ class P1Operators:
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
     bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
     field: BedField | None = None  # the continuous field along the bed's fixed maps (bed only)
+    lake: LakeGeometry | None = None  # the fixed maps of the reference lakes (``onset.fem.lake``)
 
     @cached_property
     def bed_rows(self) -> sp.csr_matrix:
@@ -160,6 +162,7 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
         cell_nodes=mesh.t,
         bed=bed,
         field=field,
+        lake=lake_geometry(mesh, bed, field),
     )
 
 
@@ -280,6 +283,7 @@ def velocity_step(
         mass = law.density * (ops.lumping @ (np.maximum(h, 0.0) * ops.bed.area_factor))
         bed, load = _bed_terms(ops, mesh, law, hw, mass, P, G, G2, F, curvature_force)
         G, F = load_x1(ops, G, G2), bed.threshold
+    load = load - lake_load(ops, law, hw, dry_threshold)
     return VelocityStep(
         ops=ops,
         h=h.copy(),

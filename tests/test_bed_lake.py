@@ -1,0 +1,140 @@
+"""A lake at rest stays exactly at rest (docs/bed.md, "A lake at rest"): the P0 lake whose free
+surface is horizontal (head Phi_T + g_n,T h_T the same on every wet cell, computed here from the
+nodal bed heights, independently of onset.fem.lake) in a paraboloidal bowl, in an irregular bowl
+(a rough bed of several sines on an odd polygon) and against walls on a tilted plane (the plane's
+own code path): the solver's velocity stays below 1e-12 m/s and h unchanged to round-off over
+10^2 steps (10^3 in the slow suite), at orders 1 and 2, with a shoreline where h -> 0 in every
+case. The same lake without the balance (the load l alone) is far from balanced, and a lake
+perturbed by 1 % moves at once: the balance is not a zero load."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+
+from dynamics.simulate import initial_state, setup_flow, simulate, step_on
+from onset.fem.lake import lake_load
+from onset.model import parse_problem
+from onset.model.bed import Bed
+
+DEPTH = 0.5  # m, the lake's deepest cell
+
+
+def _problem(domain: dict, angle: float, steps: int, order: int, walls=()):
+    return parse_problem(
+        {
+            "slope": {"angle": angle},
+            "material": {"law": "bingham", "density": 1000.0, "yield_stress": 0.0, "viscosity": 0.0},
+            "base": {"friction": 0.0},
+            "domain": domain,
+            "thickness": {"kind": "uniform", "value": 0.1},
+            "walls": [{"segment": s} for s in walls],
+            "dynamics": {
+                "t_end": steps * 1e-3,
+                "dt_max": 1e-3,
+                "output_interval": steps * 1e-3,
+                "dry_threshold": 1e-6,
+                "order": order,
+                "stop_at_arrest": False,
+                "velocity": {"tolerance": 1e-8, "max_iterations": 20000},
+            },
+        }
+    )
+
+
+def _case(name: str, steps: int, order: int):
+    if name == "paraboloid":
+        p = _problem({"shape": "disc", "radius": 4.0, "mesh_size": 0.5}, 0.0, steps, order)
+        return dc.replace(p, bed=Bed(expression="(x * x + y * y) / 10"))
+    if name == "irregular":
+        poly = [[-4.0, -3.0], [1.0, -4.2], [4.5, -1.0], [3.5, 3.0], [-0.5, 4.0], [-4.2, 1.5]]
+        p = _problem({"shape": "polygon", "vertices": poly, "mesh_size": 0.45}, 0.0, steps, order)
+        bed = "(x * x + 1.7 * y * y) / 12 + 0.12 * sin(2.3 * x + 1) * cos(1.9 * y) + 0.05 * sin(5.1 * x - 3.7 * y)"
+        return dc.replace(p, bed=Bed(expression=bed))
+    # a plane at 20 deg, walls across its foot and along its sides: the lake fills the foot
+    walls = [[[6.0, 0.0], [6.0, 2.0]], [[0.0, 0.0], [6.0, 0.0]], [[0.0, 2.0], [6.0, 2.0]]]
+    return _problem({"shape": "rectangle", "length": 6.0, "width": 2.0, "mesh_size": 0.3}, 20.0, steps, order, walls)
+
+
+def _lake(setup) -> np.ndarray:
+    """The P0 lake at rest of depth DEPTH: h_T = max(0, (eta - Phi_T) / g_n,T), Phi_T = g (cos theta
+    b - sin theta x1) at the centroid (the mean of the nodes'), g_n,T the facet's (g cos theta on
+    the plane)."""
+    law, mesh = setup.law, setup.mesh
+    st, ct = math.sin(law.angle_radians), math.cos(law.angle_radians)
+    b = np.zeros(mesh.p.shape[1]) if setup.ops.bed is None else setup.ops.bed.heights
+    phi = law.gravity * (ct * b - st * mesh.p[0])[mesh.t].mean(axis=0)
+    g_n = np.full(len(phi), law.gravity * ct) if setup.ops.bed is None else setup.ops.bed.normal_gravity
+    eta = np.min(phi + g_n * DEPTH)
+    return np.maximum(0.0, (eta - phi) / g_n)
+
+
+def _run(problem, h0):
+    setup = setup_flow(problem)
+    speeds = []
+    res = simulate(
+        problem,
+        setup=setup,
+        state=initial_state(setup, h0),
+        final_factor=False,
+        on_step=lambda st, status: speeds.append(status.max_speed),
+    )
+    return res, np.array(speeds)
+
+
+CASES = ["paraboloid", "irregular", "plane with walls"]
+
+
+def _check_rest(name: str, steps: int, order: int):
+    problem = _case(name, steps, order)
+    h0 = _lake(setup_flow(problem))
+    wet = h0 > 0
+    assert 0.2 < wet.mean() < 0.9  # a lake with a shoreline inside the domain
+    res, speeds = _run(problem, h0)
+    assert res.state.step == steps
+    assert speeds.max() < 1e-12  # the solver's velocity, before the arrest sets it to 0
+    assert np.max(np.abs(res.state.h - h0)) < 1e-14 * DEPTH
+    assert res.state.mass_outflow == 0.0
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("name", CASES)
+def test_a_lake_stays_at_rest_to_round_off_over_100_steps(name, order):
+    _check_rest(name, 100, order)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("name", CASES)
+def test_a_lake_stays_at_rest_to_round_off_over_1000_steps(name, order):
+    _check_rest(name, 1000, order)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_without_the_reference_lakes_the_lake_is_not_balanced(name):
+    """The step's load l alone (l = (l - R) + R) on the lake: R is a sizeable part of the gravity
+    at the active nodes (the imbalance that set a lake moving at mm/s), and the balanced load is
+    round-off of it."""
+    setup = setup_flow(_case(name, 10, 1))
+    step = step_on(setup, _lake(setup), 1e-3)
+    R = lake_load(setup.ops, setup.law, step.h_wet, setup.settings.dry_threshold)
+    act = np.tile(step.active, setup.ops.dim)
+    scale = np.max(np.abs(step.load + R)[act])
+    assert np.max(np.abs(R[act])) > 1e-3 * scale
+    assert np.max(np.abs(step.load[act])) < 1e-12 * scale
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_a_lake_perturbed_by_one_percent_moves(name):
+    """1 % more water in the wet cells on one side: the surface is no longer flat and the lake
+    moves in the first steps (above 1e-4 m/s after 10 ms)."""
+    problem = _case(name, 10, 1)
+    setup = setup_flow(problem)
+    h0 = _lake(setup)
+    c = setup.mesh.p[:, setup.mesh.t].mean(axis=1)
+    h1 = h0 * np.where(c[1] > 1.0, 1.01, 1.0)
+    res, speeds = _run(problem, h1)
+    assert speeds.max() > 1e-4
