@@ -157,8 +157,9 @@ def wall_reaction(
 
 def external_force(step: VelocityStep, result: VelocityResult) -> np.ndarray:
     """E = sum_i G_i - sum_i b_i (dim,) (N): the weight along the slope minus the basal shear (on a
-    bed the load's x2 component too)."""
-    E = -result.basal.sum(axis=1)
+    bed the load's x2 component too), plus the net force of the lake balance taken off the load
+    (``VelocityStep.lake_force``; onset.fem.lake)."""
+    E = -result.basal.sum(axis=1) + step.lake_force()
     E[0] += float(step.gravity_load.sum())
     if step.bed is not None and len(E) > 1:
         E[1] += float(step.bed.gravity_load_x2.sum())
@@ -265,10 +266,10 @@ def wall_forces(setup, state, walls: tuple[Wall, ...] | None = None, tolerance: 
     step, res = rest_solve(setup, state, tolerance=tolerance)
     nodal = wall_reaction(rops, step.load, res.membrane)
     traction = _facet_tractions(setup.mesh, walls, res.membrane, step.pressure, rops.area, step.wet)
-    driving = np.zeros(rops.dim)
-    driving[0] = float(step.gravity_load.sum())
+    driving = step.lake_force()
+    driving[0] += float(step.gravity_load.sum())
     if step.bed is not None and rops.dim > 1:
-        driving[1] = float(step.bed.gravity_load_x2.sum())
+        driving[1] += float(step.bed.gravity_load_x2.sum())
     wc, act = np.flatnonzero(step.wet), np.flatnonzero(step.active)
     stress = np.linalg.norm(res.membrane[:, wc], axis=0) * rops.area[wc]  # dual of s.e <= 2 K_T |e|
     yield_ratio = float(np.max(stress / np.maximum(step.plastic[wc], 1e-300), initial=0.0))

@@ -59,17 +59,42 @@ def _case(name: str, steps: int, order: int):
     return _problem({"shape": "rectangle", "length": 6.0, "width": 2.0, "mesh_size": 0.3}, 20.0, steps, order, walls)
 
 
+def _clipped_mean(xy: np.ndarray, f: np.ndarray) -> float:
+    """The mean over the triangle xy (3, 2) of max(0, f), f linear with vertex values f (3,): the
+    triangle clipped by f >= 0 (one Sutherland-Hodgman pass), fanned into triangles whose integral
+    of f is their area times the mean of f at their corners."""
+    pts, vals = [], []
+    for k in range(3):
+        a, b = k, (k + 1) % 3
+        if f[a] >= 0:
+            pts.append(xy[a])
+            vals.append(f[a])
+        if (f[a] >= 0) != (f[b] >= 0):
+            s = f[a] / (f[a] - f[b])
+            pts.append(xy[a] + s * (xy[b] - xy[a]))
+            vals.append(0.0)
+
+    def area(p, q, r):
+        return 0.5 * abs((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    fan = range(1, len(pts) - 1)
+    total = sum(area(pts[0], pts[k], pts[k + 1]) * (vals[0] + vals[k] + vals[k + 1]) / 3 for k in fan)
+    return total / area(*xy)
+
+
 def _lake(setup) -> np.ndarray:
-    """The P0 lake at rest of depth DEPTH: h_T = max(0, (eta - Phi_T) / g_n,T), Phi_T = g (cos theta
-    b - sin theta x1) at the centroid (the mean of the nodes'), g_n,T the facet's (g cos theta on
-    the plane)."""
+    """The P0 lake at rest of depth DEPTH: the cell means of the flat lake of one head eta,
+    h_T = mean over T of max(0, eta - Phi) / g_n,T, Phi = g (cos theta b - sin theta x1) linear on
+    the facet, g_n,T the facet's (g cos theta on the plane); eta: DEPTH above the lowest centroid."""
     law, mesh = setup.law, setup.mesh
     st, ct = math.sin(law.angle_radians), math.cos(law.angle_radians)
     b = np.zeros(mesh.p.shape[1]) if setup.ops.bed is None else setup.ops.bed.heights
-    phi = law.gravity * (ct * b - st * mesh.p[0])[mesh.t].mean(axis=0)
-    g_n = np.full(len(phi), law.gravity * ct) if setup.ops.bed is None else setup.ops.bed.normal_gravity
-    eta = np.min(phi + g_n * DEPTH)
-    return np.maximum(0.0, (eta - phi) / g_n)
+    phi = law.gravity * (ct * b - st * mesh.p[0])
+    phi = phi - phi.mean()
+    g_n = np.full(mesh.t.shape[1], law.gravity * ct) if setup.ops.bed is None else setup.ops.bed.normal_gravity
+    eta = np.min(phi[mesh.t].mean(axis=0) + g_n * DEPTH)
+    cells = range(mesh.t.shape[1])
+    return np.array([_clipped_mean(mesh.p[:, mesh.t[:, T]].T, eta - phi[mesh.t[:, T]]) / g_n[T] for T in cells])
 
 
 def _run(problem, h0):

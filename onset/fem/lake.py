@@ -8,15 +8,22 @@ T exactly when the head
 
     eta = Phi + g_n,T h      (J/kg = m2/s2)
 
-is constant there. The discrete lake at rest of the P0 thickness is h_T = max(0, (eta - Phi_T) /
-g_n,T), Phi_T the potential at T's centroid: one head eta for every wet cell (docs/bed.md, "A lake
-at rest"). Its load (the step's l = C^T (G, G2) + div^T P + w_n^T Pe, or the plane's) does not
-vanish: P0 h and the vertex rule only approximate the balance rho g_n h grad h = rho h a.
+is constant there. A cell's water at rest lies flat at a head eta_T over the part of the cell
+below it; its P0 thickness is the mean (``LakeHeads.lake``, closed form ``wet_mean``)
+
+    h_T = L_T(eta_T) = mean over T of max(0, eta_T - Phi(x)) / g_n,T
+
+(= (eta_T - Phi_T) / g_n,T, Phi_T at the centroid, on a cell wet all over), and the head of a
+cell thickness is the root of L_T(eta_T) = h_T (``LakeHeads.head``). The discrete lake at rest is
+the P0 thickness of one head eta on every cell, h_T = L_T(eta): the cell means of the flat lake,
+its shoreline cells partly wet (docs/bed.md, "A lake at rest"). Its load (the step's
+l = C^T (G, G2) + div^T P + w_n^T Pe, or the plane's) does not vanish: P0 h and the vertex rule
+only approximate the balance rho g_n h grad h = rho h a.
 
 Node i's *reference lake* is the lake of the node's own head eta_i (the area-weighted mean head
 of its wet cells) on the cells of the node:
 
-    h(i)_T = max(0, (eta_i - Phi_T) / g_n,T)    (0 where it is not above the dry threshold)
+    h(i)_T = L_T(eta_i)    (0 where it is not above the dry threshold)
 
 and ``lake_load`` is the load of the reference lakes, node by node: R_i = l_i(h(i)), the part of
 node i's load that the cells around it give with h(i) in place of h (their gravity and pressure,
@@ -25,9 +32,13 @@ and on a bed the pressure at the jumps of its edges). The well-balanced load is 
   - for the lake at rest h(i)_T = h_T on every cell of every node (to round-off), so l - R = 0:
     the lake stays at rest to round-off, at its shoreline too (a dry cell of a lake is one whose
     h(i) is 0);
-  - R_i is the discrete load of a smooth lake (linear on each facet, h -> 0 continuously at its
-    shoreline): its continuous counterpart vanishes, so R is of the size of the scheme's own
-    error on a lake, and l - R is consistent with the same loads;
+  - R_i is the discrete load of the cell means of a smooth lake (linear on each facet, h -> 0
+    continuously at its shoreline): its continuous counterpart vanishes, so R is of the size of
+    the scheme's own error on a lake, and l - R is consistent with the same loads;
+  - omega_i (``lake_weight``) takes the correction off where the node's cells are far from their
+    reference lake (beyond ``LAKE_BAND`` of the node's depth: a thin sheet on a slope, whose
+    reference lake would be a pool in its downhill cells, its residual not small against the
+    node's own load), continuously in h; the load is l - omega R;
   - R_i is 0 on a horizontal plane (h(i) is constant) at every interior node, to round-off: the
     plane's flows on a horizontal bed are unchanged;
   - on the nodes of the mesh boundary R = 0 (the domain's edge is open: water there leaves, a
@@ -56,20 +67,75 @@ from .p1 import barycentric_gradients
 LAKE_BAND = 0.05  # omega = 1 within 5 % of the node's depth of its reference lake, 0 beyond 10 %
 
 
+NEWTON_STEPS = 60  # at most; Newton on a convex increasing function converges monotonically
+
+
+def wet_mean(f: np.ndarray) -> np.ndarray:
+    """The mean over a simplex of max(0, f), f linear with vertex values f[0 .. nv-1] (axis 0;
+    nv = 3 a triangle, 2 a segment), in closed form (f1 >= f2 >= f3 sorted):
+
+        triangle  all >= 0: (f1 + f2 + f3) / 3;   f1, f2 > 0 >= f3: (f1 + f2 + f3) / 3 - f3^3 / (3 (f1 - f3) (f2 - f3));
+                  f1 > 0 >= f2: f1^3 / (3 (f1 - f2) (f1 - f3));   else 0
+        segment   all >= 0: (f1 + f2) / 2;   f1 > 0 >= f2: f1^2 / (2 (f1 - f2));   else 0
+
+    (the wet part at vertex 1 is the triangle of fractions f1 / (f1 - f2), f1 / (f1 - f3) of its edges)."""
+    f = -np.sort(-np.asarray(f, dtype=float), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if f.shape[0] == 2:
+            f1, f2 = f
+            one = f1 * f1 / (2.0 * (f1 - f2))
+            return np.where(f2 >= 0, 0.5 * (f1 + f2), np.where(f1 > 0, one, 0.0))
+        f1, f2, f3 = f
+        two = (f1 + f2 + f3) / 3.0 - f3**3 / (3.0 * (f1 - f3) * (f2 - f3))
+        one = f1**3 / (3.0 * (f1 - f2) * (f1 - f3))
+        return np.where(f3 >= 0, (f1 + f2 + f3) / 3.0, np.where(f2 > 0, two, np.where(f1 > 0, one, 0.0)))
+
+
+def wet_fraction(f: np.ndarray) -> np.ndarray:
+    """d wet_mean(f + s) / ds at s = 0: the part of the simplex where f > 0."""
+    f = -np.sort(-np.asarray(f, dtype=float), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if f.shape[0] == 2:
+            f1, f2 = f
+            return np.where(f2 >= 0, 1.0, np.where(f1 > 0, f1 / (f1 - f2), 0.0))
+        f1, f2, f3 = f
+        two = 1.0 - f3 * f3 / ((f1 - f3) * (f2 - f3))
+        one = f1 * f1 / ((f1 - f2) * (f1 - f3))
+        return np.where(f3 >= 0, 1.0, np.where(f2 > 0, two, np.where(f1 > 0, one, 0.0)))
+
+
 @dataclass(frozen=True)
 class LakeHeads:
-    """Per cell: Phi_T (J/kg, relative to the mean nodal Phi) and g_n,T (m/s2)."""
+    """Per cell: the potential Phi at its vertices (J/kg, relative to the mean nodal Phi) and g_n,T
+    (m/s2). A cell's water at rest lies flat at its head eta: h(x) = max(0, eta - Phi(x)) / g_n,T."""
 
-    potential: np.ndarray  # (m,) Phi at the centroid
+    vertex_potential: np.ndarray  # (nv, m)
     normal_gravity: np.ndarray  # (m,)
 
-    def head(self, h: np.ndarray) -> np.ndarray:
-        """(m,) eta_T = Phi_T + g_n,T h_T (J/kg)."""
-        return self.potential + self.normal_gravity * np.asarray(h, dtype=float)
+    def lake(self, eta: np.ndarray) -> np.ndarray:
+        """The P0 lake of head eta (per cell (m,), or per (vertex k, cell) pair (nv, m)): the mean
+        over T of max(0, eta - Phi) / g_n,T (m)."""
+        eta = np.asarray(eta, dtype=float)
+        phi = self.vertex_potential
+        f = eta[None] - (phi[:, None, :] if eta.ndim == 2 else phi)
+        return wet_mean(f) / self.normal_gravity
 
-    def lake(self, eta) -> np.ndarray:
-        """(m,) the P0 lake at rest of head eta: max(0, (eta - Phi_T) / g_n,T) (m)."""
-        return np.maximum(0.0, (eta - self.potential) / self.normal_gravity)
+    def head(self, h: np.ndarray) -> np.ndarray:
+        """(m,) the head eta_T of cell thickness h (m): lake(eta_T) = h_T (-inf where h = 0), by
+        Newton from eta0 = mean Phi + g_n h (exact for a cell wet all over; above the root otherwise,
+        and the wet mean is convex in eta, so the iterates decrease to it)."""
+        h = np.asarray(h, dtype=float)
+        phi, g_n = self.vertex_potential, self.normal_gravity
+        eta = phi.mean(axis=0) + g_n * h
+        part = np.flatnonzero((h > 0) & (eta < phi.max(axis=0)))
+        e, target, ph = eta[part], g_n[part] * h[part], phi[:, part]
+        for _ in range(NEWTON_STEPS):
+            r = wet_mean(e[None] - ph) - target
+            e = e - r / wet_fraction(e[None] - ph)
+            if np.all(np.abs(r) <= 4e-16 * target):
+                break
+        eta[part] = e
+        return np.where(h > 0, eta, -np.inf)
 
 
 @dataclass(frozen=True)
@@ -91,7 +157,7 @@ class LakeGeometry:
         phi = law.gravity * (math.cos(law.angle_radians) * self.b - math.sin(law.angle_radians) * self.x1)
         m = self.cell_nodes.shape[1]
         g_n = np.full(m, law.normal_gravity) if bed is None else bed.normal_gravity
-        return LakeHeads(potential=phi[self.cell_nodes].mean(axis=0), normal_gravity=g_n)
+        return LakeHeads(vertex_potential=phi[self.cell_nodes], normal_gravity=g_n)
 
 
 def lake_geometry(mesh: Mesh, bed: FacetGeometry | None = None, field=None) -> LakeGeometry:
@@ -143,7 +209,8 @@ def reference_thickness(cell_nodes: np.ndarray, area, heads: LakeHeads, hw: np.n
     w = np.where(hw > 0, area, 0.0)
     nodes = t.ravel()
     den = np.bincount(nodes, weights=np.tile(w, t.shape[0]), minlength=n)
-    num = np.bincount(nodes, weights=np.tile(w * heads.head(hw), t.shape[0]), minlength=n)
+    eta = np.where(hw > 0, heads.head(hw), 0.0)
+    num = np.bincount(nodes, weights=np.tile(w * eta, t.shape[0]), minlength=n)
     eta_node = np.divide(num, den, out=np.zeros(n), where=den > 0)
     ref = heads.lake(eta_node[t])
     return np.where((ref > dry_threshold) & (den[t] > 0), ref, 0.0)

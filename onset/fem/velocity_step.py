@@ -225,6 +225,14 @@ class VelocityStep:
     u_star: np.ndarray = field(default=None)  # (n, dim) the inertia target (m/s), 0 off the active nodes
     prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
     bed: BedStepTerms | None = None  # the bed's terms (None: the plane)
+    lake: np.ndarray | None = None  # (dim n,) omega R, taken off the load (``onset.fem.lake``) (N)
+
+    def lake_force(self) -> np.ndarray:
+        """(dim,) -sum_i omega_i R_i: the net force of the reference lakes' balance (N), an external
+        force of the layer like its weight (0 on a horizontal plane)."""
+        if self.lake is None:
+            return np.zeros(self.ops.dim)
+        return -self.lake.reshape(self.ops.dim, -1).sum(axis=1)
 
     def inertia_force(self) -> np.ndarray:
         """M u* / dt as (dim n,) component-major (N): diag(M) on the plane, the nodal metric
@@ -283,7 +291,8 @@ def velocity_step(
         mass = law.density * (ops.lumping @ (np.maximum(h, 0.0) * ops.bed.area_factor))
         bed, load = _bed_terms(ops, mesh, law, hw, mass, P, G, G2, F, curvature_force)
         G, F = load_x1(ops, G, G2), bed.threshold
-    load = load - lake_load(ops, law, hw, dry_threshold)
+    lake = lake_load(ops, law, hw, dry_threshold)
+    load = load - lake
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -306,6 +315,7 @@ def velocity_step(
         u_star=np.zeros((ops.n_nodes, ops.dim)),
         prescribed_velocity=None if prescribed_velocity is None else np.asarray(prescribed_velocity, dtype=float),
         bed=bed,
+        lake=lake,
     )
 
 
