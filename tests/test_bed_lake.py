@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from dynamics.simulate import initial_state, setup_flow, simulate, step_on
-from onset.fem.lake import lake_load
+from onset.fem.lake import LakeHeads, lake_load, wet_mean
 from onset.model import parse_problem
 from onset.model.bed import Bed
 
@@ -163,3 +163,35 @@ def test_a_lake_perturbed_by_one_percent_moves(name):
     h1 = h0 * np.where(c[1] > 1.0, 1.01, 1.0)
     res, speeds = _run(problem, h1)
     assert speeds.max() > 1e-4
+
+
+def test_the_wet_mean_and_the_head_of_a_cell_are_exact():
+    """The closed-form mean of max(0, f) over a triangle against the clipping of the test, on random
+    triangles and levels that cut them in every way; over a segment against its exact value; and the
+    head's Newton root: L_T(eta_T) = h_T to round-off on partly wet cells."""
+    rng = np.random.default_rng(7)
+    xy = rng.normal(size=(200, 3, 2))
+    f = rng.normal(size=(200, 3))
+    ref = np.array([_clipped_mean(p, v) for p, v in zip(xy, f)])
+    assert all(np.sum((f > 0).sum(axis=1) == k) > 10 for k in range(4))  # 0 to 3 corners wet
+    np.testing.assert_allclose(wet_mean(f.T), ref, rtol=1e-12, atol=1e-15)
+    a, b = rng.normal(size=(2, 100))  # segment: the positive part of a + (b - a) s, s in [0, 1]
+    exact = np.where((a > 0) & (b > 0), (a + b) / 2, np.maximum(a, b) ** 2 / (2 * np.abs(a - b)) * ((a > 0) | (b > 0)))
+    np.testing.assert_allclose(wet_mean(np.stack([a, b])), exact, rtol=1e-13)
+    heads = LakeHeads(vertex_potential=9.81 * rng.uniform(0, 1, size=(3, 200)), normal_gravity=np.full(200, 9.0))
+    h = rng.uniform(1e-4, 0.2, 200)
+    assert np.any(heads.head(h) < heads.vertex_potential.max(axis=0))  # partly wet cells among them
+    np.testing.assert_allclose(heads.lake(heads.head(h)), h, rtol=1e-13)
+
+
+def test_the_reference_lakes_change_nothing_on_a_horizontal_plane():
+    """On a horizontal plane the reference lake of every node is uniform, whose load at an interior
+    node is zero: a layer 1 % from flat (omega = 1 everywhere) keeps its load to round-off."""
+    problem = _problem({"shape": "rectangle", "length": 4.0, "width": 3.0, "mesh_size": 0.3}, 0.0, 10, 1)
+    setup = setup_flow(problem)
+    c = setup.mesh.p[:, setup.mesh.t].mean(axis=1)
+    step = step_on(setup, 1.0 + 0.01 * np.sin(c[0]) * np.cos(c[1]), 1e-3)
+    R = lake_load(setup.ops, setup.law, step.h_wet, setup.settings.dry_threshold)
+    scale = np.abs(step.load).max()
+    assert scale > 1.0
+    assert np.abs(R).max() < 1e-12 * scale
