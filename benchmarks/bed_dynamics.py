@@ -13,8 +13,10 @@ the same triangles:
   edge a kink; the iterations differ, so the time per ALG2 iteration is printed too).
 
 Runs alternate (plane, plane as a bed, curved bed, twice) and the faster of each pair counts.
+``--part lake``: the share of each run's wall time spent in the lake balance of the velocity step
+(``onset.fem.lake.lake_load``, timed inside the same runs).
 
-    OMP_NUM_THREADS=1 python benchmarks/bed_dynamics.py [--mesh-size 0.15] [--steps 30]
+    OMP_NUM_THREADS=1 python benchmarks/bed_dynamics.py [--part lake] [--mesh-size 0.15] [--steps 30]
 """
 
 from __future__ import annotations
@@ -125,14 +127,41 @@ def dynamics_part(mesh_size: float, steps: int) -> None:
         )
 
 
+def lake_part(mesh_size: float, steps: int) -> None:
+    import onset.fem.velocity_step as vs
+
+    spent = [0.0]
+    balance = vs.lake_load
+
+    def timed(*args):
+        t0 = time.perf_counter()
+        out = balance(*args)
+        spent[0] += time.perf_counter() - t0
+        return out
+
+    vs.lake_load = timed
+    cases = _cases(mesh_size)
+    h0 = setup_flow(cases[0][1], cases[0][2]).discretisation.layer.h_mean
+    print(f"lake balance: {cases[0][2].t.shape[1]} triangles, {steps} steps")
+    print("| case | wall s | in the lake balance (s) | share |")
+    print("|---|---|---|---|")
+    for name, pb, mesh in cases:
+        spent[0] = 0.0
+        r = _run(pb, mesh, h0, steps)
+        print(f"| {name} | {r['seconds']:.2f} | {spent[0]:.3f} | {spent[0] / r['seconds']:.3f} |")
+    vs.lake_load = balance
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", choices=("dynamics",), default="dynamics")
+    ap.add_argument("--part", choices=("dynamics", "lake"), default="dynamics")
     ap.add_argument("--mesh-size", type=float, default=0.15)
     ap.add_argument("--steps", type=int, default=30)
     args = ap.parse_args()
     if args.part == "dynamics":
         dynamics_part(args.mesh_size, args.steps)
+    else:
+        lake_part(args.mesh_size, args.steps)
 
 
 if __name__ == "__main__":

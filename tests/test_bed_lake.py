@@ -1,11 +1,12 @@
-"""A lake at rest stays exactly at rest (docs/bed.md, "A lake at rest"): the P0 lake whose free
-surface is horizontal (head Phi_T + g_n,T h_T the same on every wet cell, computed here from the
-nodal bed heights, independently of onset.fem.lake) in a paraboloidal bowl, in an irregular bowl
-(a rough bed of several sines on an odd polygon) and against walls on a tilted plane (the plane's
-own code path): the solver's velocity stays below 1e-12 m/s and h unchanged to round-off over
-10^2 steps (10^3 in the slow suite), at orders 1 and 2, with a shoreline where h -> 0 in every
-case. The same lake without the balance (the load l alone) is far from balanced, and a lake
-perturbed by 1 % moves at once: the balance is not a zero load."""
+"""A lake at rest stays exactly at rest (docs/bed.md, "Flow on a bed: a lake at rest"): the P0
+lake whose free surface is horizontal (the cell means of the flat lake of one head eta = Phi + g_n h,
+computed here from the nodal bed heights by clipping every cell, independently of onset.fem.lake)
+in a paraboloidal bowl, in an irregular bowl (a rough bed of several sines on an odd polygon), in
+a 1D bowl and against walls on a tilted plane (the plane's own code path): the solver's velocity
+stays below 1e-12 m/s and h unchanged to round-off over 10^2 steps (10^3 in the slow suite), at
+orders 1 and 2, with a shoreline where h -> 0 in every case. The same lake without the balance
+(the load l alone) is far from balanced, and a lake perturbed by 1 % moves at once: the balance is
+not a zero load."""
 
 from __future__ import annotations
 
@@ -54,6 +55,9 @@ def _case(name: str, steps: int, order: int):
         p = _problem({"shape": "polygon", "vertices": poly, "mesh_size": 0.45}, 0.0, steps, order)
         bed = "(x * x + 1.7 * y * y) / 12 + 0.12 * sin(2.3 * x + 1) * cos(1.9 * y) + 0.05 * sin(5.1 * x - 3.7 * y)"
         return dc.replace(p, bed=Bed(expression=bed))
+    if name == "1D bowl":
+        p = _problem({"shape": "interval", "length": 8.0, "origin": [-4.0, 0.0], "mesh_size": 0.2}, 0.0, steps, order)
+        return dc.replace(p, bed=Bed(expression="x * x / 10 + 0.1 * sin(3 * x)"))
     # a plane at 20 deg, walls across its foot and along its sides: the lake fills the foot
     walls = [[[6.0, 0.0], [6.0, 2.0]], [[0.0, 0.0], [6.0, 0.0]], [[0.0, 2.0], [6.0, 2.0]]]
     return _problem({"shape": "rectangle", "length": 6.0, "width": 2.0, "mesh_size": 0.3}, 20.0, steps, order, walls)
@@ -93,6 +97,11 @@ def _lake(setup) -> np.ndarray:
     phi = phi - phi.mean()
     g_n = np.full(mesh.t.shape[1], law.gravity * ct) if setup.ops.bed is None else setup.ops.bed.normal_gravity
     eta = np.min(phi[mesh.t].mean(axis=0) + g_n * DEPTH)
+    if mesh.p.shape[0] == 1:  # a segment: the wet part's length times the mean of f over it
+        f = eta - phi[mesh.t]
+        hi, lo = f.max(axis=0), f.min(axis=0)
+        wet = np.where(lo >= 0, 1.0, np.where(hi > 0, hi / np.where(hi > lo, hi - lo, 1.0), 0.0))
+        return wet * np.where(lo >= 0, f.mean(axis=0), 0.5 * np.maximum(hi, 0.0)) / g_n
     cells = range(mesh.t.shape[1])
     return np.array([_clipped_mean(mesh.p[:, mesh.t[:, T]].T, eta - phi[mesh.t[:, T]]) / g_n[T] for T in cells])
 
@@ -110,7 +119,7 @@ def _run(problem, h0):
     return res, np.array(speeds)
 
 
-CASES = ["paraboloid", "irregular", "plane with walls"]
+CASES = ["paraboloid", "irregular", "plane with walls", "1D bowl"]
 
 
 def _check_rest(name: str, steps: int, order: int):
@@ -160,7 +169,7 @@ def test_a_lake_perturbed_by_one_percent_moves(name):
     setup = setup_flow(problem)
     h0 = _lake(setup)
     c = setup.mesh.p[:, setup.mesh.t].mean(axis=1)
-    h1 = h0 * np.where(c[1] > 1.0, 1.01, 1.0)
+    h1 = h0 * np.where(c[-1] > (1.0 if setup.ops.dim == 2 else 0.0), 1.01, 1.0)
     res, speeds = _run(problem, h1)
     assert speeds.max() > 1e-4
 
