@@ -98,7 +98,7 @@ def test_plane_given_as_an_oblique_bed_at_order_two_differs_by_its_discretisatio
     assert float(np.sum(np.abs(bed.state.h - plane.state.h) * area)) < 0.01 * volume
 
 
-def _bowl(kappa: float, mu_f: float, steps: int, mesh_size: float = 0.5, radius: float = 5.0):
+def _bowl(kappa: float, mu_f: float, steps: int, mesh_size: float = 0.5, radius: float = 5.0, tolerance=1e-6):
     """A Bingham cap (0.3 m at the centre, 2 m radius) in the bowl b = (x^2 + y^2) / (2 R) over the
     horizontal, and dt_max = 1 ms so that ``steps`` steps make t_end."""
     problem = parse_problem(
@@ -114,7 +114,7 @@ def _bowl(kappa: float, mu_f: float, steps: int, mesh_size: float = 0.5, radius:
                 "output_interval": steps * 1e-3,
                 "dry_threshold": 1e-6,
                 "stop_at_arrest": False,
-                "velocity": {"tolerance": 1e-6, "max_iterations": 20000},
+                "velocity": {"tolerance": tolerance, "max_iterations": 20000},
             },
         }
     )
@@ -139,8 +139,11 @@ def test_bowl_deposit_stays_exactly_at_rest_iff_its_onset_factor_is_at_least_one
     """The deposit off the bowl's centre (it would slide down) with its strength scaled to the P1
     factor 1.03 on the bed: u = 0 and h unchanged, exactly, over 10^3 steps; at 0.97 it starts in
     the first steps. The velocity step's dissipation is the onset's (facet strain, friction per
-    facet vertex, the kinks), so the two answers agree."""
-    base = _bowl(200.0, 0.2, 1000)
+    facet vertex, the kinks) and its load the factor's (``dynamics.rest``: with the lake balance),
+    so the two answers agree. ALG2 at 1e-7: at 1e-6 its first step from rest stops at 2.5e-7 m/s on
+    a rim node of friction weight 0.004 N, above the arrest threshold 10 tol g dt = 1e-7 m/s (one
+    step of creep, 2e-13 m, then arrest); at 1e-7 at 2.7e-10 m/s."""
+    base = _bowl(200.0, 0.2, 1000, tolerance=1e-7)
     lam = _onset_factor(base)
     held = simulate(_scaled(base, 1.03 / lam), final_factor=False)
     assert held.state.step == 1000
