@@ -187,7 +187,8 @@ def test_the_wet_mean_and_the_head_of_a_cell_are_exact():
     a, b = rng.normal(size=(2, 100))  # segment: the positive part of a + (b - a) s, s in [0, 1]
     exact = np.where((a > 0) & (b > 0), (a + b) / 2, np.maximum(a, b) ** 2 / (2 * np.abs(a - b)) * ((a > 0) | (b > 0)))
     np.testing.assert_allclose(wet_mean(np.stack([a, b])), exact, rtol=1e-13)
-    heads = LakeHeads(vertex_potential=9.81 * rng.uniform(0, 1, size=(3, 200)), normal_gravity=np.full(200, 9.0))
+    phi = np.sort(9.81 * rng.uniform(0, 1, size=(3, 200)), axis=0)  # increasing, as LakeHeads holds them
+    heads = LakeHeads(vertex_potential=phi, normal_gravity=np.full(200, 9.0))
     h = rng.uniform(1e-4, 0.2, 200)
     assert np.any(heads.head(h) < heads.vertex_potential.max(axis=0))  # partly wet cells among them
     np.testing.assert_allclose(heads.lake(heads.head(h)), h, rtol=1e-13)

@@ -70,16 +70,17 @@ LAKE_BAND = 0.05  # omega = 1 within 5 % of the node's depth of its reference la
 NEWTON_STEPS = 60  # at most; Newton on a convex increasing function converges monotonically
 
 
-def wet_mean(f: np.ndarray) -> np.ndarray:
+def wet_mean(f: np.ndarray, presorted: bool = False) -> np.ndarray:
     """The mean over a simplex of max(0, f), f linear with vertex values f[0 .. nv-1] (axis 0;
-    nv = 3 a triangle, 2 a segment), in closed form (f1 >= f2 >= f3 sorted):
+    nv = 3 a triangle, 2 a segment), in closed form (f1 >= f2 >= f3 sorted; ``presorted``: f is
+    already in that order):
 
         triangle  all >= 0: (f1 + f2 + f3) / 3;   f1, f2 > 0 >= f3: (f1 + f2 + f3) / 3 - f3^3 / (3 (f1 - f3) (f2 - f3));
                   f1 > 0 >= f2: f1^3 / (3 (f1 - f2) (f1 - f3));   else 0
         segment   all >= 0: (f1 + f2) / 2;   f1 > 0 >= f2: f1^2 / (2 (f1 - f2));   else 0
 
     (the wet part at vertex 1 is the triangle of fractions f1 / (f1 - f2), f1 / (f1 - f3) of its edges)."""
-    f = -np.sort(-np.asarray(f, dtype=float), axis=0)
+    f = np.asarray(f, dtype=float) if presorted else -np.sort(-np.asarray(f, dtype=float), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         if f.shape[0] == 2:
             f1, f2 = f
@@ -91,9 +92,9 @@ def wet_mean(f: np.ndarray) -> np.ndarray:
         return np.where(f3 >= 0, (f1 + f2 + f3) / 3.0, np.where(f2 > 0, two, np.where(f1 > 0, one, 0.0)))
 
 
-def wet_fraction(f: np.ndarray) -> np.ndarray:
+def wet_fraction(f: np.ndarray, presorted: bool = False) -> np.ndarray:
     """d wet_mean(f + s) / ds at s = 0: the part of the simplex where f > 0."""
-    f = -np.sort(-np.asarray(f, dtype=float), axis=0)
+    f = np.asarray(f, dtype=float) if presorted else -np.sort(-np.asarray(f, dtype=float), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         if f.shape[0] == 2:
             f1, f2 = f
@@ -106,10 +107,11 @@ def wet_fraction(f: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LakeHeads:
-    """Per cell: the potential Phi at its vertices (J/kg, relative to the mean nodal Phi) and g_n,T
-    (m/s2). A cell's water at rest lies flat at its head eta: h(x) = max(0, eta - Phi(x)) / g_n,T."""
+    """Per cell: the potential Phi at its vertices, in increasing order (J/kg, relative to the
+    mean nodal Phi), and g_n,T (m/s2). A cell's water at rest lies flat at its head eta:
+    h(x) = max(0, eta - Phi(x)) / g_n,T."""
 
-    vertex_potential: np.ndarray  # (nv, m)
+    vertex_potential: np.ndarray  # (nv, m), increasing along axis 0
     normal_gravity: np.ndarray  # (m,)
 
     def lake(self, eta: np.ndarray) -> np.ndarray:
@@ -117,24 +119,27 @@ class LakeHeads:
         over T of max(0, eta - Phi) / g_n,T (m)."""
         eta = np.asarray(eta, dtype=float)
         phi = self.vertex_potential
-        f = eta[None] - (phi[:, None, :] if eta.ndim == 2 else phi)
-        return wet_mean(f) / self.normal_gravity
+        f = eta[None] - (phi[:, None, :] if eta.ndim == 2 else phi)  # decreasing along axis 0
+        return wet_mean(f, presorted=True) / self.normal_gravity
 
     def head(self, h: np.ndarray) -> np.ndarray:
         """(m,) the head eta_T of cell thickness h (m): lake(eta_T) = h_T (-inf where h = 0), by
         Newton from eta0 = mean Phi + g_n h (exact for a cell wet all over; above the root otherwise,
-        and the wet mean is convex in eta, so the iterates decrease to it)."""
+        and the wet mean is convex in eta, so the iterates decrease to it: stopped when they no
+        longer do)."""
         h = np.asarray(h, dtype=float)
         phi, g_n = self.vertex_potential, self.normal_gravity
         eta = phi.mean(axis=0) + g_n * h
-        part = np.flatnonzero((h > 0) & (eta < phi.max(axis=0)))
+        part = np.flatnonzero((h > 0) & (eta < phi[-1]))
         e, target, ph = eta[part], g_n[part] * h[part], phi[:, part]
         for _ in range(NEWTON_STEPS):
-            r = wet_mean(e[None] - ph) - target
-            e = e - r / wet_fraction(e[None] - ph)
-            if np.all(np.abs(r) <= 4e-16 * target):
+            if not len(part):
                 break
-        eta[part] = e
+            f = e[None] - ph
+            new = e - (wet_mean(f, presorted=True) - target) / wet_fraction(f, presorted=True)
+            moving = new < e - 1e-15 * (np.abs(e) + target)  # still decreasing beyond round-off
+            eta[part] = np.where(moving, new, e)
+            part, e, target, ph = part[moving], new[moving], target[moving], ph[:, moving]
         return np.where(h > 0, eta, -np.inf)
 
 
@@ -157,7 +162,7 @@ class LakeGeometry:
         phi = law.gravity * (math.cos(law.angle_radians) * self.b - math.sin(law.angle_radians) * self.x1)
         m = self.cell_nodes.shape[1]
         g_n = np.full(m, law.normal_gravity) if bed is None else bed.normal_gravity
-        return LakeHeads(vertex_potential=phi[self.cell_nodes], normal_gravity=g_n)
+        return LakeHeads(vertex_potential=np.sort(phi[self.cell_nodes], axis=0), normal_gravity=g_n)
 
 
 def lake_geometry(mesh: Mesh, bed: FacetGeometry | None = None, field=None) -> LakeGeometry:
@@ -212,7 +217,10 @@ def reference_thickness(cell_nodes: np.ndarray, area, heads: LakeHeads, hw: np.n
     eta = np.where(hw > 0, heads.head(hw), 0.0)
     num = np.bincount(nodes, weights=np.tile(w * eta, t.shape[0]), minlength=n)
     eta_node = np.divide(num, den, out=np.zeros(n), where=den > 0)
-    ref = heads.lake(eta_node[t])
+    near = np.flatnonzero(np.any(den[t] > 0, axis=0))  # the cells with a node on a wet cell
+    sub = LakeHeads(heads.vertex_potential[:, near], heads.normal_gravity[near])
+    ref = np.zeros(t.shape)
+    ref[:, near] = sub.lake(eta_node[t[:, near]])
     return np.where((ref > dry_threshold) & (den[t] > 0), ref, 0.0)
 
 
@@ -247,14 +255,15 @@ def lake_weight(cell_nodes: np.ndarray, ref: np.ndarray, hw: np.ndarray) -> np.n
     """(n,) omega_i in [0, 1]: 1 where the node's cells are within ``LAKE_BAND`` of its reference
     lake, delta_i = max_T |h(i)_T - hw_T| / max_T max(h(i)_T, hw_T) <= LAKE_BAND, falling linearly
     to 0 at 2 LAKE_BAND (a continuous function of h; module docstring)."""
-    n = int(cell_nodes.max()) + 1
-    nodes = cell_nodes.ravel()
-    dev = np.zeros(n)
-    scale = np.zeros(n)
-    np.maximum.at(dev, nodes, np.abs(ref - hw[None, :]).ravel())
-    np.maximum.at(scale, nodes, np.maximum(ref, hw[None, :]).ravel())
-    delta = np.divide(dev, scale, out=np.full(n, np.inf), where=scale > 0)
-    return np.clip(2.0 - delta / LAKE_BAND, 0.0, 1.0)
+    order = np.argsort(cell_nodes.ravel(), kind="stable")
+    nodes = cell_nodes.ravel()[order]
+    starts = np.flatnonzero(np.r_[True, nodes[1:] != nodes[:-1]])
+    dev = np.maximum.reduceat(np.abs(ref - hw[None, :]).ravel()[order], starts)
+    scale = np.maximum.reduceat(np.maximum(ref, hw[None, :]).ravel()[order], starts)
+    out = np.zeros(int(nodes[-1]) + 1)
+    delta = np.divide(dev, scale, out=np.full(len(dev), np.inf), where=scale > 0)
+    out[nodes[starts]] = np.clip(2.0 - delta / LAKE_BAND, 0.0, 1.0)
+    return out
 
 
 def _jump_load(geo: LakeGeometry, law: ShallowLaw, ref: np.ndarray, size: int) -> np.ndarray:
