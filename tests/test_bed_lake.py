@@ -134,9 +134,10 @@ def _check_rest(name: str, steps: int, order: int):
     assert res.state.mass_outflow == 0.0
 
 
-@pytest.mark.parametrize("order", [1, 2])
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name, order", [(name, 1) for name in CASES] + [("irregular", 2)])
 def test_a_lake_stays_at_rest_to_round_off_over_100_steps(name, order):
+    """Every case at order 1 and the irregular bowl at order 2 (all of them at both orders in the
+    slow suite's 10^3 steps)."""
     _check_rest(name, 100, order)
 
 
