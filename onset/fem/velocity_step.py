@@ -48,6 +48,7 @@ from onset.model import ShallowLaw, ViscosityLaw, Wall
 
 from .bed import FacetGeometry
 from .bed_field import BedField, bed_field
+from .lake import LakeGeometry, lake_geometry, lake_load
 from .layer import cell_layer_integrals, edge_layer_integrals
 from .p1 import divergence_matrix, gradient_matrices, load_vector, lumping_matrix, nodal_sum, strain_blocks
 
@@ -81,6 +82,7 @@ class P1Operators:
     cell_nodes: np.ndarray  # (nv, m) = mesh.t
     bed: FacetGeometry | None = None  # the bed's facets (None: the plane)
     field: BedField | None = None  # the continuous field along the bed's fixed maps (bed only)
+    lake: LakeGeometry | None = None  # the fixed maps of the reference lakes (``onset.fem.lake``)
 
     @cached_property
     def bed_rows(self) -> sp.csr_matrix:
@@ -160,6 +162,7 @@ def mesh_operators(mesh: Mesh, walls: tuple[Wall, ...] = (), bed: FacetGeometry 
         cell_nodes=mesh.t,
         bed=bed,
         field=field,
+        lake=lake_geometry(mesh, bed, field),
     )
 
 
@@ -231,6 +234,14 @@ class VelocityStep:
     prescribed_velocity: np.ndarray | None = None  # (n, dim) v_D (m/s)
     bed: BedStepTerms | None = None  # the bed's terms (None: the plane)
     time: float | None = None  # the time the step's velocity is at (s; a solver may extrapolate its warm start)
+    lake: np.ndarray | None = None  # (dim n,) omega R, taken off the load (``onset.fem.lake``) (N)
+
+    def lake_force(self) -> np.ndarray:
+        """(dim,) -sum_i omega_i R_i: the net force of the reference lakes' balance (N), an external
+        force of the layer like its weight (0 on a horizontal plane)."""
+        if self.lake is None:
+            return np.zeros(self.ops.dim)
+        return -self.lake.reshape(self.ops.dim, -1).sum(axis=1)
 
     def inertia_force(self) -> np.ndarray:
         """M u* / dt as (dim n,) component-major (N): diag(M) on the plane, the nodal metric
@@ -292,6 +303,8 @@ def velocity_step(
         mass = law.density * (ops.lumping @ (np.maximum(h, 0.0) * ops.bed.area_factor))
         bed, load = _bed_terms(ops, mesh, law, hw, mass, P, G, G2, F, curvature_force)
         G, F = load_x1(ops, G, G2), bed.threshold
+    lake = lake_load(ops, law, hw, dry_threshold)
+    load = load - lake
     return VelocityStep(
         ops=ops,
         h=h.copy(),
@@ -314,6 +327,7 @@ def velocity_step(
         u_star=np.zeros((ops.n_nodes, ops.dim)),
         prescribed_velocity=None if prescribed_velocity is None else np.asarray(prescribed_velocity, dtype=float),
         bed=bed,
+        lake=lake,
     )
 
 
