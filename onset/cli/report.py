@@ -119,31 +119,7 @@ def check_wall_heights(problem) -> None:
     """``onset.fem.wall_heights.check_wall_heights`` (kept here: the report's check)."""
     from onset.fem.wall_heights import check_wall_heights as check
 
-<<<<<<< HEAD
-    from onset.model import ProblemError
-    from onset.model.thickness import ThicknessFunction, problem_thickness
-
-    walls = [w for w in problem.walls if w.height is not None]
-    if not walls:
-        return
-    h = problem_thickness(problem)
-    if not isinstance(h, ThicknessFunction):
-        return  # values on a mesh: checked nowhere before the mesh exists
-    step = max(problem.domain.mesh_size, 1e-9) / 4
-    for k, w in enumerate(walls):
-        a, b = np.asarray(w.start), np.asarray(w.end)
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
-        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
-        top = float(h(pts[:, : problem.domain.dim]).max())
-        if top > w.height:
-            raise ProblemError(
-                f"{w.label or f'walls[{k}]'}.height: the layer is {top:.3g} m thick at the wall, above its "
-                f"height {w.height:g} m; the safety factor takes a wall as higher than the layer (overtopping "
-                "is not modelled): raise or remove the height"
-            )
-=======
     check(problem)
->>>>>>> overtop
 
 
 def method_and_options(args) -> tuple[str, dict]:

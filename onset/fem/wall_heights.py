@@ -11,7 +11,7 @@ import numpy as np
 
 from onset.mesh import build_mesh
 from onset.model import ProblemError
-from onset.model.thickness import ThicknessFunction, thickness_from_spec
+from onset.model.thickness import ThicknessFunction, problem_thickness
 
 from .dry_walls import cells_meeting_wall
 from .thickness import cell_thickness_range
@@ -33,7 +33,7 @@ def check_wall_heights(problem, mesh=None) -> None:
     walls = [(k, w) for k, w in enumerate(problem.walls) if w.height is not None]
     if not walls:
         return
-    h = thickness_from_spec(problem.thickness, problem.domain.dim, resolve=problem.resolve)
+    h = problem_thickness(problem)  # normal to the bed (vertical depths turned: docs/bed.md)
     mesh = mesh or build_mesh(problem.domain, problem.walls, resolve=problem.resolve)
     hi = cell_thickness_range(mesh, h)[1]
     step = max(problem.domain.mesh_size, 1e-9) / 4

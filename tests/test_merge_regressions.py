@@ -1,0 +1,55 @@
+"""Regressions found in a user's trial of the merged branch.
+
+- No tracked file may hold an unresolved merge-conflict marker (one in onset/cli/report.py made
+  every ``onset`` command fail with a SyntaxError at start-up).
+- The wall-height check of ``onset report`` / ``onset dvds`` compares the crest with the thickness
+  normal to the bed: depths measured vertically (``thickness.measured = "vertical"``) are turned
+  normal to the bed first, h = d cos(alpha) (docs/bed.md), as the factor itself takes them.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_bed_input import GRAD, _depth_problem
+
+from onset.fem.wall_heights import WallBelowLayer, check_wall_heights
+
+ROOT = Path(__file__).resolve().parents[1]
+MARKER = re.compile(r"^(<{7} |>{7} |={7}$)", re.M)
+
+
+def test_no_merge_conflict_markers_in_tracked_files():
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    bad = []
+    for name in files.split():
+        path = ROOT / name
+        if path.suffix not in (".py", ".md", ".toml", ".txt", ".cfg", ".yml", ".yaml") or not path.is_file():
+            continue
+        if MARKER.search(path.read_text(errors="replace")):
+            bad.append(name)
+    assert not bad, f"merge-conflict markers in {bad}"
+
+
+@pytest.mark.parametrize("height, refused", [(1.17, False), (1.10, True)])
+def test_wall_height_check_takes_vertical_depths_normal_to_the_bed(tmp_path, height, refused):
+    """A vertical depth of 1.2 m on the DEM plane is h = 1.2 cos(alpha) = 1.1316 m normal to it:
+    a 1.17 m crest stands above that layer (accepted), a 1.10 m crest does not (refused)."""
+    from dataclasses import replace
+
+    from onset.model import Wall
+
+    cos_alpha = 1.0 / math.sqrt(1.0 + GRAD[0] ** 2 + GRAD[1] ** 2)
+    assert 1.10 < 1.2 * cos_alpha < 1.17 < 1.2
+    p = _depth_problem(tmp_path, lambda E, N: np.full_like(E, 1.2))
+    p = replace(p, walls=(Wall((50.0, 5.0), (50.0, 35.0), height=height),))  # slope frame, inside
+    if refused:
+        with pytest.raises(WallBelowLayer, match="1.13 m thick"):
+            check_wall_heights(p)
+    else:
+        check_wall_heights(p)
