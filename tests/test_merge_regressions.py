@@ -53,3 +53,24 @@ def test_wall_height_check_takes_vertical_depths_normal_to_the_bed(tmp_path, hei
             check_wall_heights(p)
     else:
         check_wall_heights(p)
+
+
+def test_overtopping_line_of_a_1d_run_is_per_metre_of_width():
+    """On an interval the volume over the crest is per metre of width (m3/m, as the force line's
+    'kN per m of width'); a 2D run's line gives plain m3."""
+    from onset.cli.simulate import describe_overtopping
+
+    o = {
+        "height_m": 0.3,
+        "overtopped": True,
+        "first_time_s": 0.9,
+        "volume_m3": 3.5,
+        "mass_kg": 5300.0,
+        "peak_rate_m3_s": 1.45,
+        "peak_rate_time_s": 1.7,
+        "along_normal_m3": 3.5,
+        "against_normal_m3": 0.0,
+    }
+    line1, line2 = describe_overtopping(o, 1), describe_overtopping(o, 2)
+    assert "3.5 m3 per m of width (5.3 t per m)" in line1 and "1.45 m3/s per m" in line1, line1
+    assert "per m" not in line2 and "3.5 m3 (5.3 t)" in line2, line2

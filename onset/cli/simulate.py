@@ -129,7 +129,7 @@ def print_summary(s: dict, out: Path) -> None:
     for w in s.get("walls", {}).get("per_wall", []):
         print(f"wall {w['wall']:<9}: " + describe_wall(w, dim))
         if "overtopping" in w:
-            print(" " * 14 + "  " + describe_overtopping(w["overtopping"]))
+            print(" " * 14 + "  " + describe_overtopping(w["overtopping"], dim))
     line = outflow_line(s["outflow"])
     if line:
         print(line)
@@ -218,14 +218,16 @@ def describe_wall(w: dict, dim: int = 2) -> str:
     return text + f", impulse {w['impulse_normal_Ns'] / 1e3:.4g} kN s, final {w['final_normal_N'] / 1e3:.4g} kN"
 
 
-def describe_overtopping(o: dict) -> str:
-    """One line on the overtopping of a wall with a height (``dynamics.overtopping``)."""
+def describe_overtopping(o: dict, dim: int = 2) -> str:
+    """One line on the overtopping of a wall with a height (``dynamics.overtopping``). On an interval
+    the layer has unit width: the volumes and masses are per metre of width (m3/m, t/m)."""
     if not o["overtopped"]:
         return f"height {o['height_m']:.3g} m: not overtopped"
+    per = " per m of width" if dim == 1 else ""
     text = (
-        f"height {o['height_m']:.3g} m: overtopped from t = {o['first_time_s']:.4g} s, {o['volume_m3']:.4g} m3 "
-        f"({o['mass_kg'] / 1e3:.4g} t) over the crest, peak {o['peak_rate_m3_s']:.4g} m3/s at t = "
-        f"{o['peak_rate_time_s']:.4g} s"
+        f"height {o['height_m']:.3g} m: overtopped from t = {o['first_time_s']:.4g} s, {o['volume_m3']:.4g} m3{per} "
+        f"({o['mass_kg'] / 1e3:.4g} t{' per m' if per else ''}) over the crest, peak {o['peak_rate_m3_s']:.4g} "
+        f"m3/s{' per m' if per else ''} at t = {o['peak_rate_time_s']:.4g} s"
     )
     if o["against_normal_m3"] > 0 and o["along_normal_m3"] > 0:
         text += f" ({o['along_normal_m3']:.4g} m3 along the normal, {o['against_normal_m3']:.4g} m3 against it)"
