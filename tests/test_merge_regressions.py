@@ -74,3 +74,32 @@ def test_overtopping_line_of_a_1d_run_is_per_metre_of_width():
     line1, line2 = describe_overtopping(o, 1), describe_overtopping(o, 2)
     assert "3.5 m3 per m of width (5.3 t per m)" in line1 and "1.45 m3/s per m" in line1, line1
     assert "per m" not in line2 and "3.5 m3 (5.3 t)" in line2, line2
+
+
+def test_a_domes_centre_on_a_site_is_a_map_point():
+    """On a [site] every point of the file is a map point: a dome centred on the disc's centre
+    (both given as E, N) is 1.5 m thick there and its volume is the closed form
+    pi R^2 H / 2 on the disc of its radius (it was read in the slope frame: zero everywhere, and
+    the report said 'at rest: no driving load')."""
+    from onset.model import parse_problem
+    from onset.model.thickness import problem_thickness
+
+    centre = [600050.0, 5099970.0]
+    data = {
+        "site": {"azimuth": 120.0, "origin": [600010.0, 5099950.0], "crs": "EPSG:32632"},
+        "slope": {"angle": 22.0},
+        "material": {"law": "bingham", "density": 2000.0, "yield_stress": 1500.0},
+        "base": {"friction": 0.3},
+        "domain": {"shape": "disc", "center": centre, "radius": 15.0, "mesh_size": 3.0},
+        "thickness": {"kind": "dome", "center": centre, "radius": 15.0, "height": 1.5},
+    }
+    p = parse_problem(data)
+    assert p.thickness.center == pytest.approx(p.domain.center, abs=1e-9)
+    h = problem_thickness(p)
+    assert h(np.array([p.domain.center]))[0] == pytest.approx(1.5)
+    r = np.linspace(0.0, 15.0, 3001)
+    xs = np.array(p.domain.center) + np.column_stack([r, np.zeros_like(r)])
+    vol = np.trapezoid(h(xs) * 2.0 * np.pi * r, r)
+    assert vol == pytest.approx(np.pi * 15.0**2 * 1.5 / 2.0, rel=1e-6)
+    data["thickness"] = {"kind": "dome", "radius": 15.0, "height": 1.5}  # no centre: site.origin
+    assert parse_problem(data).thickness.center == (0.0, 0.0)

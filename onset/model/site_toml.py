@@ -171,6 +171,16 @@ def _inside(domain_slope: Domain, frame: SiteFrame, X, Y) -> np.ndarray:
     return shapely.contains_xy(poly, q[..., 0], q[..., 1])
 
 
+def thickness_to_slope(thickness, raw: dict, frame: SiteFrame):
+    """A dome's ``thickness.center`` given in a file with map coordinates, in the slope frame (like
+    ``domain.center``); without the key the dome stays centred on x = (0, 0), site.origin. The x, y
+    of a ``thickness.expression`` are slope (mesh) coordinates and are not converted."""
+    if thickness.kind != "dome" or not isinstance(raw, dict) or "center" not in raw:
+        return thickness
+    c = frame.to_slope(np.asarray(thickness.center, dtype=float).reshape(1, 2))[0]
+    return replace(thickness, center=(float(c[0]), float(c[1])))
+
+
 def domain_to_slope(domain: Domain, frame: SiteFrame) -> Domain:
     """The domain of a problem file with map coordinates, in the slope frame."""
 

@@ -103,6 +103,7 @@ def parse_problem(data: Mapping[str, Any], source: str | None = None) -> Problem
                 thickness = replace(thickness, coordinates="slope")
         else:
             domain = site_toml.domain_to_slope(domain, site)
+            thickness = site_toml.thickness_to_slope(thickness, data["thickness"], site)
         if bed is not None:  # the DEM's CRS before the survey's and the vector files'
             site = bed_toml.bed_site_crs(bed, site, resolve)
         if not local:
