@@ -182,7 +182,7 @@ def test_the_report_refuses_a_flow_state_above_a_wall_s_crest(tmp_path, capsys, 
     monkeypatch.chdir(tmp_path)
     assert main(["simulate", str(path), "--out", "flow", "--no-progress"]) == 0
     printed = capsys.readouterr().out
-    assert "height 0.3 m: overtopped from t = " in printed and "m3 (" in printed
+    assert "height 0.3 m: overtopped from t = " in printed and "m3 per m of width (" in printed
     assert main(["report", str(path), "--state", "flow", "--out", "rep", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert (
