@@ -49,8 +49,9 @@ def test_wall_height_check_takes_vertical_depths_normal_to_the_bed(tmp_path, hei
     p = _depth_problem(tmp_path, lambda E, N: np.full_like(E, 1.2))
     p = replace(p, walls=(Wall((50.0, 5.0), (50.0, 35.0), height=height),))  # slope frame, inside
     if refused:
-        with pytest.raises(WallBelowLayer, match="1.13 m thick"):
+        with pytest.raises(WallBelowLayer, match="1.13 m thick") as info:
             check_wall_heights(p)
+        assert "a full wall: its factor is at least the true one, not on the safe side" in str(info.value)
     else:
         check_wall_heights(p)
 

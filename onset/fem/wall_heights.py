@@ -52,5 +52,6 @@ def _lower_than_layer(k: int, w, top: float) -> None:
     raise WallBelowLayer(
         f"{w.label or f'walls[{k}]'}.height: the layer is {top:.3g} m thick at the wall, above its "
         f"height {w.height:g} m; the safety factor takes a wall as holding the whole layer: remove the "
-        "height (a full wall), or remove the wall (the factor without it is lower: on the safe side)"
+        "height (a full wall: its factor is at least the true one, not on the safe side), or remove the "
+        "wall (the factor without it is lower: on the safe side)"
     )
