@@ -5,8 +5,9 @@ A wall k of height H_k (m, normal to the bed, ``Wall.height``) runs along mesh e
 wall. On every stage of a step:
 
 - velocity step: a node on the wall is *held* (v = 0, as on a full wall) while every cell around it
-  has h_T <= H (the layer there is below the crest), and *released* (a free node of the velocity
-  problem, as if the wall were absent) when a cell around it is thicker than H
+  has h_T <= H + d (the layer there is below the crest; d the run's dry threshold), and *released*
+  (a free node of the velocity problem, as if the wall were absent) when a cell around it is
+  thicker than H + d
   (``released_nodes``; a node on several walls takes the highest crest, a node on a full wall is
   never released);
 - transport: across a facet e of the wall only the excess over the crest flows,
@@ -81,15 +82,23 @@ def wall_crests(mesh: Mesh, walls: tuple[Wall, ...], facets, normals: np.ndarray
     return Crests(have, heights, facet_wall, facet_crest, node_crest, sign)
 
 
-def released_nodes(crests: Crests | None, h: np.ndarray, cell_nodes: np.ndarray) -> np.ndarray | None:
-    """(n,) bool: the wall nodes with a cell around them thicker than their crest (h (m,) m,
-    ``cell_nodes`` (nv, m) = mesh.t); None without walls with a height."""
+def released_nodes(
+    crests: Crests | None, h: np.ndarray, cell_nodes: np.ndarray, dry_threshold: float = 0.0
+) -> np.ndarray | None:
+    """(n,) bool: the wall nodes with a cell around them thicker than their crest by more than the
+    run's dry threshold (h (m,) m, ``cell_nodes`` (nv, m) = mesh.t, ``dry_threshold`` m); None
+    without walls with a height.
+
+    An excess over the crest thinner than the dry threshold is not material (as a dry cell is not):
+    the node stays held. Without the margin a pile resting at h = H + 3e-8 m released its wall
+    nodes, whose velocity then grew without bound (the velocity step saw no wall) while the
+    transport passed almost nothing over the crest (3e-8 m times that velocity)."""
     if crests is None:
         return None
     top = np.zeros(len(crests.node_crest))
     for row in cell_nodes:
         np.maximum.at(top, row, h)
-    return top > crests.node_crest
+    return top > crests.node_crest + dry_threshold
 
 
 def crossing_volumes(crests: Crests | None, fluxes: np.ndarray, dt: float) -> np.ndarray | None:

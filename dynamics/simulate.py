@@ -459,7 +459,7 @@ def _stage(setup: FlowSetup, h, u, warm, dt: float, inflow: _StepInflow, pending
         return None
     visc = setup.problem.material.viscosity_law
     curvature = None if tr.curvature_force is None else setup.law.density * tr.curvature_force
-    released = released_nodes(setup.crests, tr.h, setup.ops.cell_nodes)
+    released = released_nodes(setup.crests, tr.h, setup.ops.cell_nodes, s.dry_threshold)
     step = velocity_step(
         setup.ops,
         setup.mesh,

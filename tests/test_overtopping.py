@@ -298,3 +298,28 @@ def test_a_sweep_point_above_a_crest_is_not_decided():
     assert np.isfinite(thin["factor"]) and thin["error"] == ""
     assert not np.isfinite(thick["factor"]) and thick["verdict"] == "not decided"
     assert "walls[0].height: the layer is 1 m thick at the wall, above its height 0.5 m" in thick["error"]
+
+
+def _resting_layer(height, t_end=0.3):
+    """A 1 m layer on 0 < x1 < 6 m (20 degrees, Bingham 4.5 kPa) between a full wall at x1 = 0 and a
+    wall of ``height`` at x1 = 6 m (None: full): P1 factor 1.20 with both walls, 0.59 without the
+    second, so the layer rests exactly behind a full wall and flows where the wall lets it go."""
+    th = Thickness("expression", expression="heaviside(6 - x)")
+    walls = [Wall((0.0, 0.0), (0.0, 0.0)), Wall((X_WALL, 0.0), (X_WALL, 0.0), height=height)]
+    pb = make_problem(length=12.0, mesh_size=0.2, basal=0.1, yield_stress=4500.0, thickness=th, walls=walls)
+    settings = DynamicsSettings(t_end=t_end, velocity=VelocitySettings(tolerance=1e-6, max_iterations=20000))
+    return dc.replace(pb, dynamics=settings)
+
+
+def test_an_excess_over_the_crest_thinner_than_the_dry_threshold_is_held():
+    """A layer resting at h = H + d / 2 at the wall (d the dry threshold) is held as by a full wall:
+    the same run to round-off, at rest, nothing over the crest. (Released, the wall nodes saw no wall
+    and their velocity grew without bound while the transport passed only the d / 2 excess.) An
+    excess of 2 d is material: the wall nodes are freed and the layer goes over."""
+    d = DynamicsSettings().dry_threshold
+    full, _ = _run(_resting_layer(None))
+    held, o = _run(_resting_layer(1.0 - 0.5 * d))
+    np.testing.assert_allclose(held.result.state.h, full.result.state.h, rtol=0, atol=1e-12)
+    assert np.abs(held.result.state.u).max() == 0.0 and o["volume_m3"] == 0.0
+    over, o2 = _run(_resting_layer(1.0 - 2.0 * d))
+    assert o2["overtopped"] and np.abs(over.result.state.u).max() > 0.1
