@@ -181,3 +181,41 @@ def test_no_rim_cell_is_forced_on_a_bed_or_without_a_field(tmp_path):
     assert len(limiting_rim_cells(disc, dataclasses.replace(st, stress=None), 10.0)) == 0
     cells = limiting_rim_cells(disc, st, 10.0)
     assert np.all(np.diff(rim_caps(disc, st)[cells]) >= 0)  # smallest cap first
+
+
+def _cut_at_the_wall(tmp_path):
+    """The cliff survey with everything beyond x1 = 16.9 m removed: the whole lobe stands behind the
+    wall across its toe (at x1 = 17 m), which holds it against sliding, so its factor is above
+    mu_f / tan(theta) (with kappa0 = 4 kPa; P1 0.850 on 3394 cells)."""
+    f = write_raster(tmp_path / "cliff.asc", "cliff")
+    lines = f.read_text().splitlines()
+    rows = np.array([[float(v) for v in r.split()] for r in lines[6:]])
+    x = -0.5 + 0.5 * (np.arange(rows.shape[1]) + 0.5)
+    rows[:, x > 16.9] = 0.0
+    g = tmp_path / "cut.asc"
+    g.write_text("\n".join(lines[:6]) + "\n" + "\n".join(" ".join(f"{v:.4f}" for v in r) for r in rows) + "\n")
+    p = survey_problem(tmp_path, "wall across the toe")
+    material = dataclasses.replace(p.material, yield_stress=4000.0)
+    return dataclasses.replace(p, thickness=Thickness("raster", file=str(g), outside="zero"), material=material)
+
+
+def test_refinement_stops_with_a_reason_when_the_rim_cap_holds_the_lower_bound(tmp_path):
+    """Held by a wall on a slope steeper than its basal friction angle, the layer's certified bound
+    with a polynomial field stops at mu_f / tan(theta): the cells straddling the rim carry S = 0 at
+    every level, and basal friction alone holds their material. The bracket says so and stops
+    instead of refining to its budget (before: 0.789905 at every level)."""
+    p = _cut_at_the_wall(tmp_path)
+    run = bracket_factor(
+        p,
+        discretise(p, skip_dry_walls=True),
+        refine="adaptive",
+        target_gap=1e-3,
+        max_steps=8,
+        static_degree=2,
+        static_weight="none",
+    )
+    cap = MU_F / math.tan(math.radians(ANGLE))
+    lower, upper = run.best_bounds
+    assert len(run.history) < 8
+    assert lower == pytest.approx(cap, rel=1e-6) and upper > 1.05 * cap
+    assert "the limit of the cells straddling the layer's rim" in run.failure and f"{cap:.6g}" in run.failure

@@ -47,7 +47,7 @@ from onset.model import MeshThickness, Problem, ProblemError
 from onset.model.constitutive import shallow_strain_norm
 
 from .kinematic import OPERATORS, KinematicResult, solve_kinematic
-from .rim_cells import limiting_rim_cells
+from .rim_cells import limiting_rim_cells, rim_stall_note
 from .static import StaticResult, solve_static_with_fallback
 from .static.stress_free import stress_free_bound
 from .static.transfer import transfer_static
@@ -436,6 +436,10 @@ def bracket_factor(
                 f"refinement stopped at level {level} ({n} cells): the static solve failed at {failed_levels} levels "
                 "in a row, so refining further cannot raise the certified lower bound"
             )
+            break
+        stall = rim_stall_note(disc, st, kin.factor, n) if solved else None
+        if stall is not None:
+            notes.append(stall)
             break
         mesh = next_mesh(disc, st, kin, refine, max_cells, bulk, min_fraction)
         if mesh is None:

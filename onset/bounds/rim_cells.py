@@ -60,3 +60,34 @@ def limiting_rim_cells(disc, static: StaticResult, upper: float) -> np.ndarray:
     caps = rim_caps(disc, static)
     cells = np.flatnonzero(caps < upper)
     return cells[np.argsort(caps[cells], kind="stable")]
+
+
+def persistent_rim_cap(disc, static: StaticResult) -> float | None:
+    """The cap that the zero-field rim cells keep under any refinement (module docstring): their
+    children that still straddle the rim have a smaller h_max, and cap_T tends to its value as
+    h_max -> 0, where c kbar / pbar grows (with cohesion) but tf / f stays (mu_f / tan(theta) for
+    Coulomb friction on the plane). Taken at h = 1e-6 h_max of each such cell. None on a bed, for
+    the field S = pbar(h) Q (it vanishes with h by itself), or without such cells."""
+    st = static.stress
+    if disc.layer.bed is not None or st is None or st.weight == "pressure":
+        return None
+    zero = stress_free_wet_cells(static)
+    if not zero.any():
+        return None
+    h = 1e-6 * np.asarray(static.h_range[1], dtype=float)[zero]
+    return float(stress_free_caps(disc.law, h, collapse_constant(disc.mesh.p.shape[0])).min())
+
+
+def rim_stall_note(disc, static: StaticResult, upper: float, n_cells: int) -> str | None:
+    """A sentence when the certified lower bound has reached the persistent rim cap below the upper
+    bound (refining cannot raise it with this field), else None."""
+    cap = persistent_rim_cap(disc, static)
+    if cap is None or not cap < upper or static.factor < cap * (1.0 - 1e-6):
+        return None
+    return (
+        f"refinement stopped at {n_cells} cells: the certified lower bound {static.factor:.6g} equals "
+        f"{cap:.6g}, the limit of the cells straddling the layer's rim (the static field must vanish "
+        "where h = 0, so on those cells the basal friction alone holds the material: tf / f, "
+        "mu_f / tan(theta) for Coulomb friction); refining cannot raise it with a polynomial field "
+        "(docs/static_bound.md, section 3)"
+    )
