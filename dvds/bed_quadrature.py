@@ -47,7 +47,7 @@ from onset.fem.p1 import divergence_matrix
 from onset.fem.quadrature import QUADRATURE_ORDER
 from onset.mesh.walls import wall_facets
 
-from .quadrature import SplitQuadrature
+from .quadrature import SplitQuadrature, clip_cells
 from .rigid import SplitSystem
 
 ROUNDOFF = 1e-11  # a coefficient this small against the terms it sums is round-off of a zero
@@ -216,16 +216,10 @@ class BedSplitQuadrature(SplitQuadrature):
     def _clipped_parts(self, pieces, crossed):
         """The base's clipped parts, triangulated in the facet's own coordinates Q_T x (on a plane
         given as a bed, the plane's triangles)."""
-        clipped, parent, pk = [], [], []
-        for k, q in enumerate(pieces):
-            cand = crossed[shapely.intersects(q, self.cells[crossed])]
-            if len(cand):
-                clipped.append(shapely.intersection(self.cells[cand], q))
-                parent.append(cand)
-                pk.append(np.full(len(cand), k))
-        if not clipped:
+        parts = clip_cells(self.cells, pieces, crossed)
+        if parts is None:
             return None
-        clipped, parent, pk = np.concatenate(clipped), np.concatenate(parent), np.concatenate(pk)
+        clipped, parent, pk = parts
         xy, owner = shapely.get_coordinates(clipped, return_index=True)
         eta = shapely.set_coordinates(clipped.copy(), np.einsum("rab,rb->ra", self.bed.frame[parent[owner]], xy))
         tris, idx = shapely.get_parts(shapely.constrained_delaunay_triangles(eta), return_index=True)

@@ -224,16 +224,10 @@ class SplitQuadrature:
     def _clipped_parts(self, pieces, crossed):
         """The parts of the crossed cells in each piece, re-triangulated: vertices (t, 3, 2), parent
         cell, piece and area of every triangle."""
-        clipped, parent, pk = [], [], []
-        for k, q in enumerate(pieces):
-            cand = crossed[shapely.intersects(q, self.cells[crossed])]
-            if len(cand):
-                clipped.append(shapely.intersection(self.cells[cand], q))
-                parent.append(cand)
-                pk.append(np.full(len(cand), k))
-        if not clipped:
+        parts = clip_cells(self.cells, pieces, crossed)
+        if parts is None:
             return None
-        clipped, parent, pk = np.concatenate(clipped), np.concatenate(parent), np.concatenate(pk)
+        clipped, parent, pk = parts
         tris, idx = shapely.get_parts(shapely.constrained_delaunay_triangles(clipped), return_index=True)
         if not len(tris):
             return None
@@ -587,3 +581,19 @@ def _normals(S):
     t = S[:, 1] - S[:, 0]
     L = np.linalg.norm(t, axis=1)
     return np.stack([t[:, 1], -t[:, 0]], axis=1) / L[:, None]
+
+
+def clip_cells(cells, pieces, crossed: np.ndarray):
+    """The parts of the cells ``crossed`` (indices into the shapely polygons ``cells``) inside each
+    piece: (the clipped geometries, their parent cell, their piece), or None when no piece meets
+    them."""
+    clipped, parent, pk = [], [], []
+    for k, q in enumerate(pieces):
+        cand = crossed[shapely.intersects(q, cells[crossed])]
+        if len(cand):
+            clipped.append(shapely.intersection(cells[cand], q))
+            parent.append(cand)
+            pk.append(np.full(len(cand), k))
+    if not clipped:
+        return None
+    return np.concatenate(clipped), np.concatenate(parent), np.concatenate(pk)
