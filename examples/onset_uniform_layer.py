@@ -151,7 +151,7 @@ def _plot_maps(path, angles, yields, maps):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(1, len(maps), figsize=(6.5 * len(maps), 5), squeeze=False)
+    fig, axs = plt.subplots(1, len(maps), figsize=(6.5 * len(maps), 6), squeeze=False)
     A, Y = np.meshgrid(angles, yields)
     th = np.radians(np.linspace(angles[0], angles[-1], 200))
     for ax, (mu_f, (lo, up)) in zip(axs[0], maps.items()):
@@ -174,7 +174,7 @@ def _plot_maps(path, angles, yields, maps):
         ax.set_xlabel("slope angle theta (degrees)")
         ax.set_ylabel("yield stress kappa0 (Pa)")
         ax.set_title(f"safety factor of a uniform 1 m layer, mu_f = {mu_f}")
-        ax.legend(loc="upper left", fontsize=8)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8)  # below: off the map
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
