@@ -178,13 +178,7 @@ class RigidSolver:
         self.solve_seconds += elapsed
         if not ok:
             return RigidResult(math.nan, None, False, status)
-        z = np.asarray(self.z.value, dtype=float)[: system.nz] / s
-        L = float(system.load @ z)
-        if not L > 0:
-            return RigidResult(math.nan, None, False, status)
-        z = z / L
-        fr, jp = dissipation(system, z)
-        return RigidResult(fr + jp, z, False, status, fr, jp)
+        return normalised_result(system, np.asarray(self.z.value, dtype=float)[: system.nz] / s, status)
 
 
 class DirectRigidSolver:
@@ -232,13 +226,18 @@ class DirectRigidSolver:
         self.solve_seconds += time.perf_counter() - t0
         if y is None:
             return RigidResult(math.nan, None, False, status)
-        z = y / s
-        L = float(system.load @ z)
-        if not L > 0:
-            return RigidResult(math.nan, None, False, status)
-        z = z / L
-        fr, jp = dissipation(system, z)
-        return RigidResult(fr + jp, z, False, status, fr, jp)
+        return normalised_result(system, y / s, status)
+
+
+def normalised_result(system: SplitSystem, z: np.ndarray, status) -> RigidResult:
+    """The solver's motion z scaled to unit load power, L(z) = 1, and its factor j(z) recomputed in
+    double precision (an upper bound whatever the solver's accuracy); NaN when L(z) <= 0."""
+    L = float(system.load @ z)
+    if not L > 0:
+        return RigidResult(math.nan, None, False, status)
+    z = z / L
+    fr, jp = dissipation(system, z)
+    return RigidResult(fr + jp, z, False, status, fr, jp)
 
 
 def _clarabel_data(c: np.ndarray, groups: list):

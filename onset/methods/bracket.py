@@ -69,17 +69,23 @@ def static_details(st: StaticResult) -> dict:
     }
 
 
-def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFactor:
-    st = solve_static_with_fallback(
+def _static_field(disc, options: BracketOptions, weight: str):
+    """The certified static field of ``weight`` on ``disc`` at the options' degree (with the
+    solver's fallbacks, ``onset.bounds.static.solve_static_with_fallback``)."""
+    return solve_static_with_fallback(
         disc.mesh,
         disc.thickness,
         disc.law,
         disc.walls,
         options.solver_settings,
         degree=options.degree(disc.mesh.p.shape[0]),
-        weight=options.weight(disc),
+        weight=weight,
         bed=disc.layer.bed,
     )
+
+
+def _static_only(problem, disc, options: BracketOptions, t0: float) -> SafetyFactor:
+    st = _static_field(disc, options, options.weight(disc))
     return SafetyFactor(
         safety_factor=st.factor,
         method="static",
@@ -205,16 +211,7 @@ def _other_field(run: BracketRun, options: BracketOptions) -> BracketRun:
         return run
     first = st.stress.weight if st.stress is not None else options.weight(disc)
     try:
-        other = solve_static_with_fallback(
-            disc.mesh,
-            disc.thickness,
-            disc.law,
-            disc.walls,
-            options.solver_settings,
-            degree=options.degree(disc.mesh.p.shape[0]),
-            weight="none" if first == "pressure" else "pressure",
-            bed=disc.layer.bed,
-        )
+        other = _static_field(disc, options, "none" if first == "pressure" else "pressure")
     except SolverError:
         return run
     if other.no_load or not other.factor > st.factor:
